@@ -1,0 +1,366 @@
+//! The canonical map: what the renderer draws and the infraction checks read.
+//! Every loader (Lanelet2, SUMO, our JSON, geometry from C) produces
+//! [`MapParts`]; [`Map::new`] validates them and builds the spatial index.
+//!
+//! Frame: metres, x east, y north (right-handed). Loaders of left-handed
+//! sources mirror y when asked (see [`LoadOptions::left_handed`]).
+
+pub mod json;
+pub mod lanelet2;
+pub mod projection;
+pub mod sumo;
+
+mod index;
+
+use crate::error::{Error, Result};
+use crate::geometry::{distance_to_polygon_boundary, point_in_polygon, Aabb, OrientedBox, Vec2};
+use crate::render::tiles::TileCache;
+pub use index::GridIndex;
+
+/// How a lane boundary is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundaryKind {
+    /// A line that must not be crossed (solid paint).
+    Solid,
+    /// A line that may be crossed (dashed paint).
+    Dashed,
+    /// The edge of the road (curb, road border).
+    RoadEdge,
+    /// A boundary with no paint; kept for topology, not drawn.
+    Virtual,
+}
+
+/// A lane boundary polyline.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneBoundary {
+    pub points: Vec<Vec2>,
+    pub kind: BoundaryKind,
+}
+
+/// State of one traffic light (one controlled movement).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LightState {
+    #[default]
+    Off,
+    Red,
+    Yellow,
+    Green,
+}
+
+/// A stop line governed by a traffic light. `direction` is the unit travel
+/// direction through the line; only agents heading that way can run it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StopLine {
+    pub a: Vec2,
+    pub b: Vec2,
+    pub direction: Vec2,
+    /// Index into [`Map::light_ids`].
+    pub light: usize,
+}
+
+/// One phase of a light program: how long, and every light's state in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LightPhase {
+    pub duration: f64,
+    /// One state per light in [`LightProgram::lights`].
+    pub states: Vec<LightState>,
+}
+
+/// A cyclic fixed-time program for a group of lights (a SUMO tlLogic, a
+/// CARLA controller).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LightProgram {
+    pub name: String,
+    /// Indices into [`Map::light_ids`].
+    pub lights: Vec<usize>,
+    pub phases: Vec<LightPhase>,
+    /// Time into the cycle at scene time 0, seconds.
+    pub offset: f64,
+}
+
+impl LightProgram {
+    fn cycle(&self) -> f64 {
+        self.phases.iter().map(|p| p.duration).sum()
+    }
+    /// The phase running at scene time `t`.
+    pub fn phase_at(&self, t: f64) -> &LightPhase {
+        let cycle = self.cycle();
+        let mut u = (t + self.offset).rem_euclid(cycle);
+        for p in &self.phases {
+            if u < p.duration {
+                return p;
+            }
+            u -= p.duration;
+        }
+        self.phases.last().expect("validated: programs have phases")
+    }
+}
+
+/// What a loader produces; validated by [`Map::new`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MapParts {
+    /// Polygons whose union is the drivable area (lanes, junctions).
+    pub drivable: Vec<Vec<Vec2>>,
+    pub boundaries: Vec<LaneBoundary>,
+    pub light_ids: Vec<String>,
+    pub stop_lines: Vec<StopLine>,
+    pub programs: Vec<LightProgram>,
+}
+
+/// Options every loader takes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LoadOptions {
+    /// The source uses a left-handed frame (CARLA: y points south); mirror y
+    /// so that the map is right-handed. Hosts then mirror their own states
+    /// the same way: y -> -y, heading -> -heading.
+    pub left_handed: bool,
+    /// Lanelet2 only: the projection origin (latitude, longitude degrees) for
+    /// nodes that carry lat/lon, as lanelet2's `UtmProjector(Origin(lat, lon))`.
+    pub origin_lat: f64,
+    pub origin_lon: f64,
+}
+
+/// A validated map with a spatial index; immutable and shareable across
+/// threads (`Arc<Map>`), scenes and the renderer's tile cache.
+#[derive(Debug)]
+pub struct Map {
+    /// Where it came from, for messages ("file.net.xml", "geometry").
+    pub source: String,
+    pub drivable: Vec<Vec<Vec2>>,
+    pub boundaries: Vec<LaneBoundary>,
+    pub light_ids: Vec<String>,
+    pub stop_lines: Vec<StopLine>,
+    pub programs: Vec<LightProgram>,
+    pub bounds: Aabb,
+    drivable_index: GridIndex,
+    boundary_index: GridIndex,
+    stop_line_index: GridIndex,
+    /// Rasterised static layers, made lazily per resolution (see render::tiles).
+    pub(crate) tiles: TileCache,
+}
+
+/// Index cell size in metres: a few lanes wide, so a query touches few cells.
+const INDEX_CELL: f64 = 16.0;
+/// The largest map extent accepted, metres (guards against garbage coordinates
+/// that would make the index or the tiles explode).
+pub const MAX_EXTENT: f64 = 200_000.0;
+
+impl Map {
+    /// Validates the parts and builds the indices. `source` names the origin
+    /// in error messages.
+    pub fn new(mut parts: MapParts, source: &str, opts: &LoadOptions) -> Result<Map> {
+        let err = |msg: String| Error::map_format(format!("{source}: {msg}"));
+        if opts.left_handed {
+            mirror_y(&mut parts);
+        }
+        parts.drivable.retain(|p| p.len() >= 3);
+        for (i, poly) in parts.drivable.iter().enumerate() {
+            if poly.iter().any(|p| !p.is_finite()) {
+                return Err(err(format!("drivable polygon {i} has a non-finite coordinate")));
+            }
+        }
+        for (i, b) in parts.boundaries.iter().enumerate() {
+            if b.points.iter().any(|p| !p.is_finite()) {
+                return Err(err(format!("lane boundary {i} has a non-finite coordinate")));
+            }
+        }
+        parts.boundaries.retain(|b| b.points.len() >= 2);
+        for (i, s) in parts.stop_lines.iter().enumerate() {
+            if !(s.a.is_finite() && s.b.is_finite() && s.direction.is_finite()) {
+                return Err(err(format!("stop line {i} has a non-finite coordinate")));
+            }
+            if s.light >= parts.light_ids.len() {
+                return Err(err(format!("stop line {i} refers to light {} of {}", s.light, parts.light_ids.len())));
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        for id in &parts.light_ids {
+            if !seen.insert(id.as_str()) {
+                return Err(err(format!("light id '{id}' appears twice")));
+            }
+        }
+        for prog in &parts.programs {
+            if prog.phases.is_empty() {
+                return Err(err(format!("light program '{}' has no phases", prog.name)));
+            }
+            if !prog.offset.is_finite() {
+                return Err(err(format!("light program '{}' has a non-finite offset", prog.name)));
+            }
+            for (k, ph) in prog.phases.iter().enumerate() {
+                if !(ph.duration.is_finite() && ph.duration > 0.0) {
+                    return Err(err(format!("light program '{}' phase {k} has duration {}", prog.name, ph.duration)));
+                }
+                if ph.states.len() != prog.lights.len() {
+                    return Err(err(format!(
+                        "light program '{}' phase {k} has {} states for {} lights",
+                        prog.name,
+                        ph.states.len(),
+                        prog.lights.len()
+                    )));
+                }
+            }
+            if let Some(l) = prog.lights.iter().find(|&&l| l >= parts.light_ids.len()) {
+                return Err(err(format!("light program '{}' refers to light {l} of {}", prog.name, parts.light_ids.len())));
+            }
+        }
+        if parts.drivable.is_empty() {
+            return Err(err("no drivable area (no lane or junction polygon with 3 or more points)".into()));
+        }
+        let mut bounds = Aabb::EMPTY;
+        for p in parts.drivable.iter().flatten() {
+            bounds.include(*p);
+        }
+        for p in parts.boundaries.iter().flat_map(|b| b.points.iter()) {
+            bounds.include(*p);
+        }
+        let extent = (bounds.max.x - bounds.min.x).max(bounds.max.y - bounds.min.y);
+        if extent > MAX_EXTENT {
+            return Err(err(format!("map spans {extent:.0} m, more than the {MAX_EXTENT:.0} m supported")));
+        }
+        let drivable_index = GridIndex::build(INDEX_CELL, parts.drivable.iter().map(|p| Aabb::of_points(p)));
+        let boundary_index = GridIndex::build(INDEX_CELL, parts.boundaries.iter().map(|b| Aabb::of_points(&b.points)));
+        let stop_line_index = GridIndex::build(INDEX_CELL, parts.stop_lines.iter().map(|s| Aabb::of_points(&[s.a, s.b])));
+        Ok(Map {
+            source: source.to_string(),
+            drivable: parts.drivable,
+            boundaries: parts.boundaries,
+            light_ids: parts.light_ids,
+            stop_lines: parts.stop_lines,
+            programs: parts.programs,
+            bounds,
+            drivable_index,
+            boundary_index,
+            stop_line_index,
+            tiles: TileCache::default(),
+        })
+    }
+
+    /// Index of a light id, if the map has it.
+    pub fn light_index(&self, id: &str) -> Option<usize> {
+        self.light_ids.iter().position(|l| l == id)
+    }
+
+    /// Whether a point lies inside the drivable area.
+    pub fn is_drivable(&self, p: Vec2) -> bool {
+        self.drivable_index
+            .query_point(p)
+            .any(|i| point_in_polygon(p, &self.drivable[i]))
+    }
+
+    /// Distance from p to the drivable area (0 inside), searched up to
+    /// `max_search` metres; returns `max_search` when nothing is that close.
+    pub fn distance_to_drivable(&self, p: Vec2, max_search: f64) -> f64 {
+        let area = Aabb { min: p, max: p }.expanded(max_search);
+        let mut best = max_search;
+        for i in self.drivable_index.query(&area) {
+            let poly = &self.drivable[i];
+            if point_in_polygon(p, poly) {
+                return 0.0;
+            }
+            best = best.min(distance_to_polygon_boundary(p, poly));
+        }
+        best
+    }
+
+    /// Whether an agent's box lies outside the drivable area by more than
+    /// `tolerance` metres: true when any corner or edge midpoint is farther
+    /// than `tolerance` from drivable ground.
+    pub fn is_off_road(&self, b: &OrientedBox, tolerance: f64) -> bool {
+        let c = b.corners();
+        let samples = [c[0], c[1], c[2], c[3], (c[0] + c[1]) * 0.5, (c[1] + c[2]) * 0.5, (c[2] + c[3]) * 0.5, (c[3] + c[0]) * 0.5];
+        samples.iter().any(|p| self.distance_to_drivable(*p, tolerance + 1.0) > tolerance)
+    }
+
+    /// Polygons of the drivable area that may touch `area`.
+    pub fn drivable_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a [Vec2]> + 'a {
+        self.drivable_index.query(area).map(move |i| self.drivable[i].as_slice())
+    }
+
+    /// Lane boundaries that may touch `area`.
+    pub fn boundaries_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a LaneBoundary> + 'a {
+        self.boundary_index.query(area).map(move |i| &self.boundaries[i])
+    }
+
+    /// Stop lines that may touch `area`.
+    pub fn stop_lines_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a StopLine> + 'a {
+        self.stop_line_index.query(area).map(move |i| &self.stop_lines[i])
+    }
+}
+
+fn mirror_y(parts: &mut MapParts) {
+    let m = |p: &mut Vec2| p.y = -p.y;
+    parts.drivable.iter_mut().flatten().for_each(m);
+    parts.boundaries.iter_mut().flat_map(|b| b.points.iter_mut()).for_each(m);
+    for s in &mut parts.stop_lines {
+        m(&mut s.a);
+        m(&mut s.b);
+        m(&mut s.direction);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(x0: f64, y0: f64, s: f64) -> Vec<Vec2> {
+        vec![Vec2::new(x0, y0), Vec2::new(x0 + s, y0), Vec2::new(x0 + s, y0 + s), Vec2::new(x0, y0 + s)]
+    }
+
+    #[test]
+    fn drivable_queries() {
+        let parts = MapParts { drivable: vec![square(0.0, 0.0, 20.0), square(20.0, 0.0, 20.0)], ..Default::default() };
+        let map = Map::new(parts, "test", &LoadOptions::default()).unwrap();
+        assert!(map.is_drivable(Vec2::new(25.0, 5.0)));
+        assert!(!map.is_drivable(Vec2::new(45.0, 5.0)));
+        assert!((map.distance_to_drivable(Vec2::new(43.0, 5.0), 10.0) - 3.0).abs() < 1e-9);
+        let on = OrientedBox { center: Vec2::new(20.0, 10.0), heading: 0.0, length: 4.0, width: 2.0 };
+        assert!(!map.is_off_road(&on, 0.5));
+        let edge = OrientedBox { center: Vec2::new(39.0, 10.0), heading: 0.0, length: 4.0, width: 2.0 };
+        assert!(map.is_off_road(&edge, 0.5)); // front 1 m beyond the edge
+        let slight = OrientedBox { center: Vec2::new(38.3, 10.0), heading: 0.0, length: 4.0, width: 2.0 };
+        assert!(!map.is_off_road(&slight, 0.5)); // 0.3 m beyond: within tolerance
+    }
+
+    #[test]
+    fn rejects_bad_parts() {
+        let opts = LoadOptions::default();
+        assert!(Map::new(MapParts::default(), "empty", &opts).unwrap_err().message.contains("no drivable area"));
+        let mut parts = MapParts { drivable: vec![square(0.0, 0.0, 1.0)], ..Default::default() };
+        parts.drivable[0][1].x = f64::NAN;
+        assert!(Map::new(parts, "nan", &opts).unwrap_err().message.starts_with("nan: drivable polygon 0"));
+        let parts = MapParts {
+            drivable: vec![square(0.0, 0.0, 1.0)],
+            stop_lines: vec![StopLine { a: Vec2::default(), b: Vec2::new(1.0, 0.0), direction: Vec2::new(0.0, 1.0), light: 3 }],
+            ..Default::default()
+        };
+        assert!(Map::new(parts, "sl", &opts).unwrap_err().message.contains("refers to light 3"));
+    }
+
+    #[test]
+    fn programs_cycle() {
+        let prog = LightProgram {
+            name: "p".into(),
+            lights: vec![0],
+            phases: vec![
+                LightPhase { duration: 10.0, states: vec![LightState::Green] },
+                LightPhase { duration: 3.0, states: vec![LightState::Yellow] },
+                LightPhase { duration: 7.0, states: vec![LightState::Red] },
+            ],
+            offset: 0.0,
+        };
+        assert_eq!(prog.phase_at(5.0).states[0], LightState::Green);
+        assert_eq!(prog.phase_at(11.0).states[0], LightState::Yellow);
+        assert_eq!(prog.phase_at(19.9).states[0], LightState::Red);
+        assert_eq!(prog.phase_at(20.0).states[0], LightState::Green);
+    }
+
+    #[test]
+    fn left_handed_mirrors_y() {
+        let parts = MapParts { drivable: vec![square(0.0, 0.0, 10.0)], ..Default::default() };
+        let map = Map::new(parts, "lh", &LoadOptions { left_handed: true, ..Default::default() }).unwrap();
+        assert!(map.is_drivable(Vec2::new(5.0, -5.0)));
+        assert!(!map.is_drivable(Vec2::new(5.0, 5.0)));
+    }
+}

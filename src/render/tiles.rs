@@ -1,0 +1,3 @@
+//! Placeholder, being written.
+#[derive(Debug, Default)]
+pub struct TileCache;
