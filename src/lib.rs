@@ -9,4 +9,8 @@ pub mod error;
 pub mod geometry;
 pub mod kinematics;
 pub mod map;
+pub mod model;
 pub mod render;
+pub mod scene;
+
+pub mod capi;

@@ -283,6 +283,11 @@ impl Map {
         self.boundary_index.query(area).map(move |i| &self.boundaries[i])
     }
 
+    /// Stop lines that may touch `area`, with their indices.
+    pub fn stop_lines_near_indexed<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = (usize, &'a StopLine)> + 'a {
+        self.stop_line_index.query(area).map(move |i| (i, &self.stop_lines[i]))
+    }
+
     /// Stop lines that may touch `area`.
     pub fn stop_lines_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a StopLine> + 'a {
         self.stop_line_index.query(area).map(move |i| &self.stop_lines[i])

@@ -1,3 +1,251 @@
-//! Placeholder, being written.
+//! The static map layers (drivable area, lane boundaries) rasterised once with
+//! tiny-skia into world-aligned tiles, then resampled per birdview. Drawing
+//! hundreds of map polygons for every agent at every step would cost far more
+//! than the bilinear lookups that replace it.
+//!
+//! Tiles are made lazily, the first time a view touches them, and kept per
+//! map in a cache shared by every scene and thread using that map.
+
+use std::collections::HashMap;
+use std::sync::{Arc, RwLock};
+
+use tiny_skia::{FillRule, Mask, PathBuilder, Stroke, StrokeDash, Transform};
+
+use crate::geometry::{Aabb, Vec2};
+use crate::map::{BoundaryKind, Map};
+
+/// Tile side in texels (a power of two: texel -> tile is a shift).
+pub const TILE_SHIFT: u32 = 7;
+pub const TILE: usize = 1 << TILE_SHIFT;
+/// Texels per birdview pixel along each axis: bilinear sampling of a 2x
+/// texture at pixel centres averages 2x2 texels, a box filter.
+pub const SUPERSAMPLE: f64 = 2.0;
+/// Painted dashes: 3 m of paint, 3 m gap.
+const DASH_ON_M: f32 = 3.0;
+const DASH_OFF_M: f32 = 3.0;
+/// Above this many tiles (32 KiB each) the cache is emptied and refilled on
+/// demand, bounding memory on huge maps.
+const MAX_TILES: usize = 4096;
+
+/// Two 8-bit layers per texel: [drivable area, lane boundaries].
+#[derive(Debug)]
+pub struct Tile {
+    /// Empty for a tile with nothing drawn (most of a large map's bounding box).
+    pub texels: Vec<[u8; 2]>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct TileKey {
+    texel_bits: u64,
+    line_bits: u64,
+    i: i64,
+    j: i64,
+}
+
+/// Per-map cache of rendered tiles, keyed by resolution.
 #[derive(Debug, Default)]
-pub struct TileCache;
+pub struct TileCache {
+    tiles: RwLock<HashMap<TileKey, Arc<Tile>>>,
+}
+
+/// Texel size and line width of one raster resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TileStyle {
+    /// Metres per texel.
+    pub texel: f64,
+    /// Lane-boundary line width, metres.
+    pub line_width: f64,
+}
+
+impl TileStyle {
+    /// The style for birdviews of `meters_per_pixel`: lines one pixel wide,
+    /// so that they survive downsampling.
+    pub fn for_birdview(meters_per_pixel: f64) -> TileStyle {
+        TileStyle { texel: meters_per_pixel / SUPERSAMPLE, line_width: meters_per_pixel }
+    }
+}
+
+impl TileCache {
+    /// The tile (i, j) at `style`, rendering it if needed.
+    pub fn get(&self, map: &Map, style: TileStyle, i: i64, j: i64) -> Arc<Tile> {
+        let key = TileKey { texel_bits: style.texel.to_bits(), line_bits: style.line_width.to_bits(), i, j };
+        if let Some(t) = self.tiles.read().unwrap_or_else(|e| e.into_inner()).get(&key) {
+            return t.clone();
+        }
+        let tile = Arc::new(render_tile(map, style, i, j));
+        let mut w = self.tiles.write().unwrap_or_else(|e| e.into_inner());
+        if w.len() >= MAX_TILES {
+            w.clear();
+        }
+        w.entry(key).or_insert(tile).clone()
+    }
+
+    pub fn len(&self) -> usize {
+        self.tiles.read().unwrap_or_else(|e| e.into_inner()).len()
+    }
+}
+
+fn tile_area(style: TileStyle, i: i64, j: i64) -> Aabb {
+    let side = TILE as f64 * style.texel;
+    let min = Vec2::new(i as f64 * side, j as f64 * side);
+    Aabb { min, max: Vec2::new(min.x + side, min.y + side) }
+}
+
+/// Rasterises the static layers of one tile. Texel (u, v) covers world
+/// x in [x0 + u t, x0 + (u+1) t), y likewise with v (v grows with y).
+fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
+    let area = tile_area(style, i, j);
+    let origin = area.min;
+    // Coordinates relative to the tile in f64 first: tiny-skia works in f32,
+    // which would lose centimetres at the 1e5 m coordinates of UTM maps.
+    let to_px = |p: Vec2| (((p.x - origin.x) / style.texel) as f32, ((p.y - origin.y) / style.texel) as f32);
+    let margin = style.line_width + style.texel * 2.0;
+    let query = area.expanded(margin);
+
+    let mut drivable = PathBuilder::new();
+    let mut any = false;
+    for poly in map.drivable_near(&query) {
+        // One winding direction for all polygons, so Winding fill is their union.
+        let ccw = signed_area(poly) >= 0.0;
+        let mut pts: Vec<(f32, f32)> = poly.iter().map(|p| to_px(*p)).collect();
+        if !ccw {
+            pts.reverse();
+        }
+        drivable.move_to(pts[0].0, pts[0].1);
+        for p in &pts[1..] {
+            drivable.line_to(p.0, p.1);
+        }
+        drivable.close();
+        any = true;
+    }
+    let mut lines: Vec<(tiny_skia::Path, BoundaryKind)> = Vec::new();
+    for b in map.boundaries_near(&query) {
+        if b.kind == BoundaryKind::Virtual {
+            continue;
+        }
+        let mut pb = PathBuilder::new();
+        let first = to_px(b.points[0]);
+        pb.move_to(first.0, first.1);
+        for p in &b.points[1..] {
+            let q = to_px(*p);
+            pb.line_to(q.0, q.1);
+        }
+        if let Some(path) = pb.finish() {
+            lines.push((path, b.kind));
+        }
+    }
+    if !any && lines.is_empty() {
+        return Tile { texels: Vec::new() };
+    }
+    let mut texels = vec![[0u8; 2]; TILE * TILE];
+    if let (true, Some(path)) = (any, drivable.finish()) {
+        if let Some(mut mask) = Mask::new(TILE as u32, TILE as u32) {
+            mask.fill_path(&path, FillRule::Winding, true, Transform::identity());
+            for (t, m) in texels.iter_mut().zip(mask.data()) {
+                t[0] = *m;
+            }
+        }
+    }
+    if !lines.is_empty() {
+        if let Some(mut mask) = Mask::new(TILE as u32, TILE as u32) {
+            let stroke = Stroke { width: (style.line_width / style.texel) as f32, ..Stroke::default() };
+            let per_m = (1.0 / style.texel) as f32;
+            for (path, kind) in &lines {
+                let dashed = if *kind == BoundaryKind::Dashed {
+                    StrokeDash::new(vec![DASH_ON_M * per_m, DASH_OFF_M * per_m], 0.0).and_then(|d| path.dash(&d, 1.0))
+                } else {
+                    None
+                };
+                let outline = dashed.as_ref().unwrap_or(path).stroke(&stroke, 1.0);
+                if let Some(o) = outline {
+                    mask.fill_path(&o, FillRule::Winding, true, Transform::identity());
+                }
+            }
+            for (t, m) in texels.iter_mut().zip(mask.data()) {
+                t[1] = *m;
+            }
+        }
+    }
+    Tile { texels }
+}
+
+fn signed_area(poly: &[Vec2]) -> f64 {
+    let n = poly.len();
+    (0..n).map(|k| poly[k].cross(poly[(k + 1) % n])).sum::<f64>() * 0.5
+}
+
+/// The tiles around one view, fetched once, for fast per-pixel lookups.
+pub struct TileWindow {
+    style: TileStyle,
+    i0: i64,
+    j0: i64,
+    cols: i64,
+    rows: i64,
+    tiles: Vec<Arc<Tile>>,
+}
+
+/// Views wider than this many tiles per side sample nothing (an absurd
+/// raster spec or an agent at 1e9 m must not render the world).
+const MAX_WINDOW_TILES: i64 = 16;
+
+impl TileWindow {
+    pub fn new(map: &Map, style: TileStyle, area: &Aabb) -> Option<TileWindow> {
+        let side = TILE as f64 * style.texel;
+        if !(area.min.is_finite() && area.max.is_finite()) || !area.intersects(&map.bounds.expanded(side)) {
+            return None;
+        }
+        let i0 = (area.min.x / side).floor() as i64;
+        let j0 = (area.min.y / side).floor() as i64;
+        let i1 = (area.max.x / side).floor() as i64;
+        let j1 = (area.max.y / side).floor() as i64;
+        let (cols, rows) = (i1 - i0 + 1, j1 - j0 + 1);
+        if cols > MAX_WINDOW_TILES || rows > MAX_WINDOW_TILES {
+            return None;
+        }
+        let mut tiles = Vec::with_capacity((cols * rows) as usize);
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                tiles.push(map.tiles.get(map, style, i, j));
+            }
+        }
+        Some(TileWindow { style, i0, j0, cols, rows, tiles })
+    }
+
+    /// Both layers at integer texel (u, v) in global texel coordinates.
+    #[inline]
+    fn texel(&self, u: i64, v: i64) -> [u8; 2] {
+        let ti = (u >> TILE_SHIFT) - self.i0;
+        let tj = (v >> TILE_SHIFT) - self.j0;
+        if ti < 0 || tj < 0 || ti >= self.cols || tj >= self.rows {
+            return [0, 0];
+        }
+        let tile = &self.tiles[(tj * self.cols + ti) as usize];
+        if tile.texels.is_empty() {
+            return [0, 0];
+        }
+        let mask = TILE as i64 - 1;
+        tile.texels[((v & mask) as usize) * TILE + (u & mask) as usize]
+    }
+
+    /// Bilinearly sampled layers at world point (x, y), in [0, 1].
+    #[inline]
+    pub fn sample(&self, x: f64, y: f64) -> [f32; 2] {
+        let tx = x / self.style.texel - 0.5;
+        let ty = y / self.style.texel - 0.5;
+        let fx = tx.floor();
+        let fy = ty.floor();
+        let (ax, ay) = ((tx - fx) as f32, (ty - fy) as f32);
+        let (u, v) = (fx as i64, fy as i64);
+        let t00 = self.texel(u, v);
+        let t10 = self.texel(u + 1, v);
+        let t01 = self.texel(u, v + 1);
+        let t11 = self.texel(u + 1, v + 1);
+        let mut out = [0.0f32; 2];
+        for k in 0..2 {
+            let top = t00[k] as f32 * (1.0 - ax) + t10[k] as f32 * ax;
+            let bottom = t01[k] as f32 * (1.0 - ax) + t11[k] as f32 * ax;
+            out[k] = (top * (1.0 - ay) + bottom * ay) * (1.0 / 255.0);
+        }
+        out
+    }
+}

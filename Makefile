@@ -1,0 +1,51 @@
+# control-itra: build, demo, tests and install.
+#   make demo   - run the main demo on the embedded default model
+#   make test   - everything CI runs
+PREFIX ?= /usr/local
+CARGO ?= cargo
+ORT_DIR := third_party/onnxruntime
+RELEASE := target/release
+CFLAGS_TEST := -std=c11 -Wall -Wextra -Werror -fsanitize=address,undefined -fno-omit-frame-pointer -g -Iinclude
+LDFLAGS_CITRA := -L$(RELEASE) -lcitra -Wl,-rpath,$(CURDIR)/$(RELEASE) -lm
+BUILD := build
+
+.PHONY: all ort lib demo test test-rust test-c test-python header clean
+
+all: lib
+
+ort:
+	@./scripts/fetch_onnxruntime.sh
+
+# The release library with ONNX Runtime beside it (found through $ORIGIN).
+lib: ort
+	$(CARGO) build --release --lib
+	@ln -sf $(CURDIR)/$(ORT_DIR)/libonnxruntime.so* $(RELEASE)/
+
+$(BUILD):
+	@mkdir -p $(BUILD)
+
+$(BUILD)/minimal: examples_c/minimal.c include/citra.h lib | $(BUILD)
+	$(CC) -O2 -Wall -Wextra -Werror -Iinclude $< -o $@ $(LDFLAGS_CITRA)
+
+demo: $(BUILD)/minimal
+	./$(BUILD)/minimal $(BUILD)/minimal.png
+
+test: test-rust test-c
+
+test-rust: ort
+	$(CARGO) test --all-targets
+
+# C examples and C tests under AddressSanitizer + UBSan; the header as C++ too.
+test-c: lib | $(BUILD)
+	$(CC) $(CFLAGS_TEST) examples_c/minimal.c -o $(BUILD)/minimal_asan $(LDFLAGS_CITRA)
+	$(CC) $(CFLAGS_TEST) tests/c/test_api.c -o $(BUILD)/test_api_asan $(LDFLAGS_CITRA)
+	$(CXX) -std=c++17 -Wall -Wextra -Werror -Iinclude -x c++ -fsyntax-only include/citra.h
+	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/minimal_asan $(BUILD)/minimal_asan.png
+	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/test_api_asan $(CURDIR)
+
+header:
+	CITRA_UPDATE_HEADER=1 $(CARGO) test --test header
+
+clean:
+	rm -rf $(BUILD)
+	$(CARGO) clean

@@ -1,0 +1,195 @@
+"""The whole generation: maps, simulation jobs (2 processes), shards and
+manifest. Entry point: scripts/make_dataset.py."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+import traceback
+import zlib
+from dataclasses import dataclass, asdict
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from . import DATASET_VERSION, __version__
+from .locations import Location, all_locations, build_location_map, quick_locations
+from .maps import light_table, net_stats
+from .shards import write_shard
+from .tracks import cut_segments
+
+
+@dataclass
+class SplitPlan:
+    runs: int
+    warmup_extra: float   # s added to the location's warmup (other time window)
+    duration: float       # s recorded per run
+    seg_len: int          # frames
+    stride: int           # frames between window starts
+    egos: int             # egos per window
+
+
+FULL = {"train": SplitPlan(2, 0.0, 480.0, 40, 20, 3),
+        "val": SplitPlan(1, 240.0, 240.0, 80, 40, 1),
+        "ood": SplitPlan(2, 0.0, 300.0, 80, 40, 2)}
+QUICK = {"train": SplitPlan(1, 0.0, 90.0, 40, 20, 2),
+         "val": SplitPlan(1, 60.0, 60.0, 80, 40, 1),
+         "ood": SplitPlan(1, 0.0, 60.0, 80, 40, 1)}
+
+
+def stable_seed(*parts) -> int:
+    return zlib.crc32("/".join(map(str, parts)).encode()) & 0x7FFFFFFF
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+    out = {"citra_data": __version__}
+    for p in ("eclipse-sumo", "sumolib", "commonroad-dataset-converter", "commonroad-sumo", "commonroad-io",
+              "py123d", "numpy", "pyarrow"):
+        try:
+            out[p] = version(p)
+        except PackageNotFoundError:
+            out[p] = None
+    return out
+
+
+# ------------------------------------------------------------- maps phase
+
+def _map_job(args):
+    loc, root = args
+    out = Path(root) / "maps" / f"{loc.name}.net.xml"
+    tmp = Path(root) / "_work" / "maps" / loc.name
+    t = time.time()
+    try:
+        info = build_location_map(loc, out, tmp)
+        st = net_stats(out)
+        if st["lane_km"] <= 0:
+            raise RuntimeError("net has no lanes for passenger cars")
+        ids, _, _, _ = light_table(out)
+        res = {"ok": True, **info, **st, "lights": int(len(ids))}
+    except Exception as e:  # recorded in the manifest
+        if out.exists():
+            out.unlink()
+        res = {"ok": False, "error": f"{type(e).__name__}: {str(e)[:300]}"}
+    shutil.rmtree(tmp, ignore_errors=True)
+    res["seconds"] = round(time.time() - t, 2)
+    return loc.name, res
+
+
+# ------------------------------------------------------------- run phase
+
+def _rates(loc: Location, st: dict, rng: np.random.Generator, phases: int = 3) -> tuple[list, str, float, float]:
+    """Insertion rates (veh/s) per phase, from free flow to congested, the
+    fringe factor, min trip distance and warmup for a location."""
+    km = st["lane_km"]
+    if km < 2.5 or loc.category == "commonroad":
+        rates = list(np.exp(rng.uniform(math.log(0.06), math.log(0.7), phases)))
+        return rates, "max", 20.0, 60.0
+    dens = np.exp(rng.uniform(math.log(30.0), math.log(300.0), phases))  # veh / h / lane-km
+    rates = list(np.clip(dens * km / 3600.0, 0.15, 2.5))
+    warm = float(np.clip(60.0 + 8.0 * km, 90.0, 300.0))
+    return rates, "5", 50.0, warm
+
+
+def _run_job(args):
+    from .traffic import RunConfig, run_sumo
+    loc, split, k, plan, st, root, keep = args
+    seed = stable_seed(loc.name, split, k)
+    rng = np.random.default_rng(seed)
+    rates, fringe, mind, warm = _rates(loc, st, rng)
+    cfg = RunConfig(loc.name, Path(root) / "maps" / f"{loc.name}.net.xml", seed % 1000003,
+                    warm + plan.warmup_extra, plan.duration, rates, fringe, mind)
+    work = Path(root) / "_work" / "runs" / f"{loc.name}_{split}_{k}"
+    t = time.time()
+    rec = {"location": loc.name, "split": split, "run": k, "seed": cfg.seed, "rates_veh_per_s": [round(r, 4) for r in rates],
+           "warmup_s": cfg.warmup, "duration_s": cfg.duration}
+    try:
+        run, info = run_sumo(cfg, work)
+        if fringe == "max" and info.get("vehicles_recorded", 0) == 0:
+            cfg.fringe_factor = "10"
+            run, info = run_sumo(cfg, work)
+        t_sim = time.time() - t
+        seg, drops = cut_segments(run, plan.seg_len, plan.stride, plan.egos, rng=rng)
+        rel = Path(split) / loc.name / f"run{k:02d}.npz"
+        (Path(root) / rel).parent.mkdir(parents=True, exist_ok=True)
+        meta = {"location": loc.name, "split": split, "run": k, "seed": cfg.seed, "source": "sumo",
+                "map": f"maps/{loc.name}.net.xml", "category": loc.category, "segment_frames": plan.seg_len}
+        if len(seg):
+            write_shard(Path(root) / rel, run, seg, meta)
+        rec.update(ok=True, shard=str(rel) if len(seg) else None, segments=len(seg), drops=drops, **info,
+                   sim_seconds=round(t_sim, 2))
+    except Exception as e:
+        rec.update(ok=False, error=f"{type(e).__name__}: {str(e)[-400:]}", trace=traceback.format_exc()[-800:])
+    if not keep:
+        shutil.rmtree(work, ignore_errors=True)
+    rec["seconds"] = round(time.time() - t, 2)
+    return rec
+
+
+def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_work: bool = False, log=print) -> dict:
+    t0 = time.time()
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    for d in ("train", "val", "ood", "maps", "_work"):
+        shutil.rmtree(root / d, ignore_errors=True)
+    (root / "maps").mkdir()
+    locs = quick_locations() if quick else all_locations()
+    if only:
+        locs = [l for l in locs if l.name in set(only)]
+    plans = QUICK if quick else FULL
+    ctx = get_context("fork")
+    with ctx.Pool(procs) as pool:
+        maps = dict(pool.imap(_map_job, [(l, str(root)) for l in locs]))
+    for n, r in maps.items():
+        log(f"map {n}: {'ok' if r['ok'] else r['error']}")
+    ok = [l for l in locs if maps[l.name]["ok"]]
+    jobs = []
+    for l in ok:
+        splits = ["train", "val"] if l.role == "train" else ["ood"]
+        for sp in splits:
+            for k in range(plans[sp].runs):
+                jobs.append((l, sp, k, plans[sp], maps[l.name], str(root), keep_work))
+    # biggest nets first (load balancing)
+    jobs.sort(key=lambda j: (-j[4]["lane_km"], j[0].name, j[1], j[2]))
+    t1 = time.time()
+    runs = []
+    with ctx.Pool(procs, maxtasksperchild=8) as pool:
+        for rec in pool.imap_unordered(_run_job, jobs):
+            runs.append(rec)
+            log(f"[{time.time() - t0:7.1f}s] {rec['location']} {rec['split']} run{rec['run']}: "
+                + (f"{rec['segments']} segments, drops {rec['drops']}, {rec['seconds']}s" if rec["ok"] else rec["error"]))
+    runs.sort(key=lambda r: (r["location"], r["split"], r["run"]))
+    shutil.rmtree(root / "_work", ignore_errors=True)
+    counts = {}
+    for r in runs:
+        if r["ok"]:
+            c = counts.setdefault(r["split"], {}).setdefault(r["location"], 0)
+            counts[r["split"]][r["location"]] = c + r["segments"]
+    totals = {sp: sum(v.values()) for sp, v in counts.items()}
+    drops = {}
+    for r in runs:
+        for k, v in (r.get("drops") or {}).items():
+            drops.setdefault(r["split"], {}).setdefault(k, 0)
+            drops[r["split"]][k] += v
+    manifest = {
+        "dataset": f"citra-sim-{DATASET_VERSION}", "quick": quick, "dt": 0.1,
+        "conventions": {"frame": "SUMO net frame (raw .net.xml shape coordinates, netOffset not applied), metres",
+                        "position": "bounding-box centre", "heading": "radians CCW from +x",
+                        "classes": {"0": "car", "1": "van", "2": "truck", "3": "bus", "4": "motorcycle"},
+                        "lights": {"id": "{tlLogicId}:{linkIndex}", "0": "off", "1": "red", "2": "yellow", "3": "green"},
+                        "lr": "box centre to rear axle; SUMO gives none: 0.39 L car, 0.36 van, 0.30 truck, 0.25 bus, 0.35 motorcycle"},
+        "plans": {k: asdict(v) for k, v in plans.items()},
+        "versions": _versions(),
+        "locations": {l.name: {"category": l.category, "role": l.role, "source": l.source, "dataset": l.dataset,
+                               "map": f"maps/{l.name}.net.xml" if maps[l.name]["ok"] else None, **maps[l.name]}
+                      for l in locs},
+        "segments": counts, "totals": totals, "drops": drops,
+        "runs": runs,
+        "generation_seconds": round(time.time() - t0, 1), "simulation_phase_seconds": round(time.time() - t1, 1),
+        "processes": procs,
+    }
+    (root / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    return manifest

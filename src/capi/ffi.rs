@@ -1,0 +1,159 @@
+//! Plumbing shared by every exported function: the panic boundary, the
+//! registry of live handles, and checked access to caller memory.
+
+use std::any::TypeId;
+use std::collections::HashSet;
+use std::ffi::{c_char, CStr};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Mutex;
+
+use super::status::{citra_status, set_last_error, CError};
+
+/// The result of boundary helpers.
+pub type CResult<T> = Result<T, CError>;
+
+/// Runs `f`, turning its error or panic into a status and the thread's
+/// last error message. No panic crosses into the host.
+pub fn boundary(f: impl FnOnce() -> CResult<()>) -> citra_status {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(())) => citra_status::Ok,
+        Ok(Err(e)) => {
+            set_last_error(&e.message);
+            e.status
+        }
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            set_last_error(&format!("internal error (please report): {what}"));
+            citra_status::Panic
+        }
+    }
+}
+
+/// Addresses of live handles with their type, so that a freed or foreign
+/// pointer gives CITRA_STATUS_INVALID_HANDLE instead of undefined behaviour
+/// (as long as its memory has not been reused for a new handle).
+static LIVE: Mutex<Option<HashSet<(usize, TypeId)>>> = Mutex::new(None);
+
+fn live() -> std::sync::MutexGuard<'static, Option<HashSet<(usize, TypeId)>>> {
+    LIVE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Moves `value` to the heap and registers it; the caller owns the pointer.
+pub fn into_handle<T: 'static>(value: T) -> *mut T {
+    let p = Box::into_raw(Box::new(value));
+    live().get_or_insert_with(HashSet::new).insert((p as usize, TypeId::of::<T>()));
+    p
+}
+
+fn is_live<T: 'static>(p: *const T) -> bool {
+    live().as_ref().is_some_and(|s| s.contains(&(p as usize, TypeId::of::<T>())))
+}
+
+/// Borrows a handle after checking it is non-NULL and live.
+pub fn handle<'a, T: 'static>(p: *const T, what: &str) -> CResult<&'a T> {
+    if p.is_null() {
+        return Err(CError::new(citra_status::NullPointer, format!("{what} is NULL")));
+    }
+    if !is_live(p) {
+        return Err(CError::new(citra_status::InvalidHandle, format!("{what} is not a live handle (freed already?)")));
+    }
+    // SAFETY: registered handles point to live boxed values until freed.
+    Ok(unsafe { &*p })
+}
+
+/// Frees a handle made by [`into_handle`]; NULL is a no-op. Returns false
+/// for a pointer that is not a live handle (nothing is freed then).
+pub fn free_handle<T: 'static>(p: *mut T) -> bool {
+    if p.is_null() {
+        return true;
+    }
+    let removed = live().as_mut().is_some_and(|s| s.remove(&(p as usize, TypeId::of::<T>())));
+    if removed {
+        // SAFETY: it was registered by into_handle and is removed exactly once.
+        drop(unsafe { Box::from_raw(p) });
+    }
+    removed
+}
+
+/// Refuses a NULL pointer argument.
+pub fn non_null<T>(p: *const T, what: &str) -> CResult<()> {
+    if p.is_null() {
+        Err(CError::new(citra_status::NullPointer, format!("{what} is NULL")))
+    } else {
+        Ok(())
+    }
+}
+
+/// Writes an out-parameter (checked non-NULL).
+pub fn write_out<T>(p: *mut T, value: T, what: &str) -> CResult<()> {
+    non_null(p, what)?;
+    // SAFETY: non-NULL and, per the API contract, valid for writes.
+    unsafe { p.write(value) };
+    Ok(())
+}
+
+/// Reads an in-parameter struct (checked non-NULL).
+pub fn read_in<T: Copy>(p: *const T, what: &str) -> CResult<T> {
+    non_null(p, what)?;
+    // SAFETY: non-NULL and, per the API contract, valid for reads.
+    Ok(unsafe { p.read() })
+}
+
+/// A caller array as a slice; NULL is accepted when `len` is 0.
+pub fn slice<'a, T>(p: *const T, len: usize, what: &str) -> CResult<&'a [T]> {
+    if len == 0 {
+        return Ok(&[]);
+    }
+    non_null(p, what)?;
+    if len > isize::MAX as usize / std::mem::size_of::<T>().max(1) {
+        return Err(CError::new(citra_status::InvalidArgument, format!("{what}: length {len} is too large")));
+    }
+    // SAFETY: non-NULL, and the caller promises `len` readable elements.
+    Ok(unsafe { std::slice::from_raw_parts(p, len) })
+}
+
+/// A writable caller array; NULL is accepted when `len` is 0.
+pub fn slice_mut<'a, T>(p: *mut T, len: usize, what: &str) -> CResult<&'a mut [T]> {
+    if len == 0 {
+        return Ok(&mut []);
+    }
+    non_null(p, what)?;
+    if len > isize::MAX as usize / std::mem::size_of::<T>().max(1) {
+        return Err(CError::new(citra_status::InvalidArgument, format!("{what}: length {len} is too large")));
+    }
+    // SAFETY: non-NULL, and the caller promises `len` writable elements.
+    Ok(unsafe { std::slice::from_raw_parts_mut(p, len) })
+}
+
+/// A NUL-terminated UTF-8 string argument.
+pub fn string<'a>(p: *const c_char, what: &str) -> CResult<&'a str> {
+    non_null(p, what)?;
+    // SAFETY: non-NULL and, per the API contract, NUL-terminated.
+    let c = unsafe { CStr::from_ptr(p) };
+    c.to_str().map_err(|_| CError::new(citra_status::InvalidArgument, format!("{what} is not valid UTF-8")))
+}
+
+/// Copies `s` NUL-terminated into a caller buffer; `*out_len` (may be NULL)
+/// gets the length without the NUL, also when the buffer is too small.
+pub fn copy_string(s: &str, buf: *mut c_char, capacity: usize, out_len: *mut usize) -> CResult<()> {
+    if !out_len.is_null() {
+        // SAFETY: non-NULL out-param.
+        unsafe { *out_len = s.len() };
+    }
+    if capacity < s.len() + 1 {
+        return Err(CError::new(citra_status::BufferTooSmall, format!("buffer of {capacity} bytes, {} needed", s.len() + 1)));
+    }
+    let dst = slice_mut(buf as *mut u8, capacity, "buf")?;
+    dst[..s.len()].copy_from_slice(s.as_bytes());
+    dst[s.len()] = 0;
+    Ok(())
+}
+
+/// Refuses NaN and infinity.
+pub fn finite(name: &str, v: f64) -> CResult<f64> {
+    crate::error::check_finite(name, v).map_err(Into::into)
+}

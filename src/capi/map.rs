@@ -1,0 +1,316 @@
+//! Loading maps from files or from geometry passed by the host.
+
+use std::ffi::c_char;
+use std::path::Path;
+use std::sync::Arc;
+
+use super::ffi::{boundary, copy_string, finite, free_handle, handle, into_handle, read_in, slice, string, write_out, CResult};
+use super::status::{citra_status, CError};
+use crate::geometry::Vec2;
+use crate::map::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
+
+/// A loaded map. Immutable and thread-safe: any number of scenes on any
+/// threads may share it. Scenes keep it alive, so it may be freed while
+/// scenes use it.
+pub struct citra_map {
+    pub(crate) inner: Arc<Map>,
+}
+
+/// A point in the map frame (metres, x east, y north).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_point {
+    /// Metres east.
+    pub x: f64,
+    /// Metres north.
+    pub y: f64,
+}
+
+/// Options for every map loader.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_map_options {
+    /// The source is left-handed (CARLA: y south): mirror y. The host then
+    /// mirrors its own states the same way (y -> -y, heading -> -heading).
+    pub left_handed: bool,
+    /// Lanelet2: projection origin latitude (degrees) for lat/lon nodes.
+    pub origin_lat: f64,
+    /// Lanelet2: projection origin longitude (degrees) for lat/lon nodes.
+    pub origin_lon: f64,
+}
+
+/// Lane boundary kinds (values of citra_polyline.kind).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum citra_boundary_kind {
+    /// Solid paint.
+    Solid = 0,
+    /// Dashed paint.
+    Dashed = 1,
+    /// Curb or road border.
+    RoadEdge = 2,
+    /// Not painted (not drawn).
+    Virtual = 3,
+}
+
+/// A polygon (the drivable area is the union of such polygons).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_polygon {
+    /// `len` points, borrowed for the call; closed implicitly.
+    pub points: *const citra_point,
+    /// Number of points (3 or more).
+    pub len: usize,
+}
+
+/// A lane boundary polyline.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_polyline {
+    /// `len` points, borrowed for the call.
+    pub points: *const citra_point,
+    /// Number of points (2 or more).
+    pub len: usize,
+    /// A citra_boundary_kind value.
+    pub kind: u32,
+}
+
+/// A stop line governed by a traffic light.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_stop_line {
+    /// One end.
+    pub a: citra_point,
+    /// The other end.
+    pub b: citra_point,
+    /// Travel direction through the line (any length but zero).
+    pub direction: citra_point,
+    /// The light's id (NUL-terminated); stop lines may share a light.
+    pub light_id: *const c_char,
+}
+
+/// Map geometry handed over by a host (a game engine, say). Arrays are
+/// borrowed for the call only; NULL is fine where the count is 0.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_map_geometry {
+    /// Drivable polygons.
+    pub polygons: *const citra_polygon,
+    /// Number of polygons.
+    pub polygon_count: usize,
+    /// Drivable triangles as 3 * triangle_count points (a render mesh).
+    pub triangles: *const citra_point,
+    /// Number of triangles.
+    pub triangle_count: usize,
+    /// Lane boundaries.
+    pub boundaries: *const citra_polyline,
+    /// Number of boundaries.
+    pub boundary_count: usize,
+    /// Stop lines.
+    pub stop_lines: *const citra_stop_line,
+    /// Number of stop lines.
+    pub stop_line_count: usize,
+}
+
+/// A map's bounding box.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_bounds {
+    /// Smallest x, metres.
+    pub min_x: f64,
+    /// Smallest y, metres.
+    pub min_y: f64,
+    /// Largest x, metres.
+    pub max_x: f64,
+    /// Largest y, metres.
+    pub max_y: f64,
+}
+
+fn options(opts: *const citra_map_options) -> CResult<LoadOptions> {
+    if opts.is_null() {
+        return Ok(LoadOptions::default());
+    }
+    let o = read_in(opts, "options")?;
+    Ok(LoadOptions { left_handed: o.left_handed, origin_lat: finite("origin_lat", o.origin_lat)?, origin_lon: finite("origin_lon", o.origin_lon)? })
+}
+
+type Loader = fn(&Path, &LoadOptions) -> crate::error::Result<Map>;
+
+fn load(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citra_map, loader: Loader) -> citra_status {
+    boundary(|| {
+        let p = string(path, "path")?;
+        super::ffi::non_null(out, "out")?;
+        let o = options(opts)?;
+        let map = loader(Path::new(p), &o)?;
+        write_out(out, into_handle(citra_map { inner: Arc::new(map) }), "out")
+    })
+}
+
+/// Loads a Lanelet2 `.osm` map: lanelets become lane polygons (drivable area
+/// = their union), their bounds lane boundaries, traffic-light regulatory
+/// elements lights with stop lines. Nodes with `local_x`/`local_y` tags use
+/// them; others are projected from lat/lon like lanelet2's UtmProjector with
+/// the origin in `opts` (NULL = defaults: origin 0,0, right-handed).
+/// On success the caller owns `*out` (release with citra_map_free); on error
+/// CITRA_STATUS_IO or CITRA_STATUS_MAP_FORMAT with a message naming the file
+/// and the fault, and `*out` is unchanged.
+///
+/// # Safety
+/// `path` is NUL-terminated; `opts` is NULL or readable; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_load_lanelet2(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
+    load(path, opts, out, crate::map::lanelet2::load_file)
+}
+
+/// Loads a SUMO `.net.xml`: lanes (shape and width) and junction shapes are
+/// the drivable area, lane borders the boundaries, each controlled link
+/// (`tl`, `linkIndex`) a light with id "TLID:INDEX" and a stop line at the
+/// end of its incoming lane, `tlLogic` programs the light programs.
+/// Coordinates stay SUMO's network coordinates (as TraCI and FCD output use).
+/// Ownership and errors as citra_map_load_lanelet2.
+///
+/// # Safety
+/// As citra_map_load_lanelet2.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_load_sumo(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
+    load(path, opts, out, crate::map::sumo::load_file)
+}
+
+/// Loads a map in control-itra's own JSON format (docs/map-json.md).
+/// Ownership and errors as citra_map_load_lanelet2.
+///
+/// # Safety
+/// As citra_map_load_lanelet2.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_load_json(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
+    load(path, opts, out, crate::map::json::load_file)
+}
+
+fn points(p: *const citra_point, len: usize, what: &str) -> CResult<Vec<Vec2>> {
+    Ok(slice(p, len, what)?.iter().map(|q| Vec2::new(q.x, q.y)).collect())
+}
+
+fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
+    let mut parts = MapParts::default();
+    for (k, poly) in slice(g.polygons, g.polygon_count, "polygons")?.iter().enumerate() {
+        if poly.len < 3 {
+            return Err(CError::new(citra_status::InvalidArgument, format!("polygon {k} has {} points, 3 or more needed", poly.len)));
+        }
+        parts.drivable.push(points(poly.points, poly.len, &format!("polygon {k} points"))?);
+    }
+    let tri = points(g.triangles, g.triangle_count.checked_mul(3).ok_or_else(|| CError::new(citra_status::InvalidArgument, "triangle_count too large"))?, "triangles")?;
+    parts.drivable.extend(tri.chunks(3).map(|t| t.to_vec()));
+    for (k, line) in slice(g.boundaries, g.boundary_count, "boundaries")?.iter().enumerate() {
+        let kind = match line.kind {
+            0 => BoundaryKind::Solid,
+            1 => BoundaryKind::Dashed,
+            2 => BoundaryKind::RoadEdge,
+            3 => BoundaryKind::Virtual,
+            other => return Err(CError::new(citra_status::InvalidArgument, format!("boundary {k} has kind {other}, not a citra_boundary_kind"))),
+        };
+        if line.len < 2 {
+            return Err(CError::new(citra_status::InvalidArgument, format!("boundary {k} has {} points, 2 or more needed", line.len)));
+        }
+        parts.boundaries.push(LaneBoundary { points: points(line.points, line.len, &format!("boundary {k} points"))?, kind });
+    }
+    for (k, s) in slice(g.stop_lines, g.stop_line_count, "stop_lines")?.iter().enumerate() {
+        let id = string(s.light_id, &format!("stop line {k} light_id"))?;
+        let light = match parts.light_ids.iter().position(|l| l == id) {
+            Some(i) => i,
+            None => {
+                parts.light_ids.push(id.to_string());
+                parts.light_ids.len() - 1
+            }
+        };
+        let dir = Vec2::new(s.direction.x, s.direction.y);
+        if !(dir.is_finite() && dir.norm() > 0.0) {
+            return Err(CError::new(citra_status::InvalidArgument, format!("stop line {k} direction must be finite and non-zero")));
+        }
+        parts.stop_lines.push(StopLine { a: Vec2::new(s.a.x, s.a.y), b: Vec2::new(s.b.x, s.b.y), direction: dir.normalized(), light });
+    }
+    Ok(parts)
+}
+
+/// Builds a map from host geometry (polygons and/or triangles, polylines,
+/// stop lines), for game engines. Geometry errors give
+/// CITRA_STATUS_INVALID_ARGUMENT or CITRA_STATUS_MAP_FORMAT naming the
+/// element. Ownership as citra_map_load_lanelet2.
+///
+/// # Safety
+/// `geometry` is readable and its arrays hold the counts they claim; `opts`
+/// is NULL or readable; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_from_geometry(geometry: *const citra_map_geometry, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
+    boundary(|| {
+        let g = read_in(geometry, "geometry")?;
+        super::ffi::non_null(out, "out")?;
+        let o = options(opts)?;
+        let parts = parts_from_geometry(&g)?;
+        let map = Map::new(parts, "geometry", &o)?;
+        write_out(out, into_handle(citra_map { inner: Arc::new(map) }), "out")
+    })
+}
+
+/// Releases a map. NULL is a no-op. Scenes made with it keep working.
+/// CITRA_STATUS_INVALID_HANDLE for a pointer that is not a live map.
+///
+/// # Safety
+/// No other thread may be using this handle during the call.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_free(map: *mut citra_map) -> citra_status {
+    boundary(|| {
+        if free_handle(map) {
+            Ok(())
+        } else {
+            Err(CError::new(citra_status::InvalidHandle, "map is not a live handle (freed already?)"))
+        }
+    })
+}
+
+/// The map's bounding box.
+///
+/// # Safety
+/// `map` is live; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_bounds(map: *const citra_map, out: *mut citra_bounds) -> citra_status {
+    boundary(|| {
+        let b = handle(map, "map")?.inner.bounds;
+        write_out(out, citra_bounds { min_x: b.min.x, min_y: b.min.y, max_x: b.max.x, max_y: b.max.y }, "out")
+    })
+}
+
+/// The number of traffic lights in the map.
+///
+/// # Safety
+/// `map` is live; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_light_count(map: *const citra_map, out: *mut usize) -> citra_status {
+    boundary(|| write_out(out, handle(map, "map")?.inner.light_ids.len(), "out"))
+}
+
+/// Copies the id of light `index` (0-based) into `buf`.
+///
+/// # Safety
+/// `map` is live; `buf` has `capacity` writable bytes; `out_len` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_light_id(map: *const citra_map, index: usize, buf: *mut c_char, capacity: usize, out_len: *mut usize) -> citra_status {
+    boundary(|| {
+        let m = handle(map, "map")?;
+        let id = m.inner.light_ids.get(index).ok_or_else(|| CError::new(citra_status::InvalidArgument, format!("light index {index} >= {}", m.inner.light_ids.len())))?;
+        copy_string(id, buf, capacity, out_len)
+    })
+}
+
+/// Saves the map in control-itra's JSON format (any loaded map can be
+/// converted this way).
+///
+/// # Safety
+/// `map` is live; `path` is NUL-terminated.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_save_json(map: *const citra_map, path: *const c_char) -> citra_status {
+    boundary(|| {
+        let m = handle(map, "map")?;
+        let p = string(path, "path")?;
+        std::fs::write(p, crate::map::json::to_string(&m.inner)).map_err(|e| CError::new(citra_status::Io, format!("{p}: {e}")))
+    })
+}

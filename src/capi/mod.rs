@@ -1,0 +1,16 @@
+//! The C ABI: a thin layer over the safe core. Conventions (see README):
+//! `citra_` prefix; opaque handles made by `_new`/`_load_*` and released by
+//! `_free` (NULL is a no-op); every fallible call returns `citra_status` and
+//! writes its out-params only on success; details of a failure come from
+//! `citra_last_error`; no panic crosses the boundary; pointers, lengths, ids
+//! and floats are checked (NaN and infinity are refused).
+#![allow(non_camel_case_types)]
+#![deny(missing_docs)]
+
+pub mod ffi;
+pub mod map;
+pub mod model;
+pub mod render;
+pub mod runtime;
+pub mod scene;
+pub mod status;

@@ -1,0 +1,138 @@
+//! The learned model: an ONNX graph for one step of a batch of agents, run by
+//! ONNX Runtime. [`spec`] holds the contract (names, shapes, metadata) that
+//! the runtime checks before it accepts a model.
+
+pub mod runtime;
+pub mod spec;
+
+use std::sync::Mutex;
+
+use ort::session::Session;
+use ort::value::TensorRef;
+
+use crate::error::{Error, ErrorKind, Result};
+pub use spec::ModelSpec;
+
+/// The default model, embedded so that the library works with no model file.
+pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../onnx/models/default.onnx");
+
+/// One step's inputs for a batch of `n` agents, flat and row-major.
+pub struct StepInputs<'a> {
+    pub n: usize,
+    /// n x channels x height x width.
+    pub birdview: &'a [f32],
+    /// n x recurrent_size.
+    pub recurrent_state: &'a [f32],
+    /// n x latent_size, standard normal.
+    pub latent_noise: &'a [f32],
+    /// n, m/s.
+    pub speed: &'a [f32],
+    /// n, m/s (ignored where the mask is 0).
+    pub target_speed: &'a [f32],
+    /// n, 1 where the agent has a target speed.
+    pub target_speed_mask: &'a [f32],
+}
+
+/// One step's outputs for the batch.
+pub struct StepOutputs {
+    /// n x 2: acceleration (m/s^2), steering (radians).
+    pub action: Vec<f32>,
+    /// n x recurrent_size.
+    pub next_recurrent_state: Vec<f32>,
+}
+
+/// A loaded, checked model. Shareable across threads and scenes (`Arc<Model>`):
+/// ONNX Runtime sessions are run one call at a time, so calls from several
+/// scenes at once take turns on an internal lock.
+pub struct Model {
+    pub spec: ModelSpec,
+    session: Mutex<Session>,
+}
+
+impl std::fmt::Debug for Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Model").field("spec", &self.spec).finish()
+    }
+}
+
+impl Model {
+    /// Loads and checks a model from ONNX bytes. `source` names it in messages.
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Model> {
+        let env = runtime::environment()?;
+        if bytes.is_empty() {
+            return Err(Error::new(ErrorKind::ModelFormat, format!("{source}: empty model file")));
+        }
+        let session = Session::builder(env)
+            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
+            .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_memory(bytes))
+            .map_err(|e| Error::new(ErrorKind::ModelFormat, format!("{source}: not a usable ONNX model: {e}")))?;
+        let spec = spec::check_session(&session, source)?;
+        Ok(Model { spec, session: Mutex::new(session) })
+    }
+
+    /// Loads and checks a model file.
+    pub fn from_file(path: &std::path::Path) -> Result<Model> {
+        let bytes = std::fs::read(path).map_err(|e| Error::new(ErrorKind::Io, format!("{}: {e}", path.display())))?;
+        Self::from_bytes(&bytes, &path.display().to_string())
+    }
+
+    /// The embedded default model.
+    pub fn default_model() -> Result<Model> {
+        Self::from_bytes(DEFAULT_MODEL, "embedded default model")
+    }
+
+    /// Runs one step for a batch. Fails without side effects; refuses NaN or
+    /// infinite outputs.
+    pub fn run(&self, x: &StepInputs) -> Result<StepOutputs> {
+        let s = &self.spec;
+        let (n, r, z) = (x.n, s.recurrent_size, s.latent_size);
+        let px = s.raster.len();
+        let sizes = [
+            ("birdview", x.birdview.len(), n * px),
+            ("recurrent_state", x.recurrent_state.len(), n * r),
+            ("latent_noise", x.latent_noise.len(), n * z),
+            ("speed", x.speed.len(), n),
+            ("target_speed", x.target_speed.len(), n),
+            ("target_speed_mask", x.target_speed_mask.len(), n),
+        ];
+        for (name, got, want) in sizes {
+            if got != want {
+                return Err(Error::invalid(format!("model input '{name}' has {got} values, expected {want}")));
+            }
+        }
+        if n == 0 {
+            return Ok(StepOutputs { action: Vec::new(), next_recurrent_state: Vec::new() });
+        }
+        let (c, h, w) = (s.raster.channels.len(), s.raster.height as usize, s.raster.width as usize);
+        let infer = |e: ort::Error| Error::new(ErrorKind::Inference, format!("ONNX Runtime failed: {e}"));
+        fn t(shape: Vec<usize>, data: &[f32]) -> Result<TensorRef<'_, f32>> {
+            TensorRef::from_array_view((shape, data)).map_err(|e| Error::new(ErrorKind::Inference, format!("ONNX Runtime failed: {e}")))
+        }
+        let inputs = ort::inputs![
+            "birdview" => t(vec![n, c, h, w], x.birdview)?,
+            "recurrent_state" => t(vec![n, r], x.recurrent_state)?,
+            "latent_noise" => t(vec![n, z], x.latent_noise)?,
+            "speed" => t(vec![n, 1], x.speed)?,
+            "target_speed" => t(vec![n, 1], x.target_speed)?,
+            "target_speed_mask" => t(vec![n, 1], x.target_speed_mask)?,
+        ];
+        let mut session = self.session.lock().unwrap_or_else(|e| e.into_inner());
+        let outputs = session.run(inputs).map_err(infer)?;
+        let take = |name: &str, want: usize| -> Result<Vec<f32>> {
+            let v = outputs.get(name).ok_or_else(|| Error::new(ErrorKind::Inference, format!("model gave no output '{name}'")))?;
+            let (_, data) = v.try_extract_tensor::<f32>().map_err(infer)?;
+            if data.len() != want {
+                return Err(Error::new(ErrorKind::Inference, format!("model output '{name}' has {} values, expected {want}", data.len())));
+            }
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(Error::new(
+                    ErrorKind::NonFiniteOutput,
+                    format!("model output '{name}' is not finite ({}) for batch row {}", data[i], i / (want / n)),
+                ));
+            }
+            Ok(data.to_vec())
+        };
+        Ok(StepOutputs { action: take("action", n * 2)?, next_recurrent_state: take("next_recurrent_state", n * r)? })
+    }
+}

@@ -1,0 +1,441 @@
+//! A scene: agents on a map, their controls, the traffic lights, and the
+//! 10 Hz step that renders, runs the model, moves agents and checks them.
+
+pub mod agent;
+pub mod infractions;
+pub mod noise;
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::error::{check_finite, Error, ErrorKind, Result};
+use crate::geometry::{OrientedBox, Vec2};
+use crate::kinematics::{self, Action, State};
+use crate::map::{LightState, Map};
+use crate::model::spec::{DT, WAYPOINT_RADIUS};
+use crate::model::{Model, StepInputs};
+use crate::render::topdown::{render_topdown, AgentStyle, TopdownAgent, TopdownView};
+use crate::render::{render_birdview, BirdviewInput, RasterSpec};
+pub use agent::{Agent, AgentConfig, ControlMode, InfractionTotals, Infractions};
+
+/// A target speed counts as reached within this many m/s.
+pub const TARGET_SPEED_TOLERANCE: f64 = 1.0;
+/// The most waypoints one agent may hold.
+pub const MAX_WAYPOINTS: usize = 100_000;
+/// The most agents one scene may hold.
+pub const MAX_AGENTS: usize = 100_000;
+/// Coordinates farther than this from the origin are refused (metres).
+pub const MAX_COORDINATE: f64 = 1.0e7;
+
+/// Scene-wide settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SceneConfig {
+    /// Seeds the latent noise; the same seed repeats a run bit for bit.
+    pub seed: u64,
+}
+
+/// Agents on a map, stepped by a model.
+pub struct Scene {
+    map: Arc<Map>,
+    model: Option<Arc<Model>>,
+    raster: RasterSpec,
+    config: SceneConfig,
+    agents: BTreeMap<u64, Agent>,
+    next_id: u64,
+    steps: u64,
+    lights: Vec<LightState>,
+    run_programs: bool,
+    /// Reused per-step buffers, so stepping allocates nothing in steady state.
+    scratch: Scratch,
+}
+
+#[derive(Default)]
+struct Scratch {
+    birdview: Vec<f32>,
+    recurrent: Vec<f32>,
+    noise: Vec<f32>,
+    speed: Vec<f32>,
+    target: Vec<f32>,
+    mask: Vec<f32>,
+    others: Vec<OrientedBox>,
+}
+
+/// How long each part of the last step took, in seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepTimings {
+    pub render: f64,
+    pub model: f64,
+    pub kinematics_and_checks: f64,
+}
+
+impl Scene {
+    /// A scene stepped by `model`. Its birdviews follow the model's raster spec.
+    pub fn new(map: Arc<Map>, model: Arc<Model>, config: SceneConfig) -> Scene {
+        let raster = model.spec.raster.clone();
+        Self::build(map, Some(model), raster, config)
+    }
+
+    /// A scene without a model: it renders birdviews of `raster` (for the
+    /// training pipeline) but refuses to step model-driven agents.
+    pub fn without_model(map: Arc<Map>, raster: RasterSpec, config: SceneConfig) -> Scene {
+        Self::build(map, None, raster, config)
+    }
+
+    fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, config: SceneConfig) -> Scene {
+        let lights = vec![LightState::Off; map.light_ids.len()];
+        Scene { map, model, raster, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default() }
+    }
+
+    pub fn map(&self) -> &Arc<Map> {
+        &self.map
+    }
+    pub fn model(&self) -> Option<&Arc<Model>> {
+        self.model.as_ref()
+    }
+    pub fn raster(&self) -> &RasterSpec {
+        &self.raster
+    }
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    /// Scene time in seconds.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * DT
+    }
+    pub fn agent(&self, id: u64) -> Result<&Agent> {
+        self.agents.get(&id).ok_or_else(|| Error::not_found(format!("no agent with id {id}")))
+    }
+    fn agent_mut(&mut self, id: u64) -> Result<&mut Agent> {
+        self.agents.get_mut(&id).ok_or_else(|| Error::not_found(format!("no agent with id {id}")))
+    }
+    /// All agents in ascending id order.
+    pub fn agents(&self) -> impl Iterator<Item = &Agent> {
+        self.agents.values()
+    }
+    pub fn agent_count(&self) -> usize {
+        self.agents.len()
+    }
+    fn recurrent_size(&self) -> usize {
+        self.model.as_ref().map_or(0, |m| m.spec.recurrent_size)
+    }
+
+    /// Adds an agent; returns its id (ids are never reused within a scene).
+    pub fn add_agent(&mut self, config: AgentConfig, state: State, mode: ControlMode) -> Result<u64> {
+        check_config(&config)?;
+        check_state(&state)?;
+        if self.agents.len() >= MAX_AGENTS {
+            return Err(Error::invalid(format!("a scene holds at most {MAX_AGENTS} agents")));
+        }
+        let id = self.next_id;
+        self.next_id += 1;
+        let agent = Agent {
+            id,
+            config,
+            state,
+            mode,
+            waypoints: Vec::new(),
+            waypoint_index: 0,
+            target_speed: None,
+            target_speed_reached: false,
+            target_speed_ever_reached: false,
+            recurrent: vec![0.0; self.recurrent_size()],
+            infractions: Infractions::default(),
+            totals: InfractionTotals::default(),
+            on_stop_lines: Vec::new(),
+        };
+        self.agents.insert(id, agent);
+        Ok(id)
+    }
+
+    pub fn remove_agent(&mut self, id: u64) -> Result<()> {
+        self.agents.remove(&id).map(|_| ()).ok_or_else(|| Error::not_found(format!("no agent with id {id}")))
+    }
+
+    /// Sets an agent's state (host-driven agents each step; model-driven
+    /// agents are teleported).
+    pub fn set_state(&mut self, id: u64, state: State) -> Result<()> {
+        check_state(&state)?;
+        self.agent_mut(id)?.state = state;
+        Ok(())
+    }
+
+    pub fn set_mode(&mut self, id: u64, mode: ControlMode) -> Result<()> {
+        self.agent_mut(id)?.mode = mode;
+        Ok(())
+    }
+
+    /// Replaces the agent's waypoints (empty clears them); the first becomes current.
+    pub fn set_waypoints(&mut self, id: u64, points: &[Vec2]) -> Result<()> {
+        if points.len() > MAX_WAYPOINTS {
+            return Err(Error::invalid(format!("{} waypoints given, at most {MAX_WAYPOINTS} allowed", points.len())));
+        }
+        for (k, p) in points.iter().enumerate() {
+            check_coordinate(&format!("waypoint {k} x"), p.x)?;
+            check_coordinate(&format!("waypoint {k} y"), p.y)?;
+        }
+        let a = self.agent_mut(id)?;
+        a.waypoints = points.to_vec();
+        a.waypoint_index = 0;
+        Ok(())
+    }
+
+    /// Sets (Some) or clears (None) the agent's target speed, m/s.
+    pub fn set_target_speed(&mut self, id: u64, target: Option<f64>) -> Result<()> {
+        if let Some(v) = target {
+            check_finite("target speed", v)?;
+            if !(0.0..=200.0).contains(&v) {
+                return Err(Error::invalid(format!("target speed {v} m/s is outside [0, 200]")));
+            }
+        }
+        let a = self.agent_mut(id)?;
+        a.target_speed = target;
+        a.target_speed_reached = false;
+        a.target_speed_ever_reached = false;
+        Ok(())
+    }
+
+    /// Sets one light's state; stops the map's programs from overriding it.
+    pub fn set_light(&mut self, light_id: &str, state: LightState) -> Result<()> {
+        let idx = self.map.light_index(light_id).ok_or_else(|| Error::not_found(format!("the map has no traffic light '{light_id}'")))?;
+        self.lights[idx] = state;
+        self.run_programs = false;
+        Ok(())
+    }
+
+    /// Lets the map's light programs drive every light from now on (true), or
+    /// hands the lights back to the host (false).
+    pub fn run_light_programs(&mut self, on: bool) -> Result<()> {
+        if on && self.map.programs.is_empty() {
+            return Err(Error::invalid(format!("{} has no traffic-light programs", self.map.source)));
+        }
+        self.run_programs = on;
+        if on {
+            self.apply_programs();
+        }
+        Ok(())
+    }
+
+    pub fn light_states(&self) -> &[LightState] {
+        &self.lights
+    }
+
+    fn apply_programs(&mut self) {
+        let t = self.time();
+        for prog in &self.map.programs {
+            let phase = prog.phase_at(t);
+            for (k, &light) in prog.lights.iter().enumerate() {
+                self.lights[light] = phase.states[k];
+            }
+        }
+    }
+
+    pub fn recurrent_state(&self, id: u64) -> Result<&[f32]> {
+        Ok(&self.agent(id)?.recurrent)
+    }
+
+    /// Imports a recurrent state (from a checkpoint); must be the model's size.
+    pub fn set_recurrent_state(&mut self, id: u64, h: &[f32]) -> Result<()> {
+        let r = self.recurrent_size();
+        if h.len() != r {
+            return Err(Error::invalid(format!("recurrent state has {} floats, the model's has {r}", h.len())));
+        }
+        if let Some(i) = h.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(format!("recurrent state value {i} is not finite")));
+        }
+        self.agent_mut(id)?.recurrent.copy_from_slice(h);
+        Ok(())
+    }
+
+    /// Renders agent `id`'s birdview into `out` (`raster().len()` floats).
+    pub fn render_birdview(&mut self, id: u64, out: &mut [f32]) -> Result<()> {
+        if out.len() != self.raster.len() {
+            return Err(Error::invalid(format!("birdview buffer holds {} floats, the raster needs {}", out.len(), self.raster.len())));
+        }
+        self.agent(id)?;
+        let mut others = std::mem::take(&mut self.scratch.others);
+        self.gather_others(id, &mut others);
+        let a = &self.agents[&id];
+        let input = BirdviewInput {
+            map: &self.map,
+            ego: a.shape(),
+            others: &others,
+            waypoint: a.current_waypoint(),
+            waypoint_radius: WAYPOINT_RADIUS,
+            light_states: &self.lights,
+        };
+        render_birdview(&self.raster, &input, out);
+        self.scratch.others = others;
+        Ok(())
+    }
+
+    /// The boxes of every agent but `ego` that may appear in its view.
+    fn gather_others(&self, ego: u64, out: &mut Vec<OrientedBox>) {
+        out.clear();
+        let Some(e) = self.agents.get(&ego) else { return };
+        let reach = self.raster.view_radius();
+        for a in self.agents.values() {
+            if a.id == ego {
+                continue;
+            }
+            let (dx, dy) = (a.state.x - e.state.x, a.state.y - e.state.y);
+            let r = reach + a.config.length;
+            if dx * dx + dy * dy <= r * r {
+                out.push(a.shape());
+            }
+        }
+    }
+
+    /// Advances the scene by one step of 0.1 s. On error nothing changes.
+    pub fn step(&mut self) -> Result<StepTimings> {
+        let mut timings = StepTimings::default();
+        let saved_lights = self.lights.clone();
+        if self.run_programs {
+            self.apply_programs();
+        }
+        let driven: Vec<u64> = self.agents.values().filter(|a| a.mode == ControlMode::Model).map(|a| a.id).collect();
+        if !driven.is_empty() {
+            let result = self.drive(&driven, &mut timings);
+            if let Err(e) = result {
+                self.lights = saved_lights;
+                return Err(e);
+            }
+        }
+        let t0 = std::time::Instant::now();
+        self.steps += 1;
+        let map = self.map.clone();
+        let lights = self.lights.clone();
+        for a in self.agents.values_mut() {
+            advance_conditions(a);
+        }
+        let mut all: Vec<&mut Agent> = self.agents.values_mut().collect();
+        infractions::check_all(&map, &lights, &mut all);
+        timings.kinematics_and_checks += t0.elapsed().as_secs_f64();
+        Ok(timings)
+    }
+
+    /// Renders, runs the model and moves the model-driven agents.
+    fn drive(&mut self, driven: &[u64], timings: &mut StepTimings) -> Result<()> {
+        let model = self.model.clone().ok_or_else(|| {
+            Error::new(ErrorKind::NoModel, "the scene has no model, so it cannot step model-driven agents (make them host-driven or give the scene a model)")
+        })?;
+        let spec = &model.spec;
+        let n = driven.len();
+        let (px, r, z) = (self.raster.len(), spec.recurrent_size, spec.latent_size);
+        let t0 = std::time::Instant::now();
+        let mut s = std::mem::take(&mut self.scratch);
+        s.birdview.resize(n * px, 0.0);
+        s.recurrent.resize(n * r, 0.0);
+        s.noise.resize(n * z, 0.0);
+        s.speed.resize(n, 0.0);
+        s.target.resize(n, 0.0);
+        s.mask.resize(n, 0.0);
+        for (k, id) in driven.iter().enumerate() {
+            self.gather_others(*id, &mut s.others);
+            let a = &self.agents[id];
+            let input = BirdviewInput {
+                map: &self.map,
+                ego: a.shape(),
+                others: &s.others,
+                waypoint: a.current_waypoint(),
+                waypoint_radius: WAYPOINT_RADIUS,
+                light_states: &self.lights,
+            };
+            render_birdview(&self.raster, &input, &mut s.birdview[k * px..(k + 1) * px]);
+            s.recurrent[k * r..(k + 1) * r].copy_from_slice(&a.recurrent);
+            noise::latent_noise(self.config.seed, *id, self.steps, &mut s.noise[k * z..(k + 1) * z]);
+            s.speed[k] = a.state.speed as f32;
+            s.target[k] = a.target_speed.unwrap_or(0.0) as f32;
+            s.mask[k] = a.target_speed.is_some() as u8 as f32;
+        }
+        timings.render = t0.elapsed().as_secs_f64();
+        let t1 = std::time::Instant::now();
+        let result = model.run(&StepInputs {
+            n,
+            birdview: &s.birdview,
+            recurrent_state: &s.recurrent,
+            latent_noise: &s.noise,
+            speed: &s.speed,
+            target_speed: &s.target,
+            target_speed_mask: &s.mask,
+        });
+        timings.model = t1.elapsed().as_secs_f64();
+        self.scratch = s;
+        let out = result?;
+        let t2 = std::time::Instant::now();
+        let limits = spec.limits;
+        for (k, id) in driven.iter().enumerate() {
+            let a = self.agents.get_mut(id).expect("driven ids come from the map");
+            let action = limits.clamp(Action { acceleration: out.action[2 * k] as f64, steering: out.action[2 * k + 1] as f64 });
+            a.state = kinematics::step(a.state, action, a.config.rear_axle_offset, DT, limits.max_speed);
+            a.recurrent.copy_from_slice(&out.next_recurrent_state[k * r..(k + 1) * r]);
+        }
+        timings.kinematics_and_checks = t2.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// A colour top-down picture of the scene.
+    pub fn render_topdown(&self, view: &TopdownView) -> Result<tiny_skia::Pixmap> {
+        let agents: Vec<TopdownAgent> = self
+            .agents
+            .values()
+            .map(|a| TopdownAgent {
+                shape: a.shape(),
+                style: if a.infractions.collision || a.infractions.off_road || a.infractions.red_light {
+                    AgentStyle::Infraction
+                } else if a.mode == ControlMode::Model {
+                    AgentStyle::Model
+                } else {
+                    AgentStyle::Host
+                },
+                waypoints: &a.waypoints[a.waypoint_index.min(a.waypoints.len())..],
+            })
+            .collect();
+        render_topdown(&self.map, &self.lights, &agents, view)
+    }
+}
+
+/// Moves on to the next waypoint(s) when reached and updates the target-speed flags.
+fn advance_conditions(a: &mut Agent) {
+    let pos = Vec2::new(a.state.x, a.state.y);
+    while let Some(w) = a.current_waypoint() {
+        if (w - pos).norm() <= WAYPOINT_RADIUS {
+            a.waypoint_index += 1;
+        } else {
+            break;
+        }
+    }
+    if let Some(t) = a.target_speed {
+        a.target_speed_reached = (a.state.speed - t).abs() <= TARGET_SPEED_TOLERANCE;
+        a.target_speed_ever_reached |= a.target_speed_reached;
+    }
+}
+
+fn check_coordinate(name: &str, v: f64) -> Result<()> {
+    check_finite(name, v)?;
+    if v.abs() > MAX_COORDINATE {
+        return Err(Error::invalid(format!("{name} = {v} is farther than {MAX_COORDINATE} m from the origin")));
+    }
+    Ok(())
+}
+
+fn check_state(s: &State) -> Result<()> {
+    check_coordinate("x", s.x)?;
+    check_coordinate("y", s.y)?;
+    check_finite("heading", s.heading)?;
+    check_finite("speed", s.speed)?;
+    if s.speed < 0.0 || s.speed > 200.0 {
+        return Err(Error::invalid(format!("speed {} m/s is outside [0, 200] (agents do not reverse)", s.speed)));
+    }
+    Ok(())
+}
+
+fn check_config(c: &AgentConfig) -> Result<()> {
+    for (name, v, hi) in [("length", c.length, 50.0), ("width", c.width, 10.0), ("rear_axle_offset", c.rear_axle_offset, 25.0)] {
+        check_finite(name, v)?;
+        if !(v > 0.0 && v <= hi) {
+            return Err(Error::invalid(format!("agent {name} {v} m is outside (0, {hi}]")));
+        }
+    }
+    Ok(())
+}
