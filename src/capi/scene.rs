@@ -507,3 +507,33 @@ pub unsafe extern "C" fn citra_scene_set_recurrent_state(scene: *mut citra_scene
         Ok(self::scene(scene)?.set_recurrent_state(id, &h)?)
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::{LoadOptions, Map, MapParts};
+    use crate::geometry::Vec2;
+    use std::sync::Arc;
+
+    #[test]
+    fn a_scene_in_use_elsewhere_answers_busy() {
+        let parts = MapParts { drivable: vec![vec![Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 10.0)]], ..Default::default() };
+        let map = Arc::new(Map::new(parts, "t", &LoadOptions::default()).unwrap());
+        let s = Scene::without_model(map, RasterSpec::standard(), SceneConfig::default());
+        let handle = super::super::ffi::into_handle(citra_scene { inner: Mutex::new(s) });
+        // SAFETY: the handle is live until freed below.
+        let guard = unsafe { &*handle }.inner.lock().unwrap();
+        let mut steps = 0u64;
+        let addr = handle as usize;
+        let status = std::thread::spawn(move || {
+            let mut steps = 0u64;
+            unsafe { citra_scene_counts(addr as *const citra_scene, &mut steps, std::ptr::null_mut()) }
+        })
+        .join()
+        .unwrap();
+        assert_eq!(status, citra_status::Busy);
+        drop(guard);
+        assert_eq!(unsafe { citra_scene_counts(handle, &mut steps, std::ptr::null_mut()) }, citra_status::Ok);
+        assert_eq!(unsafe { citra_scene_free(handle) }, citra_status::Ok);
+    }
+}

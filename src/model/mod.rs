@@ -34,6 +34,7 @@ pub struct StepInputs<'a> {
 }
 
 /// One step's outputs for the batch.
+#[derive(Debug)]
 pub struct StepOutputs {
     /// n x 2: acceleration (m/s^2), steering (radians).
     pub action: Vec<f32>,

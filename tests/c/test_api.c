@@ -1,1 +1,146 @@
-int main(void){return 0;}
+/*
+ * test_api.c: the C API from C, under AddressSanitizer and UBSan.
+ * Error paths (NULL, unknown ids, NaN, small buffers, double free), a short
+ * run with the fixture model and the rendering calls.
+ *
+ *   usage: test_api REPO_ROOT
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "citra.h"
+
+static int failures = 0;
+static int checks = 0;
+
+#define EXPECT(cond)                                                           \
+  do {                                                                         \
+    checks++;                                                                  \
+    if (!(cond)) {                                                             \
+      failures++;                                                              \
+      fprintf(stderr, "%s:%d: expected %s (last error: %s)\n", __FILE__,       \
+              __LINE__, #cond, citra_last_error_message());                    \
+    }                                                                          \
+  } while (0)
+
+#define EXPECT_STATUS(call, want) EXPECT((call) == (want))
+
+static citra_map *road(void) {
+  citra_point pts[4] = {{-200, -8}, {200, -8}, {200, 8}, {-200, 8}};
+  citra_polygon poly = {pts, 4};
+  citra_point line[2] = {{-200, 0}, {200, 0}};
+  citra_polyline boundary = {line, 2, CITRA_BOUNDARY_KIND_DASHED};
+  citra_stop_line stop = {{0, -8}, {0, 0}, {1, 0}, "L"};
+  citra_map_geometry g = {&poly, 1, NULL, 0, &boundary, 1, &stop, 1};
+  citra_map *map = NULL;
+  EXPECT_STATUS(citra_map_from_geometry(&g, NULL, &map), CITRA_STATUS_OK);
+  return map;
+}
+
+int main(int argc, char **argv) {
+  if (argc < 2) {
+    fprintf(stderr, "usage: test_api REPO_ROOT\n");
+    return 2;
+  }
+  char path[4096];
+  snprintf(path, sizeof path, "%s/onnx/models/fixture.onnx", argv[1]);
+
+  /* Status names and NULL handling. */
+  EXPECT(strcmp(citra_status_str(CITRA_STATUS_OK), "ok") == 0);
+  EXPECT(strcmp(citra_status_str(12345), "unknown status") == 0);
+  EXPECT_STATUS(citra_model_load_file(NULL, NULL), CITRA_STATUS_NULL_POINTER);
+  EXPECT_STATUS(citra_scene_free(NULL), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_map_free(NULL), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_model_free(NULL), CITRA_STATUS_OK);
+
+  citra_model *model = NULL;
+  EXPECT_STATUS(citra_model_load_file("/no/such/model.onnx", &model), CITRA_STATUS_IO);
+  EXPECT(model == NULL);
+  EXPECT(strstr(citra_last_error_message(), "/no/such/model.onnx") != NULL);
+  EXPECT_STATUS(citra_model_load_file(path, &model), CITRA_STATUS_OK);
+  citra_model_info info;
+  EXPECT_STATUS(citra_model_get_info(model, &info), CITRA_STATUS_OK);
+  EXPECT(info.raster_channels == 9 && info.raster_width == 64);
+
+  citra_map *bad = NULL;
+  EXPECT_STATUS(citra_map_load_sumo("/no/such/net.xml", NULL, &bad), CITRA_STATUS_IO);
+  EXPECT(bad == NULL);
+
+  citra_map *map = road();
+  size_t lights = 0;
+  EXPECT_STATUS(citra_map_light_count(map, &lights), CITRA_STATUS_OK);
+  EXPECT(lights == 1);
+  char id_buf[8];
+  EXPECT_STATUS(citra_map_light_id(map, 0, id_buf, sizeof id_buf, NULL), CITRA_STATUS_OK);
+  EXPECT(strcmp(id_buf, "L") == 0);
+  EXPECT_STATUS(citra_map_light_id(map, 1, id_buf, sizeof id_buf, NULL), CITRA_STATUS_INVALID_ARGUMENT);
+
+  citra_scene_config cfg = {.seed = 5};
+  citra_scene *scene = NULL;
+  EXPECT_STATUS(citra_scene_new(model, map, &cfg, &scene), CITRA_STATUS_OK);
+
+  citra_agent_state s = {-60, -4, 0, 6};
+  uint64_t a = 0, b = 0;
+  EXPECT_STATUS(citra_scene_add_agent(scene, NULL, &s, CITRA_CONTROL_MODE_MODEL, &a), CITRA_STATUS_OK);
+  citra_agent_state nan_state = {NAN, 0, 0, 0};
+  EXPECT_STATUS(citra_scene_add_agent(scene, NULL, &nan_state, CITRA_CONTROL_MODE_MODEL, &b), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(b == 0);
+  citra_agent_state host = {-20, -4, 0, 0};
+  EXPECT_STATUS(citra_scene_add_agent(scene, NULL, &host, CITRA_CONTROL_MODE_HOST, &b), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_set_target_speed(scene, a, INFINITY), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT_STATUS(citra_scene_set_target_speed(scene, 777, 3.0), CITRA_STATUS_NOT_FOUND);
+  EXPECT_STATUS(citra_scene_set_target_speed(scene, a, 3.0), CITRA_STATUS_OK);
+  citra_point wps[2] = {{-40, -4}, {-30, -2}};
+  EXPECT_STATUS(citra_scene_set_waypoints(scene, a, wps, 2), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_set_light_state(scene, "L", CITRA_LIGHT_STATE_RED), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_set_light_state(scene, "nope", CITRA_LIGHT_STATE_RED), CITRA_STATUS_NOT_FOUND);
+
+  for (int i = 0; i < 80; i++) {
+    citra_agent_state moved = {-20 + 0.1 * i, -4, 0, 1.0};
+    EXPECT_STATUS(citra_scene_set_agent_state(scene, b, &moved), CITRA_STATUS_OK);
+    EXPECT_STATUS(citra_scene_step(scene, NULL), CITRA_STATUS_OK);
+  }
+  citra_agent_report r;
+  EXPECT_STATUS(citra_scene_get_agent(scene, a, &r), CITRA_STATUS_OK);
+  EXPECT(r.waypoints_reached == 2);
+  EXPECT(r.target_speed_ever_reached);
+  EXPECT(fabs(r.state.speed - 3.0) <= 1.0);
+  EXPECT_STATUS(citra_scene_get_agent(scene, 999, &r), CITRA_STATUS_NOT_FOUND);
+
+  /* Recurrent state round trip. */
+  float *h = calloc(info.recurrent_size, sizeof(float));
+  EXPECT_STATUS(citra_scene_get_recurrent_state(scene, a, h, info.recurrent_size), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_set_recurrent_state(scene, a, h, info.recurrent_size), CITRA_STATUS_OK);
+  h[0] = NAN;
+  EXPECT_STATUS(citra_scene_set_recurrent_state(scene, a, h, info.recurrent_size), CITRA_STATUS_INVALID_ARGUMENT);
+  free(h);
+
+  /* Birdview and top-down pictures. */
+  size_t len = 0;
+  EXPECT_STATUS(citra_scene_birdview_len(scene, &len), CITRA_STATUS_OK);
+  float *bv = malloc(len * sizeof(float));
+  EXPECT_STATUS(citra_scene_render_birdview(scene, a, bv, len), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_render_birdview(scene, a, bv, len + 1), CITRA_STATUS_INVALID_ARGUMENT);
+  free(bv);
+  citra_view view = {0, 0, 0.5, 80, 40};
+  unsigned char *rgba = malloc(80 * 4 * 40);
+  EXPECT_STATUS(citra_scene_render_topdown(scene, &view, rgba, 80 * 4), CITRA_STATUS_OK);
+  free(rgba);
+
+  /* Last error copy with a small buffer. */
+  char small[2];
+  size_t need = 0;
+  EXPECT_STATUS(citra_last_error(small, sizeof small, &need), CITRA_STATUS_BUFFER_TOO_SMALL);
+  EXPECT(need > 0);
+
+  EXPECT_STATUS(citra_scene_free(scene), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_free(scene), CITRA_STATUS_INVALID_HANDLE);
+  EXPECT_STATUS(citra_map_free(map), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_model_free(model), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_model_free(model), CITRA_STATUS_INVALID_HANDLE);
+
+  printf("%d passed, %d failed\n", checks - failures, failures);
+  return failures == 0 ? 0 : 1;
+}

@@ -1,0 +1,45 @@
+//! Shared test scaffolding: a small junction map made in code, and the
+//! fixture model.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use citra::geometry::Vec2;
+use citra::map::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
+use citra::model::Model;
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<Vec2> {
+    vec![Vec2::new(x0, y0), Vec2::new(x1, y0), Vec2::new(x1, y1), Vec2::new(x0, y1)]
+}
+
+/// Two 14 m wide roads crossing at the origin, 400 m long, with a centre
+/// line and one stop line (light "west") for eastbound traffic at x = -8.
+pub fn junction_parts() -> MapParts {
+    MapParts {
+        drivable: vec![rect(-200.0, -7.0, 200.0, 7.0), rect(-7.0, -200.0, 7.0, 200.0)],
+        boundaries: vec![
+            LaneBoundary { points: vec![Vec2::new(-200.0, 0.0), Vec2::new(-7.0, 0.0)], kind: BoundaryKind::Solid },
+            LaneBoundary { points: vec![Vec2::new(7.0, 0.0), Vec2::new(200.0, 0.0)], kind: BoundaryKind::Dashed },
+        ],
+        light_ids: vec!["west".into()],
+        stop_lines: vec![StopLine { a: Vec2::new(-8.0, -7.0), b: Vec2::new(-8.0, 0.0), direction: Vec2::new(1.0, 0.0), light: 0 }],
+        programs: vec![],
+    }
+}
+
+pub fn junction() -> Arc<Map> {
+    Arc::new(Map::new(junction_parts(), "junction", &LoadOptions::default()).unwrap())
+}
+
+pub fn fixture_model() -> Arc<Model> {
+    Arc::new(Model::from_file(&root().join("onnx/models/fixture.onnx")).unwrap())
+}
+
+pub fn bad_model_path(name: &str) -> PathBuf {
+    root().join("tests/fixtures/models").join(name)
+}

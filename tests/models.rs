@@ -1,0 +1,108 @@
+//! Model loading: the contract is checked and every mismatch is named.
+
+mod common;
+
+use citra::error::ErrorKind;
+use citra::model::{Model, StepInputs};
+
+fn load(name: &str) -> citra::error::Error {
+    Model::from_file(&common::bad_model_path(name)).unwrap_err()
+}
+
+#[test]
+fn fixture_and_default_load() {
+    let m = common::fixture_model();
+    assert_eq!(m.spec.raster, citra::render::RasterSpec::standard());
+    assert_eq!(m.spec.recurrent_size, 32);
+    let d = Model::default_model().unwrap();
+    assert_eq!(d.spec.raster, citra::render::RasterSpec::standard());
+}
+
+#[test]
+fn wrong_dt_is_named() {
+    let e = load("bad_dt.onnx");
+    assert_eq!(e.kind, ErrorKind::ModelMismatch);
+    assert!(e.message.contains("'dt' is 0.2"), "{}", e.message);
+}
+
+#[test]
+fn missing_input_is_named() {
+    let e = load("missing_input.onnx");
+    assert_eq!(e.kind, ErrorKind::ModelMismatch);
+    assert!(e.message.contains("no input 'target_speed_mask'"), "{}", e.message);
+}
+
+#[test]
+fn fixed_batch_is_refused() {
+    let e = load("fixed_batch.onnx");
+    assert_eq!(e.kind, ErrorKind::ModelMismatch);
+    assert!(e.message.contains("batch"), "{}", e.message);
+}
+
+#[test]
+fn garbage_and_truncated_files_are_refused() {
+    let e = Model::from_bytes(b"definitely not onnx", "garbage").unwrap_err();
+    assert_eq!(e.kind, ErrorKind::ModelFormat, "{}", e.message);
+    let bytes = std::fs::read(common::root().join("onnx/models/fixture.onnx")).unwrap();
+    let e = Model::from_bytes(&bytes[..bytes.len() / 2], "truncated").unwrap_err();
+    assert_eq!(e.kind, ErrorKind::ModelFormat, "{}", e.message);
+    let e = Model::from_bytes(&[], "empty").unwrap_err();
+    assert_eq!(e.kind, ErrorKind::ModelFormat);
+    let e = Model::from_file(std::path::Path::new("/nonexistent/model.onnx")).unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Io);
+    assert!(e.message.contains("/nonexistent/model.onnx"));
+}
+
+#[test]
+fn metadata_fields_are_checked_one_by_one() {
+    let good = r#"{"format":"citra-model","version":1,"raster":{"width":64,"height":64,"meters_per_pixel":0.6,"ego_col":32,"ego_row":44,"channels":["ego"]},"dt":0.1,"waypoint_radius":2.0,"kinematics":{"max_acceleration":4,"max_deceleration":8,"max_steering":0.5,"max_speed":40},"recurrent_size":8,"latent_size":2,"variant":"x","training_data":"d","source_commit":"c"}"#;
+    citra::model::ModelSpec::from_json(good, "m").unwrap();
+    for (from, to, field) in [
+        ("\"version\":1", "\"version\":2", "'version'"),
+        ("\"waypoint_radius\":2.0", "\"waypoint_radius\":3.0", "'waypoint_radius'"),
+        ("[\"ego\"]", "[\"ego\",\"radar\"]", "unknown raster channel 'radar'"),
+        ("\"max_steering\":0.5", "\"max_steering\":-1", "'kinematics.max_steering'"),
+        ("\"recurrent_size\":8", "\"recurrent_size\":0", "'recurrent_size'"),
+        ("\"width\":64", "\"width\":0", "'raster'"),
+        ("\"variant\":\"x\",", "\"variant\":\"x\",\"extra\":1,", "unknown field"),
+    ] {
+        let bad = good.replace(from, to);
+        let e = citra::model::ModelSpec::from_json(&bad, "m").unwrap_err();
+        assert_eq!(e.kind, ErrorKind::ModelMismatch);
+        assert!(e.message.contains(field), "{field}: {}", e.message);
+    }
+}
+
+#[test]
+fn batch_sizes_agree() {
+    // One batched call gives the same rows as separate calls.
+    let m = common::fixture_model();
+    let px = m.spec.raster.len();
+    let (r, z) = (m.spec.recurrent_size, m.spec.latent_size);
+    let n = 5;
+    let bv: Vec<f32> = (0..n * px).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect();
+    let h: Vec<f32> = (0..n * r).map(|i| ((i % 13) as f32 - 6.0) / 10.0).collect();
+    let noise: Vec<f32> = (0..n * z).map(|i| (i as f32).sin()).collect();
+    let speed: Vec<f32> = (0..n).map(|i| i as f32 * 2.0).collect();
+    let target = vec![5.0; n];
+    let mask: Vec<f32> = (0..n).map(|i| (i % 2) as f32).collect();
+    let all = m.run(&StepInputs { n, birdview: &bv, recurrent_state: &h, latent_noise: &noise, speed: &speed, target_speed: &target, target_speed_mask: &mask }).unwrap();
+    for k in 0..n {
+        let one = m
+            .run(&StepInputs {
+                n: 1,
+                birdview: &bv[k * px..(k + 1) * px],
+                recurrent_state: &h[k * r..(k + 1) * r],
+                latent_noise: &noise[k * z..(k + 1) * z],
+                speed: &speed[k..k + 1],
+                target_speed: &target[k..k + 1],
+                target_speed_mask: &mask[k..k + 1],
+            })
+            .unwrap();
+        for j in 0..2 {
+            assert!((one.action[j] - all.action[2 * k + j]).abs() < 1e-5);
+        }
+    }
+    let e = m.run(&StepInputs { n, birdview: &bv[1..], recurrent_state: &h, latent_noise: &noise, speed: &speed, target_speed: &target, target_speed_mask: &mask }).unwrap_err();
+    assert_eq!(e.kind, ErrorKind::InvalidArgument);
+}

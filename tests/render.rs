@@ -1,0 +1,133 @@
+//! Birdview pixels on known scenes.
+
+mod common;
+
+use citra::geometry::{OrientedBox, Vec2};
+use citra::map::LightState;
+use citra::render::{render_birdview, BirdviewInput, Channel, RasterSpec};
+
+fn spec() -> RasterSpec {
+    RasterSpec::standard()
+}
+
+fn plane<'a>(spec: &RasterSpec, out: &'a [f32], ch: Channel) -> &'a [f32] {
+    let k = spec.channels.iter().position(|c| *c == ch).unwrap();
+    &out[k * spec.plane_len()..(k + 1) * spec.plane_len()]
+}
+
+fn at(spec: &RasterSpec, p: &[f32], col: usize, row: usize) -> f32 {
+    p[row * spec.width as usize + col]
+}
+
+fn ego(x: f64, y: f64, heading: f64) -> OrientedBox {
+    OrientedBox { center: Vec2::new(x, y), heading, length: 4.8, width: 1.8 }
+}
+
+#[test]
+fn ego_box_lands_on_expected_pixels() {
+    let map = common::junction();
+    let s = spec();
+    let mut out = vec![0.0; s.len()];
+    let input = BirdviewInput { map: &map, ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    render_birdview(&s, &input, &mut out);
+    let e = plane(&s, &out, Channel::Ego);
+    // 4.8 m x 1.8 m at 0.6 m/px: 8 rows x 3 columns centred on (32, 44).
+    let total: f32 = e.iter().sum();
+    assert!((total - 24.0).abs() < 0.01, "ego area {total}");
+    assert_eq!(at(&s, e, 31, 44), 1.0);
+    assert_eq!(at(&s, e, 32, 40), 1.0);
+    assert_eq!(at(&s, e, 32, 39), 0.0);
+    assert_eq!(at(&s, e, 32, 48), 0.0);
+    // The front third is at the top (heading up).
+    let f = plane(&s, &out, Channel::AgentFronts);
+    assert!(at(&s, f, 32, 40) > 0.9);
+    assert_eq!(at(&s, f, 32, 46), 0.0);
+}
+
+#[test]
+fn rotation_puts_the_heading_up() {
+    let map = common::junction();
+    let s = spec();
+    // The ego faces north on the north-south road; an agent 12 m north of it
+    // must appear 20 pixels straight above the ego, whatever the heading.
+    for heading in [std::f64::consts::FRAC_PI_2, 0.3, -2.0] {
+        let e = ego(0.0, -50.0, heading);
+        let ahead = e.center + Vec2::from_angle(heading) * 12.0;
+        let other = [OrientedBox { center: ahead, heading, length: 1.2, width: 1.2 }];
+        let mut out = vec![0.0; s.len()];
+        let input = BirdviewInput { map: &map, ego: e, others: &other, waypoint: Some(e.center + Vec2::from_angle(heading + std::f64::consts::FRAC_PI_2) * 6.0), waypoint_radius: 2.0, light_states: &[LightState::Off] };
+        render_birdview(&s, &input, &mut out);
+        let o = plane(&s, &out, Channel::OtherAgents);
+        assert_eq!(at(&s, o, 31, 24), 1.0, "heading {heading}");
+        assert_eq!(at(&s, o, 32, 23), 1.0, "heading {heading}");
+        let total: f32 = o.iter().sum();
+        assert!((total - 4.0).abs() < 0.01, "{total}");
+        // A waypoint 6 m to the left lands 10 px left of the ego: a disc of radius 3.33 px.
+        let w = plane(&s, &out, Channel::Waypoint);
+        assert_eq!(at(&s, w, 21, 44), 1.0);
+        let area: f32 = w.iter().sum();
+        let expected = std::f32::consts::PI * (2.0f32 / 0.6).powi(2);
+        assert!((area - expected).abs() < 1.0, "{area} vs {expected}");
+    }
+}
+
+#[test]
+fn map_layers_follow_the_road() {
+    let map = common::junction();
+    let s = spec();
+    let mut out = vec![0.0; s.len()];
+    // Eastbound in the south lane (y = -3.5) far from the junction: the road
+    // spans y in [-7, 7], i.e. 3.5 m to the right and 10.5 m to the left.
+    let input = BirdviewInput { map: &map, ego: ego(-100.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    render_birdview(&s, &input, &mut out);
+    let d = plane(&s, &out, Channel::DrivableArea);
+    assert!(at(&s, d, 32, 10) > 0.99); // ahead, on the road
+    assert!(at(&s, d, 36, 44) > 0.99); // 2.4 m to the right
+    assert!(at(&s, d, 40, 44) < 0.01); // 5.1 m to the right: off road
+    assert!(at(&s, d, 16, 44) > 0.99); // 9.3 m to the left
+    assert!(at(&s, d, 12, 44) < 0.01); // 11.7 m to the left
+    // The centre line is 3.5 m to the left: columns 26 (3.6 m) and 27.
+    let b = plane(&s, &out, Channel::LaneBoundaries);
+    let line = at(&s, b, 26, 44) + at(&s, b, 25, 44) + at(&s, b, 26, 44);
+    assert!(line > 0.5, "{line}");
+    assert!(at(&s, b, 32, 44) < 0.01);
+}
+
+#[test]
+fn lights_draw_by_state() {
+    let map = common::junction();
+    let s = spec();
+    let e = ego(-20.0, -3.5, 0.0);
+    for (state, ch) in [(LightState::Red, Channel::LightRed), (LightState::Yellow, Channel::LightYellow), (LightState::Green, Channel::LightGreen)] {
+        let mut out = vec![0.0; s.len()];
+        let input = BirdviewInput { map: &map, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[state] };
+        render_birdview(&s, &input, &mut out);
+        // The stop line at x = -8 is 12 m ahead: row 44 - 20 = 24.
+        for c in Channel::ALL.iter().filter(|c| matches!(c, Channel::LightRed | Channel::LightYellow | Channel::LightGreen)) {
+            let p = plane(&s, &out, *c);
+            let v = at(&s, p, 33, 24);
+            if *c == ch {
+                assert!(v > 0.4, "{state:?} {v}");
+            } else {
+                assert_eq!(v, 0.0);
+            }
+        }
+    }
+    let mut out = vec![0.0; s.len()];
+    let input = BirdviewInput { map: &map, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    render_birdview(&s, &input, &mut out);
+    for c in [Channel::LightRed, Channel::LightYellow, Channel::LightGreen] {
+        assert!(plane(&s, &out, c).iter().all(|v| *v == 0.0));
+    }
+}
+
+#[test]
+fn far_outside_the_map_renders_empty_static_layers() {
+    let map = common::junction();
+    let s = spec();
+    let mut out = vec![1.0; s.len()];
+    let input = BirdviewInput { map: &map, ego: ego(5.0e6, -3.0e6, 1.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    render_birdview(&s, &input, &mut out);
+    assert!(plane(&s, &out, Channel::DrivableArea).iter().all(|v| *v == 0.0));
+    assert!(plane(&s, &out, Channel::Ego).iter().sum::<f32>() > 20.0);
+}
