@@ -237,6 +237,11 @@ impl Map {
         })
     }
 
+    /// Number of rasterised tiles held (all resolutions).
+    pub fn tiles_cached(&self) -> usize {
+        self.tiles.len()
+    }
+
     /// Index of a light id, if the map has it.
     pub fn light_index(&self, id: &str) -> Option<usize> {
         self.light_ids.iter().position(|l| l == id)

@@ -135,10 +135,10 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, view: &Aabb, ou
     let start = frame.center + frame.forward * f0 + frame.left * l0;
     let step_col = frame.left * -mpp;
     let step_row = frame.forward * -mpp;
+    let mut row_values = vec![[0.0f32; 2]; w];
     for row in 0..h {
-        let mut p = start + step_row * row as f64;
-        for col in 0..w {
-            let v = window.sample(p.x, p.y);
+        window.sample_row(start + step_row * row as f64, step_col, &mut row_values);
+        for (col, v) in row_values.iter().enumerate() {
             let i = row * w + col;
             if let Some(b) = planes[0] {
                 out[b + i] = v[0];
@@ -146,7 +146,6 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, view: &Aabb, ou
             if let Some(b) = planes[1] {
                 out[b + i] = v[1];
             }
-            p = p + step_col;
         }
     }
 }

@@ -65,15 +65,22 @@ impl Plane<'_> {
         let lo = pts.iter().fold((f64::INFINITY, f64::INFINITY), |m, p| (m.0.min(p.0), m.1.min(p.1)));
         let hi = pts.iter().fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |m, p| (m.0.max(p.0), m.1.max(p.1)));
         let Some((c0, r0, c1, r1)) = self.span(lo, hi) else { return };
+        // d_i(px, py) = nx_i px + ny_i py - off_i is affine: evaluate it at the
+        // row's first pixel and step by nx_i per column.
+        let px0 = c0 as f64 + 0.5;
         for row in r0..r1 {
             let py = row as f64 + 0.5;
+            let mut d = [0.0f64; 8];
+            for (k, e) in edges[..n].iter().enumerate() {
+                d[k] = e.0 * px0 + e.1 * py - e.2;
+            }
             for col in c0..c1 {
-                let px = col as f64 + 0.5;
-                let mut d = f64::NEG_INFINITY;
-                for e in &edges[..n] {
-                    d = d.max(e.0 * px + e.1 * py - e.2);
+                let mut worst = f64::NEG_INFINITY;
+                for k in 0..n {
+                    worst = worst.max(d[k]);
+                    d[k] += edges[k].0;
                 }
-                let cov = (0.5 - d).clamp(0.0, 1.0) as f32;
+                let cov = (0.5 - worst).clamp(0.0, 1.0) as f32;
                 if cov > 0.0 {
                     self.put(col, row, cov * value);
                 }

@@ -27,7 +27,12 @@ const DASH_OFF_M: f32 = 3.0;
 /// demand, bounding memory on huge maps.
 const MAX_TILES: usize = 4096;
 
-/// Two 8-bit layers per texel: [drivable area, lane boundaries].
+/// Stored tile side: one extra texel row and column (the neighbour's first)
+/// so that every bilinear footprint lies within one tile.
+const STORED: usize = TILE + 1;
+
+/// Two 8-bit layers per texel: [drivable area, lane boundaries], STORED x
+/// STORED texels.
 #[derive(Debug)]
 pub struct Tile {
     /// Empty for a tile with nothing drawn (most of a large map's bounding box).
@@ -137,9 +142,9 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
     if !any && lines.is_empty() {
         return Tile { texels: Vec::new() };
     }
-    let mut texels = vec![[0u8; 2]; TILE * TILE];
+    let mut texels = vec![[0u8; 2]; STORED * STORED];
     if let (true, Some(path)) = (any, drivable.finish()) {
-        if let Some(mut mask) = Mask::new(TILE as u32, TILE as u32) {
+        if let Some(mut mask) = Mask::new(STORED as u32, STORED as u32) {
             mask.fill_path(&path, FillRule::Winding, true, Transform::identity());
             for (t, m) in texels.iter_mut().zip(mask.data()) {
                 t[0] = *m;
@@ -147,7 +152,7 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
         }
     }
     if !lines.is_empty() {
-        if let Some(mut mask) = Mask::new(TILE as u32, TILE as u32) {
+        if let Some(mut mask) = Mask::new(STORED as u32, STORED as u32) {
             let stroke = Stroke { width: (style.line_width / style.texel) as f32, ..Stroke::default() };
             let per_m = (1.0 / style.texel) as f32;
             for (path, kind) in &lines {
@@ -211,41 +216,69 @@ impl TileWindow {
         Some(TileWindow { style, i0, j0, cols, rows, tiles })
     }
 
-    /// Both layers at integer texel (u, v) in global texel coordinates.
+    /// The texels of the tile holding global texel (u, v), or None outside
+    /// the window or for an empty tile.
     #[inline]
-    fn texel(&self, u: i64, v: i64) -> [u8; 2] {
+    fn tile_at(&self, u: i64, v: i64) -> Option<&[[u8; 2]]> {
         let ti = (u >> TILE_SHIFT) - self.i0;
         let tj = (v >> TILE_SHIFT) - self.j0;
         if ti < 0 || tj < 0 || ti >= self.cols || tj >= self.rows {
-            return [0, 0];
+            return None;
         }
-        let tile = &self.tiles[(tj * self.cols + ti) as usize];
-        if tile.texels.is_empty() {
-            return [0, 0];
+        let t = &self.tiles[(tj * self.cols + ti) as usize].texels;
+        if t.is_empty() {
+            None
+        } else {
+            Some(t)
         }
-        let mask = TILE as i64 - 1;
-        tile.texels[((v & mask) as usize) * TILE + (u & mask) as usize]
     }
 
-    /// Bilinearly sampled layers at world point (x, y), in [0, 1].
+    /// The four texels (u, v), (u+1, v), (u, v+1), (u+1, v+1): always in the
+    /// tile of (u, v) thanks to the apron.
     #[inline]
-    pub fn sample(&self, x: f64, y: f64) -> [f32; 2] {
-        let tx = x / self.style.texel - 0.5;
-        let ty = y / self.style.texel - 0.5;
-        let fx = tx.floor();
-        let fy = ty.floor();
-        let (ax, ay) = ((tx - fx) as f32, (ty - fy) as f32);
-        let (u, v) = (fx as i64, fy as i64);
-        let t00 = self.texel(u, v);
-        let t10 = self.texel(u + 1, v);
-        let t01 = self.texel(u, v + 1);
-        let t11 = self.texel(u + 1, v + 1);
-        let mut out = [0.0f32; 2];
-        for k in 0..2 {
-            let top = t00[k] as f32 * (1.0 - ax) + t10[k] as f32 * ax;
-            let bottom = t01[k] as f32 * (1.0 - ax) + t11[k] as f32 * ax;
-            out[k] = (top * (1.0 - ay) + bottom * ay) * (1.0 / 255.0);
+    fn quad(&self, u: i64, v: i64) -> [[u8; 2]; 4] {
+        let mask = TILE as i64 - 1;
+        match self.tile_at(u, v) {
+            None => [[0, 0]; 4],
+            Some(t) => {
+                let i = (v & mask) as usize * STORED + (u & mask) as usize;
+                [t[i], t[i + 1], t[i + STORED], t[i + STORED + 1]]
+            }
         }
-        out
+    }
+
+    /// Samples both layers along a row of pixels: starts at world point
+    /// `start`, moves by `step` per pixel, writes `out[k]` for each pixel k.
+    /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
+    /// free of divisions and float rounding calls.
+    pub fn sample_row(&self, start: Vec2, step: Vec2, out: &mut [[f32; 2]]) {
+        const FRAC: f64 = 65536.0;
+        let inv = 1.0 / self.style.texel;
+        let mut u = ((start.x * inv - 0.5) * FRAC).round() as i64;
+        let mut v = ((start.y * inv - 0.5) * FRAC).round() as i64;
+        let du = (step.x * inv * FRAC).round() as i64;
+        let dv = (step.y * inv * FRAC).round() as i64;
+        for o in out.iter_mut() {
+            let (iu, iv) = (u >> 16, v >> 16);
+            let ax = (u & 0xFFFF) as u32;
+            let ay = (v & 0xFFFF) as u32;
+            let q = self.quad(iu, iv);
+            if q[0] == q[1] && q[0] == q[2] && q[0] == q[3] {
+                // Inside a uniform region (most of any view): no blending.
+                *o = [q[0][0] as f32 * (1.0 / 255.0), q[0][1] as f32 * (1.0 / 255.0)];
+                u += du;
+                v += dv;
+                continue;
+            }
+            for k in 0..2 {
+                // Weights in 1/65536; products fit in u64.
+                let top = q[0][k] as u64 * (65536 - ax) as u64 + q[1][k] as u64 * ax as u64;
+                let bottom = q[2][k] as u64 * (65536 - ax) as u64 + q[3][k] as u64 * ax as u64;
+                let value = top * (65536 - ay) as u64 + bottom * ay as u64;
+                o[k] = value as f32 * (1.0 / (255.0 * 65536.0 * 65536.0));
+            }
+            u += du;
+            v += dv;
+        }
     }
 }

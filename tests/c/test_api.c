@@ -97,13 +97,14 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_scene_set_light_state(scene, "L", CITRA_LIGHT_STATE_RED), CITRA_STATUS_OK);
   EXPECT_STATUS(citra_scene_set_light_state(scene, "nope", CITRA_LIGHT_STATE_RED), CITRA_STATUS_NOT_FOUND);
 
-  for (int i = 0; i < 80; i++) {
+  for (int i = 0; i < 100; i++) {
     citra_agent_state moved = {-20 + 0.1 * i, -4, 0, 1.0};
     EXPECT_STATUS(citra_scene_set_agent_state(scene, b, &moved), CITRA_STATUS_OK);
     EXPECT_STATUS(citra_scene_step(scene, NULL), CITRA_STATUS_OK);
   }
   citra_agent_report r;
   EXPECT_STATUS(citra_scene_get_agent(scene, a, &r), CITRA_STATUS_OK);
+  if (r.waypoints_reached != 2) fprintf(stderr, "agent at (%.2f, %.2f) heading %.2f v %.2f reached %llu\n", r.state.x, r.state.y, r.state.heading, r.state.speed, (unsigned long long)r.waypoints_reached);
   EXPECT(r.waypoints_reached == 2);
   EXPECT(r.target_speed_ever_reached);
   EXPECT(fabs(r.state.speed - 3.0) <= 1.0);

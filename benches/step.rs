@@ -1,0 +1,168 @@
+//! Step benchmark: scenes of 1, 10, 100 and 500 model-driven agents on a real
+//! map, timed per agent-step for rendering, the model call, and kinematics
+//! plus checks; peak memory; and memory over a long run.
+//!
+//!   cargo bench --bench step -- [--map FILE] [--model FILE] [--steps N] [--long N]
+//!
+//! FILE ending in .net.xml is read as SUMO, .osm as Lanelet2 (CARLA towns:
+//! add --left-handed), .json as our format. Runs on one thread, as the targets
+//! are stated per core.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use citra::geometry::Vec2;
+use citra::kinematics::State;
+use citra::map::{LoadOptions, Map};
+use citra::model::Model;
+use citra::scene::{AgentConfig, ControlMode, Scene, SceneConfig};
+
+struct Args {
+    map: Option<PathBuf>,
+    model: Option<PathBuf>,
+    left_handed: bool,
+    steps: usize,
+    long: usize,
+    sizes: Vec<usize>,
+}
+
+fn args() -> Args {
+    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500] };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        match k.as_str() {
+            "--map" => a.map = it.next().map(PathBuf::from),
+            "--model" => a.model = it.next().map(PathBuf::from),
+            "--left-handed" => a.left_handed = true,
+            "--steps" => a.steps = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.steps),
+            "--long" => a.long = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.long),
+            "--sizes" => a.sizes = it.next().map(|v| v.split(',').filter_map(|s| s.parse().ok()).collect()).unwrap_or(a.sizes),
+            _ => {} // cargo bench passes --bench
+        }
+    }
+    a
+}
+
+fn load_map(a: &Args) -> Arc<Map> {
+    let opts = LoadOptions { left_handed: a.left_handed, ..Default::default() };
+    let Some(p) = &a.map else {
+        eprintln!("no --map given: using a generated 1 km grid of 14 m roads");
+        return Arc::new(grid());
+    };
+    let name = p.display().to_string();
+    let m = if name.ends_with(".net.xml") {
+        citra::map::sumo::load_file(p, &opts)
+    } else if name.ends_with(".osm") {
+        citra::map::lanelet2::load_file(p, &opts)
+    } else {
+        citra::map::json::load_file(p, &opts)
+    };
+    Arc::new(m.unwrap_or_else(|e| panic!("{e}")))
+}
+
+fn grid() -> Map {
+    let mut parts = citra::map::MapParts::default();
+    for k in 0..11 {
+        let c = k as f64 * 100.0;
+        let r = |x0: f64, y0: f64, x1: f64, y1: f64| vec![Vec2::new(x0, y0), Vec2::new(x1, y0), Vec2::new(x1, y1), Vec2::new(x0, y1)];
+        parts.drivable.push(r(0.0, c - 7.0, 1000.0, c + 7.0));
+        parts.drivable.push(r(c - 7.0, 0.0, c + 7.0, 1000.0));
+    }
+    Map::new(parts, "grid", &LoadOptions::default()).unwrap()
+}
+
+/// Deterministic drivable spawn points, headings along the longer local axis.
+fn spawn(map: &Map, n: usize, seed: u64) -> Vec<State> {
+    let b = map.bounds;
+    let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut next = || {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut out = Vec::new();
+    let mut tries = 0;
+    while out.len() < n && tries < 1_000_000 {
+        tries += 1;
+        let p = Vec2::new(b.min.x + next() * (b.max.x - b.min.x), b.min.y + next() * (b.max.y - b.min.y));
+        if !map.is_drivable(p) {
+            continue;
+        }
+        let heading = (next() * 4.0).floor() * std::f64::consts::FRAC_PI_2;
+        out.push(State { x: p.x, y: p.y, heading, speed: 5.0 + 5.0 * next() });
+    }
+    out
+}
+
+fn rss_kib(field: &str) -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines().find(|l| l.starts_with(field)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0)
+}
+
+fn main() {
+    let a = args();
+    let map = load_map(&a);
+    let model = Arc::new(match &a.model {
+        Some(p) => Model::from_file(p).unwrap_or_else(|e| panic!("{e}")),
+        None => Model::default_model().unwrap(),
+    });
+    println!("map: {} ({} polygons, {:.0} x {:.0} m)", map.source, map.drivable.len(), map.bounds.max.x - map.bounds.min.x, map.bounds.max.y - map.bounds.min.y);
+    println!("model: {} (raster {}x{}x{})", model.spec.variant, model.spec.raster.channels.len(), model.spec.raster.height, model.spec.raster.width);
+    println!();
+    println!("| agents | render us/agent | model us/agent | kinematics+checks us/agent | total us/agent | step ms | non-model share | peak RSS MiB |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for &n in &a.sizes {
+        let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 });
+        for st in spawn(&map, n, n as u64) {
+            scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
+        }
+        let n = scene.agent_count();
+        // Warm-up: fills the tile cache around the agents and ONNX Runtime's buffers.
+        for _ in 0..5 {
+            scene.step().unwrap();
+        }
+        let (mut r, mut m, mut k) = (0.0, 0.0, 0.0);
+        let t0 = Instant::now();
+        for _ in 0..a.steps {
+            let t = scene.step().unwrap();
+            r += t.render;
+            m += t.model;
+            k += t.kinematics_and_checks;
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        let per = |v: f64| v / (a.steps * n) as f64 * 1e6;
+        println!(
+            "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}% | {:.0} |",
+            per(r),
+            per(m),
+            per(k),
+            per(wall),
+            wall / a.steps as f64 * 1e3,
+            (r + k) / (r + m + k) * 100.0,
+            rss_kib("VmHWM:") as f64 / 1024.0
+        );
+    }
+    if a.long > 0 {
+        let n = 100;
+        let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 2 });
+        for st in spawn(&map, n, 99) {
+            scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
+        }
+        let mut marks = Vec::new();
+        let t0 = Instant::now();
+        for s in 0..a.long {
+            scene.step().unwrap();
+            if s == 999 || (s + 1) % (a.long / 5).max(1) == 0 {
+                marks.push((s + 1, rss_kib("VmRSS:"), t0.elapsed().as_secs_f64()));
+            }
+        }
+        println!();
+        println!("long run: {} steps of {} agents ({} tiles cached)", a.long, scene.agent_count(), map.tiles_cached());
+        for (s, kib, t) in &marks {
+            println!("  after {s:>6} steps: RSS {:.1} MiB, {:.2} ms/step so far", *kib as f64 / 1024.0, t / *s as f64 * 1e3);
+        }
+        if let (Some(first), Some(last)) = (marks.first(), marks.last()) {
+            println!("  RSS growth after warm-up (step {} to {}): {:+.2}%", first.0, last.0, (last.1 as f64 / first.1 as f64 - 1.0) * 100.0);
+        }
+    }
+}
