@@ -42,6 +42,9 @@ test-c: lib | $(BUILD)
 	$(CXX) -std=c++17 -Wall -Wextra -Werror -Iinclude -x c++ -fsyntax-only include/citra.h
 	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/minimal_asan $(BUILD)/minimal_asan.png
 	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/test_api_asan $(CURDIR)
+	# Static linking: libcitra.a plus the system libraries Rust needs.
+	$(CC) -O2 -Wall -Wextra -Werror -Iinclude tests/c/test_api.c $(RELEASE)/libcitra.a -o $(BUILD)/test_api_static -lpthread -ldl -lm -lgcc_s
+	CITRA_ONNXRUNTIME=$(CURDIR)/$(ORT_DIR)/libonnxruntime.so ./$(BUILD)/test_api_static $(CURDIR)
 
 header:
 	CITRA_UPDATE_HEADER=1 $(CARGO) test --test header

@@ -947,6 +947,29 @@ citra_status citra_scene_set_agent_state(citra_scene *scene,
                                          const citra_agent_state *new_state);
 
 /**
+ * Sets the states of `count` agents at once (`ids[k]` gets `states[k]`), as
+ * a host does for its agents every step. All are checked first: on error
+ * no state changes.
+ *
+ * # Safety
+ * `scene` is live; `ids` and `states` hold `count` elements (NULL when 0).
+ */
+citra_status citra_scene_set_agent_states(citra_scene *scene,
+                                          const uint64_t *ids,
+                                          const citra_agent_state *states,
+                                          size_t count);
+
+/**
+ * Sets every light of the map at once: `states[k]` (a citra_light_state)
+ * for light index k (see citra_map_light_id); `count` must be the map's
+ * light count. Hands the lights to the host like citra_scene_set_light_state.
+ *
+ * # Safety
+ * `scene` is live; `states` holds `count` values (NULL when 0).
+ */
+citra_status citra_scene_set_light_states(citra_scene *scene, const uint32_t *states, size_t count);
+
+/**
  * Switches who drives an agent (`mode` is a citra_control_mode).
  *
  * # Safety

@@ -196,6 +196,16 @@ fn mode(m: u32) -> CResult<ControlMode> {
     }
 }
 
+fn light_state(v: u32) -> CResult<LightState> {
+    match v {
+        0 => Ok(LightState::Off),
+        1 => Ok(LightState::Red),
+        2 => Ok(LightState::Yellow),
+        3 => Ok(LightState::Green),
+        other => Err(CError::new(citra_status::InvalidArgument, format!("state {other} is not a citra_light_state"))),
+    }
+}
+
 fn state(s: &citra_agent_state) -> State {
     State { x: s.x, y: s.y, heading: s.heading, speed: s.speed }
 }
@@ -324,6 +334,43 @@ pub unsafe extern "C" fn citra_scene_set_agent_state(scene: *mut citra_scene, id
     })
 }
 
+/// Sets the states of `count` agents at once (`ids[k]` gets `states[k]`), as
+/// a host does for its agents every step. All are checked first: on error
+/// no state changes.
+///
+/// # Safety
+/// `scene` is live; `ids` and `states` hold `count` elements (NULL when 0).
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_agent_states(scene: *mut citra_scene, ids: *const u64, states: *const citra_agent_state, count: usize) -> citra_status {
+    boundary(|| {
+        let ids = slice(ids, count, "ids")?;
+        let sts: Vec<State> = slice(states, count, "states")?.iter().map(state).collect();
+        let mut s = self::scene(scene)?;
+        s.set_states(ids, &sts)?;
+        Ok(())
+    })
+}
+
+/// Sets every light of the map at once: `states[k]` (a citra_light_state)
+/// for light index k (see citra_map_light_id); `count` must be the map's
+/// light count. Hands the lights to the host like citra_scene_set_light_state.
+///
+/// # Safety
+/// `scene` is live; `states` holds `count` values (NULL when 0).
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_light_states(scene: *mut citra_scene, states: *const u32, count: usize) -> citra_status {
+    boundary(|| {
+        let vals = slice(states, count, "states")?;
+        let mut parsed = Vec::with_capacity(count);
+        for (k, v) in vals.iter().enumerate() {
+            parsed.push(light_state(*v).map_err(|e| CError::new(e.status, format!("light {k}: {}", e.message)))?);
+        }
+        let mut s = self::scene(scene)?;
+        s.set_lights(&parsed)?;
+        Ok(())
+    })
+}
+
 /// Switches who drives an agent (`mode` is a citra_control_mode).
 ///
 /// # Safety
@@ -382,13 +429,7 @@ pub unsafe extern "C" fn citra_scene_clear_target_speed(scene: *mut citra_scene,
 pub unsafe extern "C" fn citra_scene_set_light_state(scene: *mut citra_scene, light_id: *const c_char, state_value: u32) -> citra_status {
     boundary(|| {
         let id = string(light_id, "light_id")?;
-        let st = match state_value {
-            0 => LightState::Off,
-            1 => LightState::Red,
-            2 => LightState::Yellow,
-            3 => LightState::Green,
-            other => return Err(CError::new(citra_status::InvalidArgument, format!("state {other} is not a citra_light_state"))),
-        };
+        let st = light_state(state_value)?;
         Ok(self::scene(scene)?.set_light(id, st)?)
     })
 }

@@ -160,6 +160,21 @@ impl Scene {
         Ok(())
     }
 
+    /// Sets many agents' states; checks them all first, so an error changes nothing.
+    pub fn set_states(&mut self, ids: &[u64], states: &[State]) -> Result<()> {
+        if ids.len() != states.len() {
+            return Err(Error::invalid(format!("{} ids but {} states", ids.len(), states.len())));
+        }
+        for (id, st) in ids.iter().zip(states) {
+            check_state(st).map_err(|e| Error::invalid(format!("agent {id}: {}", e.message)))?;
+            self.agent(*id)?;
+        }
+        for (id, st) in ids.iter().zip(states) {
+            self.agent_mut(*id)?.state = *st;
+        }
+        Ok(())
+    }
+
     pub fn set_mode(&mut self, id: u64, mode: ControlMode) -> Result<()> {
         self.agent_mut(id)?.mode = mode;
         Ok(())
@@ -199,6 +214,16 @@ impl Scene {
     pub fn set_light(&mut self, light_id: &str, state: LightState) -> Result<()> {
         let idx = self.map.light_index(light_id).ok_or_else(|| Error::not_found(format!("the map has no traffic light '{light_id}'")))?;
         self.lights[idx] = state;
+        self.run_programs = false;
+        Ok(())
+    }
+
+    /// Sets every light (in map order); stops the programs.
+    pub fn set_lights(&mut self, states: &[LightState]) -> Result<()> {
+        if states.len() != self.lights.len() {
+            return Err(Error::invalid(format!("{} light states given, the map has {} lights", states.len(), self.lights.len())));
+        }
+        self.lights.copy_from_slice(states);
         self.run_programs = false;
         Ok(())
     }
