@@ -94,6 +94,15 @@ fn spawn(map: &Map, n: usize, seed: u64) -> Vec<State> {
     out
 }
 
+/// CPU time of this thread, seconds: robust to other processes sharing the
+/// machine (wall time is not, on a 2-core box running other jobs).
+fn thread_cpu() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes the timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
 fn rss_kib(field: &str) -> u64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     s.lines().find(|l| l.starts_with(field)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0)
@@ -109,7 +118,7 @@ fn main() {
     println!("map: {} ({} polygons, {:.0} x {:.0} m)", map.source, map.drivable.len(), map.bounds.max.x - map.bounds.min.x, map.bounds.max.y - map.bounds.min.y);
     println!("model: {} (raster {}x{}x{})", model.spec.variant, model.spec.raster.channels.len(), model.spec.raster.height, model.spec.raster.width);
     println!();
-    println!("| agents | render us/agent | model us/agent | kinematics+checks us/agent | total us/agent | step ms | non-model share | peak RSS MiB |");
+    println!("| agents | render us/agent | model us/agent | kinematics+checks us/agent | total us/agent | step ms (CPU) | non-model share | peak RSS MiB |");
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &a.sizes {
         let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 });
@@ -122,14 +131,19 @@ fn main() {
             scene.step().unwrap();
         }
         let (mut r, mut m, mut k) = (0.0, 0.0, 0.0);
-        let t0 = Instant::now();
+        let c0 = thread_cpu();
         for _ in 0..a.steps {
             let t = scene.step().unwrap();
             r += t.render;
             m += t.model;
             k += t.kinematics_and_checks;
         }
-        let wall = t0.elapsed().as_secs_f64();
+        // The parts are timed by wall clock inside the step; scale them to the
+        // thread's CPU time so that other load on the machine does not count.
+        let cpu = thread_cpu() - c0;
+        let scale = cpu / (r + m + k).max(1e-12);
+        let (r, m, k) = (r * scale, m * scale, k * scale);
+        let wall = cpu;
         let per = |v: f64| v / (a.steps * n) as f64 * 1e6;
         println!(
             "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}% | {:.0} |",

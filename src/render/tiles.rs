@@ -233,20 +233,6 @@ impl TileWindow {
         }
     }
 
-    /// The four texels (u, v), (u+1, v), (u, v+1), (u+1, v+1): always in the
-    /// tile of (u, v) thanks to the apron.
-    #[inline]
-    fn quad(&self, u: i64, v: i64) -> [[u8; 2]; 4] {
-        let mask = TILE as i64 - 1;
-        match self.tile_at(u, v) {
-            None => [[0, 0]; 4],
-            Some(t) => {
-                let i = (v & mask) as usize * STORED + (u & mask) as usize;
-                [t[i], t[i + 1], t[i + STORED], t[i + STORED + 1]]
-            }
-        }
-    }
-
     /// Samples both layers along a row of pixels: starts at world point
     /// `start`, moves by `step` per pixel, writes `out[k]` for each pixel k.
     /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
@@ -258,11 +244,26 @@ impl TileWindow {
         let mut v = ((start.y * inv - 0.5) * FRAC).round() as i64;
         let du = (step.x * inv * FRAC).round() as i64;
         let dv = (step.y * inv * FRAC).round() as i64;
+        // Consecutive pixels mostly stay in one tile: look it up only on change.
+        let mask = TILE as i64 - 1;
+        let mut cur_tile = (i64::MIN, i64::MIN);
+        let mut cur: Option<&[[u8; 2]]> = None;
         for o in out.iter_mut() {
             let (iu, iv) = (u >> 16, v >> 16);
             let ax = (u & 0xFFFF) as u32;
             let ay = (v & 0xFFFF) as u32;
-            let q = self.quad(iu, iv);
+            let key = (iu >> TILE_SHIFT, iv >> TILE_SHIFT);
+            if key != cur_tile {
+                cur_tile = key;
+                cur = self.tile_at(iu, iv);
+            }
+            let q = match cur {
+                None => [[0u8, 0u8]; 4],
+                Some(t) => {
+                    let i = (iv & mask) as usize * STORED + (iu & mask) as usize;
+                    [t[i], t[i + 1], t[i + STORED], t[i + STORED + 1]]
+                }
+            };
             if q[0] == q[1] && q[0] == q[2] && q[0] == q[3] {
                 // Inside a uniform region (most of any view): no blending.
                 *o = [q[0][0] as f32 * (1.0 / 255.0), q[0][1] as f32 * (1.0 / 255.0)];
