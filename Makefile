@@ -10,6 +10,7 @@ LDFLAGS_CITRA := -L$(RELEASE) -lcitra -Wl,-rpath,$(CURDIR)/$(RELEASE) -lm
 BUILD := build
 
 .PHONY: all ort lib demo test test-rust test-c test-python header clean
+PYENV := $(BUILD)/pyenv
 
 all: lib
 
@@ -30,7 +31,7 @@ $(BUILD)/minimal: examples_c/minimal.c include/citra.h lib | $(BUILD)
 demo: $(BUILD)/minimal
 	./$(BUILD)/minimal $(BUILD)/minimal.png
 
-test: test-rust test-c
+test: test-rust test-c test-python
 
 test-rust: ort
 	$(CARGO) test --all-targets
@@ -45,6 +46,15 @@ test-c: lib | $(BUILD)
 	# Static linking: libcitra.a plus the system libraries Rust needs.
 	$(CC) -O2 -Wall -Wextra -Werror -Iinclude tests/c/test_api.c $(RELEASE)/libcitra.a -o $(BUILD)/test_api_static -lpthread -ldl -lm -lgcc_s
 	CITRA_ONNXRUNTIME=$(CURDIR)/$(ORT_DIR)/libonnxruntime.so ./$(BUILD)/test_api_static $(CURDIR)
+
+# Python tests (data pipeline, export checks) in a venv of their own.
+$(PYENV)/.installed: onnx/requirements-test.txt | $(BUILD)
+	python3 -m venv $(PYENV)
+	$(PYENV)/bin/pip install -q -r onnx/requirements-test.txt
+	touch $@
+
+test-python: $(PYENV)/.installed lib
+	$(PYENV)/bin/python -m pytest -q onnx/tests
 
 header:
 	CITRA_UPDATE_HEADER=1 $(CARGO) test --test header

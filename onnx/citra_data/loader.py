@@ -38,6 +38,7 @@ class Segment:
     ego_index: int              # index of the ego in the agent axis (always 0)
     ego_track_states: np.ndarray  # [K, 4] the ego's whole track in the run
     ego_track_frames: np.ndarray  # [K] int32
+    ego_track_flags: np.ndarray   # [K] uint8 quality flags (1 jump, 2 collision, 4 gap); 0 inside the segment
     run_light_states: np.ndarray  # [F, L] light states over the whole run (for past-the-end lookups)
 
     @property
@@ -77,6 +78,7 @@ class Shard:
             mask[n, fr[lo:hi] - t0] = True
         ego = int(a["seg_ego"][i])
         est, efr = self.track(ego)
+        s0, s1 = a["track_offsets"][ego], a["track_offsets"][ego + 1]
         return Segment(
             location=self.meta["location"], map_path=self.meta["map"], split=self.meta["split"],
             shard=str(self.path.relative_to(self.root)) if self.path.is_relative_to(self.root) else str(self.path),
@@ -85,7 +87,8 @@ class Shard:
             states=states, mask=mask, length=a["agent_length"][members], width=a["agent_width"][members],
             lr=a["agent_lr"][members], agent_class=a["agent_class"][members],
             light_states=a["light_states"][t0:t0 + T], ego_index=0,
-            ego_track_states=est, ego_track_frames=efr, run_light_states=a["light_states"])
+            ego_track_states=est, ego_track_frames=efr, ego_track_flags=a["track_flag"][s0:s1],
+            run_light_states=a["light_states"])
 
     def __iter__(self):
         for i in range(len(self)):

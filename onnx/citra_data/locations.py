@@ -103,6 +103,20 @@ COMMONROAD = [
     ("SinD", "sind/CHN_XIAN-1_1_T-1.xml"),
 ]
 
+# speed limits (km/h) of the real sites, applied as a cap on the converted
+# nets (commonroad-sumo writes 130 km/h everywhere); the 4 INTERACTION maps
+# with speed strings carry these values themselves (80, 30, 50, 50 km/h).
+SITE_LIMIT_KMH = {"INTERACTION_CHN_Merging-1": 80, "INTERACTION_CHN_Roundabout-1": 30,
+                  "INTERACTION_DEU_Merging-1": 50, "INTERACTION_DEU_Roundabout-1": 50,
+                  "INTERACTION_USA_Intersection-1": 48, "INTERACTION_USA_Roundabout-1": 48,
+                  "uniD_DEU_AachenUniTemplergraben-1": 30}
+DATASET_LIMIT_KMH = {"INTERACTION": 50, "inD": 50, "rounD": 50, "uniD": 30, "SinD": 60, "exiD": 100, "MONA": 100}
+
+
+def site_speed_limit(loc) -> float:
+    return SITE_LIMIT_KMH.get(loc.name, DATASET_LIMIT_KMH.get(loc.dataset, 50)) / 3.6
+
+
 # held-out real sites (never used for training)
 OOD_REAL = {"inD_DEU_AachenBendplatz-1", "INTERACTION_USA_Roundabout-1"}
 CARLA_OOD = ["Town01", "Town03", "Town07", "Town10HD"]
@@ -150,6 +164,8 @@ def build_location_map(loc: Location, out: Path, tmp: Path) -> dict:
         maps.build_arterial(out, tmp, **loc.build[1])
     elif kind == "commonroad":
         info = maps.build_commonroad(_site_packages() / "crdata" / "datasets" / loc.build[1], out, tmp)
+        limit = site_speed_limit(loc)
+        info.update(speed_limit_mps=round(limit, 2), lanes_speed_capped=maps.cap_lane_speeds(out, limit))
     elif kind == "opendrive":
         maps.build_opendrive(carla_xodr(loc.build[1], tmp), out, tmp)
     else:

@@ -206,6 +206,27 @@ def build_commonroad(src: Path, out: Path, tmp: Path) -> dict:
     return {"patched_speed_strings": npatched}
 
 
+_LANE_SPEED = re.compile(r'(<lane [^>]*?speed=")([0-9.]+)(")')
+
+
+def cap_lane_speeds(net: Path, vmax: float) -> int:
+    """Cap every lane's speed at vmax (m/s). commonroad-sumo writes 130 km/h
+    on every edge (its overwrite_speed_limit default); curvature-limited
+    junction lanes that are already slower are kept. Returns lanes changed."""
+    text = Path(net).read_text()
+    n = 0
+
+    def sub(m):
+        nonlocal n
+        v = float(m.group(2))
+        if v > vmax + 1e-6:
+            n += 1
+            return f"{m.group(1)}{vmax:.2f}{m.group(3)}"
+        return m.group(0)
+    Path(net).write_text(_LANE_SPEED.sub(sub, text))
+    return n
+
+
 def build_opendrive(src_gz: Path, out: Path, tmp: Path) -> None:
     """CARLA OpenDRIVE (.xodr.gz from py123d) -> SUMO net. The OpenDRIVE frame
     is kept (no offset normalisation); CARLA's own (left-handed) frame is y-mirrored."""

@@ -32,7 +32,7 @@ class SplitPlan:
     egos: int             # egos per window
 
 
-FULL = {"train": SplitPlan(2, 0.0, 480.0, 40, 20, 3),
+FULL = {"train": SplitPlan(3, 0.0, 360.0, 40, 20, 3),
         "val": SplitPlan(1, 240.0, 240.0, 80, 40, 1),
         "ood": SplitPlan(2, 0.0, 300.0, 80, 40, 2)}
 QUICK = {"train": SplitPlan(1, 0.0, 90.0, 40, 20, 2),
@@ -107,9 +107,16 @@ def _run_job(args):
     rec = {"location": loc.name, "split": split, "run": k, "seed": cfg.seed, "rates_veh_per_s": [round(r, 4) for r in rates],
            "warmup_s": cfg.warmup, "duration_s": cfg.duration}
     try:
-        run, info = run_sumo(cfg, work)
-        if fringe == "max" and info.get("vehicles_recorded", 0) == 0:
-            cfg.fringe_factor = "10"
+        try:
+            run, info = run_sumo(cfg, work)
+            if info.get("vehicles_recorded", 0) == 0:
+                raise RuntimeError("no vehicle was simulated")
+        except RuntimeError:
+            if fringe != "max":
+                raise
+            # some converted sites have no usable fringe: let trips start anywhere
+            cfg.fringe_factor, cfg.min_distance = "10", 0.0
+            rec["fringe_fallback"] = True
             run, info = run_sumo(cfg, work)
         t_sim = time.time() - t
         seg, drops = cut_segments(run, plan.seg_len, plan.stride, plan.egos, rng=rng)
@@ -136,7 +143,7 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
     for d in ("train", "val", "ood", "maps", "_work"):
         shutil.rmtree(root / d, ignore_errors=True)
     (root / "maps").mkdir()
-    locs = quick_locations() if quick else all_locations()
+    locs = quick_locations() if quick and not only else all_locations()
     if only:
         locs = [l for l in locs if l.name in set(only)]
     plans = QUICK if quick else FULL

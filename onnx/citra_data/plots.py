@@ -65,13 +65,15 @@ def distribution_plots(root, out_dir):
     bins = np.linspace(0, 40, 81)
     for s, (v, a, y, c) in data.items():
         if len(v):
-            ax.hist(v, bins=bins, density=True, histtype="step", lw=1.5, label=f"{s} (n={len(v):,})")
+            ax.hist(v, bins=bins, density=True, histtype="step", lw=1.5,
+                    label=f"{s} (n={len(v):,}, {100 * (v < 0.5).mean():.0f}% < 0.5 m/s)")
             stats[s] = {"speed_mean": float(v.mean()), "speed_p50": float(np.median(v)),
                         "stopped_frac": float((v < 0.5).mean()),
                         "acc_p1_p99": [float(np.percentile(a, 1)), float(np.percentile(a, 99))] if len(a) else None,
                         "yaw_rate_p1_p99": [float(np.percentile(y, 1)), float(np.percentile(y, 99))] if len(y) else None,
                         "class_frac": {CLASS_NAMES[k]: float((c == k).mean()) for k in range(5)}}
-    ax.set_xlabel("speed [m/s]"); ax.set_ylabel("density"); ax.set_title("Agent speed (all agent-frames in shards)")
+    ax.set_xlabel("speed [m/s]"); ax.set_ylabel("density (log)"); ax.set_yscale("log")
+    ax.set_title("Agent speed (all agent-frames in shards)")
     ax.legend(); fig.tight_layout(); fig.savefig(out_dir / "speed.png", dpi=90); plt.close(fig)
     # acceleration and yaw rate
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.2))
@@ -180,7 +182,7 @@ def birdview_samples(root, out_dir, manifest):
         seg = sh.segment(best)
         draw_segment(ax, root, seg)
         ax.set_title(f"{cat}\n{name}", fontsize=8)
-    fig.tight_layout(); fig.savefig(out_dir / "birdview_samples.png", dpi=90); plt.close(fig)
+    fig.tight_layout(); fig.subplots_adjust(top=0.86); fig.savefig(out_dir / "birdview_samples.png", dpi=90); plt.close(fig)
 
 
 def make_all(root, out_dir):

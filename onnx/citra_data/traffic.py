@@ -112,7 +112,8 @@ def run_sumo(cfg: RunConfig, work: Path, keep_files: bool = False):
            "--trip-attributes", 'type="mix" departLane="best" departSpeed="max"']
     import sys
     cmd[0] = sys.executable
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    # cwd=work: randomTrips also writes a routes.rou.xml into its working directory
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, cwd=work)
     if r.returncode != 0 or not (work / "trips.xml").exists():
         raise RuntimeError(f"randomTrips failed: {r.stderr[-1500:]}")
     ids, pos, tl_of, link_of = light_table(cfg.net)
@@ -147,8 +148,13 @@ def run_sumo(cfg: RunConfig, work: Path, keep_files: bool = False):
 
 def parse_outputs(work: Path, cfg: RunConfig, tdict, ids, pos, tl_of, link_of):
     import pyarrow.parquet as pq
-    tab = pq.read_table(work / "fcd.parquet", columns=["timestep_time", "vehicle_id", "vehicle_x", "vehicle_y",
-                                                     "vehicle_angle", "vehicle_type", "vehicle_speed"])
+    cols = ["timestep_time", "vehicle_id", "vehicle_x", "vehicle_y", "vehicle_angle", "vehicle_type", "vehicle_speed"]
+    schema = pq.read_schema(work / "fcd.parquet")
+    if not all(c in schema.names for c in cols):
+        raise RuntimeError("no vehicle was simulated (empty FCD)")
+    tab = pq.read_table(work / "fcd.parquet", columns=cols)
+    # timesteps without vehicles appear as rows with null vehicle fields
+    tab = tab.filter(tab.column("vehicle_id").is_valid())
     t = tab.column("timestep_time").to_numpy()
     frame = np.rint((t - cfg.warmup) / DT).astype(np.int64)
     sel = (frame >= 0) & (frame < int(round(cfg.duration / DT)))

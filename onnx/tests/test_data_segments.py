@@ -170,7 +170,7 @@ def test_shard_roundtrip_and_determinism(tmp_path):
         # whole ego track
         assert len(s.ego_track_frames) == len(fr)
         np.testing.assert_array_equal(s.ego_track_frames, fr)
-        assert s.ego_track_states.shape == (len(fr), 4)
+        assert s.ego_track_states.shape == (len(fr), 4) and s.ego_track_flags.shape == (len(fr),)
         assert s.agent_class.dtype == np.int8
         np.testing.assert_allclose(s.lr, 0.39 * 4.5, rtol=1e-5)
     sh = Shard(p1, tmp_path)

@@ -1,24 +1,36 @@
 //! A uniform grid over item bounding boxes: the spatial index behind map
 //! queries. Simple, and fast enough for maps of tens of thousands of polygons.
+//! Items spanning very many cells (a huge junction polygon, garbage
+//! coordinates) are kept in a short list every query returns, so one such
+//! item cannot make the grid explode in memory.
 
 use std::collections::HashMap;
 
 use crate::geometry::{Aabb, Vec2};
 
+/// An item covering more cells than this goes to the `large` list.
+const MAX_CELLS_PER_ITEM: i64 = 1024;
+
 #[derive(Debug, Default)]
 pub struct GridIndex {
     cell: f64,
     cells: HashMap<(i64, i64), Vec<usize>>,
+    large: Vec<usize>,
 }
 
 impl GridIndex {
     pub fn build(cell: f64, boxes: impl Iterator<Item = Aabb>) -> GridIndex {
-        let mut idx = GridIndex { cell, cells: HashMap::new() };
+        let mut idx = GridIndex { cell, cells: HashMap::new(), large: Vec::new() };
         for (i, b) in boxes.enumerate() {
             if b.is_empty() {
                 continue;
             }
             let (x0, y0, x1, y1) = idx.cell_range(&b);
+            let count = (x1 - x0 + 1).saturating_mul(y1 - y0 + 1);
+            if !(1..=MAX_CELLS_PER_ITEM).contains(&count) {
+                idx.large.push(i);
+                continue;
+            }
             for cx in x0..=x1 {
                 for cy in y0..=y1 {
                     idx.cells.entry((cx, cy)).or_default().push(i);
@@ -29,6 +41,7 @@ impl GridIndex {
     }
 
     fn cell_of(&self, v: f64) -> i64 {
+        // `as` saturates: NaN -> 0, huge -> i64 limits; callers pass finite values.
         (v / self.cell).floor() as i64
     }
 
@@ -39,15 +52,15 @@ impl GridIndex {
     /// Items whose box may contain the point.
     pub fn query_point(&self, p: Vec2) -> impl Iterator<Item = usize> + '_ {
         let key = (self.cell_of(p.x), self.cell_of(p.y));
-        self.cells.get(&key).into_iter().flatten().copied()
+        self.cells.get(&key).into_iter().flatten().copied().chain(self.large.iter().copied())
     }
 
     /// Items whose box may touch `area`, each once, in ascending order.
     pub fn query(&self, area: &Aabb) -> impl Iterator<Item = usize> {
-        let mut out: Vec<usize> = Vec::new();
+        let mut out: Vec<usize> = self.large.clone();
         if !area.is_empty() && area.min.is_finite() && area.max.is_finite() {
             let (x0, y0, x1, y1) = self.cell_range(area);
-            // Far-away queries (an agent 1e9 m off the map) must not loop for ever.
+            // A query area wider than the whole grid scans the cells instead.
             if (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) <= self.cells.len() as i64 * 4 + 64 {
                 for cx in x0..=x1 {
                     for cy in y0..=y1 {
@@ -65,5 +78,21 @@ impl GridIndex {
         out.sort_unstable();
         out.dedup();
         out.into_iter()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn huge_items_do_not_fill_the_grid() {
+        let big = Aabb { min: Vec2::new(-1.0e5, -1.0e5), max: Vec2::new(1.0e5, 1.0e5) };
+        let small = Aabb { min: Vec2::new(1.0, 1.0), max: Vec2::new(2.0, 2.0) };
+        let idx = GridIndex::build(16.0, [big, small].into_iter());
+        assert_eq!(idx.cells.len(), 1);
+        assert_eq!(idx.query_point(Vec2::new(1.5, 1.5)).collect::<Vec<_>>(), vec![1, 0]);
+        assert_eq!(idx.query(&small).collect::<Vec<_>>(), vec![0, 1]);
+        assert_eq!(idx.query(&Aabb { min: Vec2::new(500.0, 500.0), max: Vec2::new(501.0, 501.0) }).collect::<Vec<_>>(), vec![0]);
     }
 }

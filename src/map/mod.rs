@@ -11,6 +11,7 @@ pub mod projection;
 pub mod sumo;
 
 mod index;
+mod load_util;
 
 use crate::error::{Error, Result};
 use crate::geometry::{distance_to_polygon_boundary, point_in_polygon, Aabb, OrientedBox, Vec2};
@@ -214,6 +215,11 @@ impl Map {
         }
         for p in parts.boundaries.iter().flat_map(|b| b.points.iter()) {
             bounds.include(*p);
+        }
+        // Stop lines too: one far away would make the stop-line index huge.
+        for s in &parts.stop_lines {
+            bounds.include(s.a);
+            bounds.include(s.b);
         }
         let extent = (bounds.max.x - bounds.min.x).max(bounds.max.y - bounds.min.y);
         if extent > MAX_EXTENT {

@@ -1,9 +1,527 @@
-//! Being written (placeholder until the loader lands).
-use crate::error::{Error, Result};
-use crate::map::{LoadOptions, Map};
-pub fn load_file(path: &std::path::Path, _opts: &LoadOptions) -> Result<Map> {
-    Err(Error::map_format(format!("{}: loader not written yet", path.display())))
+//! SUMO road networks (`.net.xml`, as written by netconvert/netgenerate).
+//!
+//! - Coordinates are kept as they are in the file (network coordinates,
+//!   already shifted by `<location netOffset>`); [`net_offset`] reads the
+//!   offset for hosts that need geographic or original coordinates.
+//! - Lanes: every `<lane shape width>` (default width 3.2 m) of every
+//!   `<edge>`, internal ones (`function="internal"`) included, becomes a
+//!   polygon: the centre line offset by +-width/2 with mitre joins (a mitre
+//!   is at most 3 half-widths long). Left out: lanes of `crossing`,
+//!   `walkingarea` and `connector` edges, and lanes that allow no road motor
+//!   vehicle. A class is allowed by `allow` when listed there (or `all`), else
+//!   by `disallow` when not listed there (nor `all`), else always; road motor
+//!   vehicles are passenger, private, taxi, bus, coach, delivery, truck,
+//!   trailer, emergency, authority, army, vip, hov, evehicle, motorcycle. So
+//!   sidewalks (`allow="pedestrian"`), bike lanes and rail are left out, and
+//!   bus lanes kept (they are road surface).
+//! - Junctions: the `shape` of every `<junction>` except `type="internal"`
+//!   and `type="district"`, when it encloses an area.
+//! - Boundaries, normal edges only, over the edge's kept lanes by index: the
+//!   outer border of the outermost lanes is RoadEdge, the border between two
+//!   lanes with consecutive indices Dashed (a left-out lane in between makes
+//!   both sides RoadEdge). `<net lefthand="true">` is honoured.
+//! - Traffic lights: each `<connection tl linkIndex>` from a kept lane is the
+//!   light `"{tl}:{linkIndex}"` (connections sharing tl and linkIndex share
+//!   it), with a stop line across the end of the lane `{from}_{fromLane}`:
+//!   perpendicular to its last segment, one lane width long, centred on its
+//!   last point, direction along the last segment. Connections from
+//!   left-out lanes (bike lanes, crossings) make no light.
+//! - Programs: the first `<tlLogic>` of each id (the first programID in the
+//!   file). Its lights are `"{id}:{i}"` for every index i that is a light,
+//!   in index order; state characters r, s -> Red; y, u -> Yellow; G, g ->
+//!   Green; o, O -> Off. Actuated and delay-based programs run as fixed-time
+//!   with their phases' `duration`. SUMO's `offset` delays the cycle (the
+//!   first phase starts at time `offset`; checked with sumo 1.28), so our
+//!   offset, the time into the cycle at time 0, is `-offset` modulo the cycle.
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+use super::load_util::{format_error, parse_f64, parse_shape, parse_xml, read_map_file, required_attr};
+use super::{BoundaryKind, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine};
+use crate::error::Result;
+use crate::geometry::Vec2;
+
+/// Loads a SUMO `.net.xml` file.
+pub fn load_file(path: &Path, opts: &LoadOptions) -> Result<Map> {
+    let (text, source) = read_map_file(path)?;
+    parse_str(&text, &source, opts)
 }
-pub fn parse_str(_text: &str, source: &str, _opts: &LoadOptions) -> Result<Map> {
-    Err(Error::map_format(format!("{source}: loader not written yet")))
+
+/// Parses a SUMO network; `source` names it in error messages.
+pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
+    let doc = parse_xml(text, source)?;
+    let root = doc.root_element();
+    if !root.has_tag_name("net") {
+        return Err(format_error(source, format!("root element is <{}>, expected <net>", root.tag_name().name())));
+    }
+    let mut net = Net { source, parts: MapParts::default(), lanes: HashMap::new(), side: 1.0 };
+    if root.attribute("lefthand") == Some("true") {
+        net.side = -1.0;
+    }
+    let children = || root.children().filter(|c| c.is_element());
+    for el in children().filter(|c| c.has_tag_name("edge")) {
+        net.edge(el)?;
+    }
+    for el in children().filter(|c| c.has_tag_name("junction")) {
+        net.junction(el)?;
+    }
+    let mut lights = Lights::default();
+    for el in children().filter(|c| c.has_tag_name("connection")) {
+        net.connection(el, &mut lights)?;
+    }
+    let mut seen_programs = HashSet::new();
+    for el in children().filter(|c| c.has_tag_name("tlLogic")) {
+        let id = required_attr(el, "id", source, "a <tlLogic>")?;
+        if seen_programs.insert(id) {
+            net.program(el, id, &lights)?;
+        }
+    }
+    net.parts.light_ids = lights.ids;
+    Map::new(net.parts, source, opts)
+}
+
+/// The `netOffset` of `<location>`: what netconvert added to the original
+/// (projected) coordinates. None when absent or unreadable.
+pub fn net_offset(text: &str) -> Option<Vec2> {
+    let doc = roxmltree::Document::parse(text).ok()?;
+    let loc = doc.root_element().children().find(|c| c.has_tag_name("location"))?;
+    let (x, y) = loc.attribute("netOffset")?.split_once(',')?;
+    let p = Vec2::new(x.trim().parse().ok()?, y.trim().parse().ok()?);
+    p.is_finite().then_some(p)
+}
+
+const DEFAULT_LANE_WIDTH: f64 = 3.2;
+/// Longest mitre, in half-widths: sharper corners are clipped.
+const MITRE_LIMIT: f64 = 3.0;
+/// Vehicle classes whose lanes are road surface (see the module docs).
+const ROAD_VEHICLES: [&str; 15] = [
+    "passenger",
+    "private",
+    "taxi",
+    "bus",
+    "coach",
+    "delivery",
+    "truck",
+    "trailer",
+    "emergency",
+    "authority",
+    "army",
+    "vip",
+    "hov",
+    "evehicle",
+    "motorcycle",
+];
+
+/// What a connection needs of its incoming lane.
+struct LaneEnd {
+    end: Vec2,
+    direction: Vec2,
+    width: f64,
+    kept: bool,
+}
+
+struct Net<'s> {
+    source: &'s str,
+    parts: MapParts,
+    /// Every lane by id, kept or not, so that connections can be checked.
+    lanes: HashMap<String, LaneEnd>,
+    /// +1 for right-hand traffic (lane index grows leftwards), -1 for left-hand.
+    side: f64,
+}
+
+/// Light ids in order of first appearance, and the stop lines made so far.
+#[derive(Default)]
+struct Lights {
+    ids: Vec<String>,
+    index: HashMap<String, usize>,
+    stops: HashSet<(String, usize)>,
+}
+
+/// One parsed lane: its index within the edge, centre line (consecutive
+/// duplicates removed) and width.
+struct Lane {
+    index: i64,
+    shape: Vec<Vec2>,
+    width: f64,
+    kept: bool,
+}
+
+impl Net<'_> {
+    fn edge(&mut self, el: roxmltree::Node) -> Result<()> {
+        let src = self.source;
+        let edge_id = required_attr(el, "id", src, "an <edge>")?;
+        let function = el.attribute("function").unwrap_or("normal");
+        let road_function = !matches!(function, "crossing" | "walkingarea" | "connector");
+        let mut lanes = Vec::new();
+        for (pos, l) in el.children().filter(|c| c.is_element() && c.has_tag_name("lane")).enumerate() {
+            let lane = self.lane(l, edge_id, pos, road_function)?;
+            lanes.push(lane);
+        }
+        for lane in lanes.iter().filter(|l| l.kept) {
+            let half = lane.width / 2.0;
+            let mut poly = offset_polyline(&lane.shape, half);
+            poly.extend(offset_polyline(&lane.shape, -half).into_iter().rev());
+            self.parts.drivable.push(poly);
+        }
+        if function == "normal" {
+            self.edge_boundaries(lanes);
+        }
+        Ok(())
+    }
+
+    fn lane(&mut self, l: roxmltree::Node, edge_id: &str, pos: usize, road_function: bool) -> Result<Lane> {
+        let src = self.source;
+        let id = required_attr(l, "id", src, format_args!("edge '{edge_id}': a <lane>"))?;
+        let what = format!("lane '{id}'");
+        let index = match l.attribute("index") {
+            Some(v) => v.trim().parse::<i64>().map_err(|_| format_error(src, format!("{what}: index '{v}' is not an integer")))?,
+            None => pos as i64,
+        };
+        let width = match l.attribute("width") {
+            Some(v) => parse_f64(src, format_args!("{what}: width"), v)?,
+            None => DEFAULT_LANE_WIDTH,
+        };
+        // netconvert writes -1 for "default width" in some plain outputs.
+        let width = if width > 0.0 { width } else { DEFAULT_LANE_WIDTH };
+        let shape = dedup(parse_shape(src, &what, required_attr(l, "shape", src, &what)?)?);
+        let (Some(&end), Some(before)) = (shape.last(), shape.len().checked_sub(2).and_then(|i| shape.get(i))) else {
+            return Err(format_error(src, format!("{what}: shape has fewer than 2 distinct points")));
+        };
+        let kept = road_function && allows_road_vehicles(l.attribute("allow"), l.attribute("disallow"));
+        let direction = (end - *before).normalized();
+        self.lanes.insert(id.to_string(), LaneEnd { end, direction, width, kept });
+        Ok(Lane { index, shape, width, kept })
+    }
+
+    /// The outer borders of a normal edge's kept lanes (RoadEdge) and the
+    /// borders between neighbours (Dashed).
+    fn edge_boundaries(&mut self, mut lanes: Vec<Lane>) {
+        lanes.retain(|l| l.kept);
+        lanes.sort_by_key(|l| l.index);
+        let s = self.side;
+        // Offset of a lane's border towards higher (+1) or lower (-1) indices.
+        let border = |l: &Lane, towards: f64| offset_polyline(&l.shape, s * towards * l.width / 2.0);
+        for (i, lane) in lanes.iter().enumerate() {
+            let below = i.checked_sub(1).and_then(|j| lanes.get(j));
+            let above = lanes.get(i + 1);
+            // The border to the lower neighbour was drawn with that neighbour.
+            if below.map_or(true, |b| b.index.checked_add(1) != Some(lane.index)) {
+                self.parts.boundaries.push(LaneBoundary { points: border(lane, -1.0), kind: BoundaryKind::RoadEdge });
+            }
+            let kind = match above {
+                Some(a) if Some(a.index) == lane.index.checked_add(1) => BoundaryKind::Dashed,
+                _ => BoundaryKind::RoadEdge,
+            };
+            self.parts.boundaries.push(LaneBoundary { points: border(lane, 1.0), kind });
+        }
+    }
+
+    fn junction(&mut self, el: roxmltree::Node) -> Result<()> {
+        let src = self.source;
+        let id = required_attr(el, "id", src, "a <junction>")?;
+        if matches!(el.attribute("type"), Some("internal" | "district")) {
+            return Ok(());
+        }
+        let Some(shape) = el.attribute("shape") else { return Ok(()) };
+        let poly = dedup(parse_shape(src, format_args!("junction '{id}'"), shape)?);
+        // Dead ends get zero-area shapes: nothing to drive on.
+        if poly.len() >= 3 && polygon_area(&poly).abs() > 1e-6 {
+            self.parts.drivable.push(poly);
+        }
+        Ok(())
+    }
+
+    fn connection(&mut self, el: roxmltree::Node, lights: &mut Lights) -> Result<()> {
+        let Some(tl) = el.attribute("tl") else { return Ok(()) };
+        let src = self.source;
+        let from = required_attr(el, "from", src, "a <connection>")?;
+        let what = format!("connection from '{from}'");
+        let from_lane = required_attr(el, "fromLane", src, &what)?;
+        let link = required_attr(el, "linkIndex", src, &what)?;
+        let link: usize =
+            link.trim().parse().map_err(|_| format_error(src, format!("{what}: linkIndex '{link}' is not a non-negative integer")))?;
+        let lane_id = format!("{from}_{}", from_lane.trim());
+        let lane = self.lanes.get(&lane_id).ok_or_else(|| format_error(src, format!("{what}: lane '{lane_id}' does not exist")))?;
+        if !lane.kept {
+            return Ok(());
+        }
+        let id = format!("{tl}:{link}");
+        let light = match lights.index.get(&id) {
+            Some(&i) => i,
+            None => {
+                lights.index.insert(id.clone(), lights.ids.len());
+                lights.ids.push(id);
+                lights.ids.len() - 1
+            }
+        };
+        if lights.stops.insert((lane_id, light)) {
+            let across = lane.direction.perp() * (lane.width / 2.0);
+            let stop = StopLine { a: lane.end - across, b: lane.end + across, direction: lane.direction, light };
+            self.parts.stop_lines.push(stop);
+        }
+        Ok(())
+    }
+
+    fn program(&mut self, el: roxmltree::Node, id: &str, lights: &Lights) -> Result<()> {
+        let src = self.source;
+        let what = format!("tlLogic '{id}'");
+        let mut states: Vec<(f64, Vec<char>)> = Vec::new();
+        for (k, ph) in el.children().filter(|c| c.is_element() && c.has_tag_name("phase")).enumerate() {
+            let d = parse_f64(
+                src,
+                format_args!("{what} phase {k}: duration"),
+                required_attr(ph, "duration", src, format_args!("{what} phase {k}"))?,
+            )?;
+            let state = required_attr(ph, "state", src, format_args!("{what} phase {k}"))?;
+            states.push((d, state.chars().collect()));
+        }
+        if states.is_empty() {
+            return Err(format_error(src, format!("{what} has no phases")));
+        }
+        // (link index, light index) for the links of this tl that are lights, in index order.
+        let prefix = format!("{id}:");
+        let mut links: Vec<(usize, usize)> =
+            lights.ids.iter().enumerate().filter_map(|(l, name)| Some((name.strip_prefix(&prefix)?.parse::<usize>().ok()?, l))).collect();
+        links.sort_unstable();
+        if links.is_empty() {
+            return Ok(());
+        }
+        let mut phases = Vec::new();
+        for (k, (duration, chars)) in states.iter().enumerate() {
+            let mut ph = LightPhase { duration: *duration, states: Vec::with_capacity(links.len()) };
+            for &(i, _) in &links {
+                let c = chars.get(i).ok_or_else(|| format_error(src, format!("{what} phase {k}: state has no link {i}")))?;
+                ph.states
+                    .push(light_state(*c).ok_or_else(|| format_error(src, format!("{what} phase {k}: unknown state '{c}' for link {i}")))?);
+            }
+            phases.push(ph);
+        }
+        let offset = match el.attribute("offset") {
+            Some(v) => parse_f64(src, format_args!("{what}: offset"), v)?,
+            None => 0.0,
+        };
+        let cycle: f64 = phases.iter().map(|p| p.duration).sum();
+        let offset = if cycle > 0.0 && cycle.is_finite() { (-offset).rem_euclid(cycle) } else { 0.0 };
+        let lights_of = links.iter().map(|&(_, l)| l).collect();
+        self.parts.programs.push(LightProgram { name: id.to_string(), lights: lights_of, phases, offset });
+        Ok(())
+    }
+}
+
+fn light_state(c: char) -> Option<LightState> {
+    Some(match c {
+        'r' | 's' => LightState::Red,
+        'y' | 'u' => LightState::Yellow,
+        'G' | 'g' => LightState::Green,
+        'o' | 'O' => LightState::Off,
+        _ => return None,
+    })
+}
+
+/// Whether a lane with these `allow`/`disallow` lists admits any road motor vehicle.
+fn allows_road_vehicles(allow: Option<&str>, disallow: Option<&str>) -> bool {
+    let has = |list: &str, class: &str| list.split_whitespace().any(|c| c == class || c == "all");
+    ROAD_VEHICLES.iter().any(|class| match (allow, disallow) {
+        (Some(a), _) => has(a, class),
+        (None, Some(d)) => !has(d, class),
+        (None, None) => true,
+    })
+}
+
+/// Drops consecutive points closer than a micrometre (zero-length segments
+/// have no direction).
+fn dedup(points: Vec<Vec2>) -> Vec<Vec2> {
+    let mut out: Vec<Vec2> = Vec::with_capacity(points.len());
+    for p in points {
+        if out.last().map_or(true, |q| (p - *q).norm() > 1e-6) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Signed area (positive counter-clockwise).
+fn polygon_area(poly: &[Vec2]) -> f64 {
+    let n = poly.len();
+    (0..n).filter_map(|i| Some(poly.get(i)?.cross(*poly.get((i + 1) % n)?))).sum::<f64>() / 2.0
+}
+
+/// The polyline moved sideways by `d` (positive to the left) with mitre
+/// joins. Expects no zero-length segments.
+fn offset_polyline(line: &[Vec2], d: f64) -> Vec<Vec2> {
+    let normals: Vec<Vec2> = line.windows(2).map(|w| (w[1] - w[0]).normalized().perp()).collect();
+    let mut out = Vec::with_capacity(line.len());
+    for (i, p) in line.iter().enumerate() {
+        let before = i.checked_sub(1).and_then(|j| normals.get(j));
+        let n = match (before, normals.get(i)) {
+            (Some(a), Some(b)) => mitre(*a, *b),
+            (Some(a), None) | (None, Some(a)) => *a,
+            (None, None) => continue,
+        };
+        out.push(*p + n * d);
+    }
+    out
+}
+
+/// The mitre vector between two unit normals: along their bisector, long
+/// enough that the offset lines meet, clipped at [`MITRE_LIMIT`].
+fn mitre(a: Vec2, b: Vec2) -> Vec2 {
+    let m = (a + b).normalized();
+    let cos_half = m.dot(a);
+    if m.norm() == 0.0 {
+        a // a full reversal: no bisector
+    } else if cos_half < 1.0 / MITRE_LIMIT {
+        m * MITRE_LIMIT
+    } else {
+        m * (1.0 / cos_half)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::ErrorKind;
+
+    fn fixture(name: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/maps").join(name)
+    }
+
+    fn tiny() -> Map {
+        load_file(&fixture("tiny.net.xml"), &LoadOptions::default()).unwrap_or_else(|e| panic!("{}", e.message))
+    }
+
+    fn count(map: &Map, kind: BoundaryKind) -> usize {
+        map.boundaries.iter().filter(|b| b.kind == kind).count()
+    }
+
+    /// tiny.net.xml: a 4-arm traffic-light junction C at (60, 60); W-E arms
+    /// with 2 car lanes each way, N-S arms 1 lane; WC has a sidewalk, EC a
+    /// bike lane (see the comment at the top of the file).
+    #[test]
+    fn tiny_net_geometry() {
+        let map = tiny();
+        // 12 normal car lanes + 19 internal car lanes + junction C (dead ends have no area).
+        assert_eq!(map.drivable.len(), 32);
+        assert!(map.is_drivable(Vec2::new(26.0, 55.2))); // WC_1
+        assert!(map.is_drivable(Vec2::new(60.0, 60.0))); // junction
+        assert!(map.is_drivable(Vec2::new(61.6, 100.0))); // CN_0
+        assert!(!map.is_drivable(Vec2::new(26.0, 52.6))); // WC_0, the sidewalk
+        assert!(!map.is_drivable(Vec2::new(100.0, 67.15))); // EC_0, the bike lane
+        assert!(!map.is_drivable(Vec2::new(30.0, 40.0))); // beside the road
+                                                          // Per normal edge: lanes + 1 borders; the inner ones dashed.
+        assert_eq!(map.boundaries.len(), 20);
+        assert_eq!(count(&map, BoundaryKind::Dashed), 4);
+        assert_eq!(count(&map, BoundaryKind::RoadEdge), 16);
+        // WC's right road edge is the curb beside the sidewalk at y = 53.6.
+        let curb = map.boundaries.iter().any(|b| b.points.iter().all(|p| (p.y - 53.6).abs() < 1e-9));
+        assert!(curb);
+    }
+
+    #[test]
+    fn tiny_net_lights() {
+        let map = tiny();
+        // Link indices 3 and 4 come from the bike lane: no light.
+        assert_eq!(map.light_ids.len(), 14);
+        assert!(map.light_index("C:3").is_none() && map.light_index("C:4").is_none());
+        assert_eq!(map.stop_lines.len(), 14);
+        // NC_0 ends at (58.4, 71.9) heading south.
+        let l1 = map.light_index("C:1").unwrap();
+        let s = map.stop_lines.iter().find(|s| s.light == l1).unwrap();
+        assert!((s.direction.x).abs() < 1e-9 && (s.direction.y + 1.0).abs() < 1e-9);
+        assert!(((s.a + s.b) * 0.5 - Vec2::new(58.4, 71.9)).norm() < 1e-9);
+        assert!(((s.a - s.b).norm() - 3.2).abs() < 1e-9);
+        assert_eq!(map.programs.len(), 1);
+        let prog = &map.programs[0];
+        assert_eq!(prog.lights.len(), 14);
+        // The fixture's offset is 10: the first phase starts at t = 10.
+        let state = |t: f64, id: &str| {
+            let li = map.light_index(id).unwrap();
+            let k = prog.lights.iter().position(|&l| l == li).unwrap();
+            prog.phase_at(t).states[k]
+        };
+        assert_eq!(state(0.0, "C:0"), LightState::Green); // phase 2, "GGgrrrrrrGGgrrrr"
+        assert_eq!(state(0.0, "C:5"), LightState::Red);
+        assert_eq!(state(10.0, "C:0"), LightState::Red); // phase 0, "rrrGggGGgrrrGGGg"
+        assert_eq!(state(10.0, "C:5"), LightState::Green);
+        assert_eq!(state(53.0, "C:5"), LightState::Yellow); // phase 1 from t = 52
+        assert_eq!(state(98.0, "C:0"), LightState::Yellow); // phase 3 at cycle time 88, "yyyr..."
+        assert_eq!(state(98.0, "C:15"), LightState::Red);
+    }
+
+    #[test]
+    fn net_offset_is_read() {
+        let text = std::fs::read_to_string(fixture("tiny.net.xml")).unwrap();
+        assert_eq!(net_offset(&text), Some(Vec2::new(60.0, 60.0)));
+        assert_eq!(net_offset("<net/>"), None);
+        assert_eq!(net_offset("<net><location netOffset='a,b'/></net>"), None);
+    }
+
+    #[test]
+    fn permissions() {
+        assert!(allows_road_vehicles(None, None));
+        assert!(!allows_road_vehicles(Some("pedestrian"), None));
+        assert!(!allows_road_vehicles(Some("bicycle"), None));
+        assert!(allows_road_vehicles(Some("bus"), None));
+        assert!(allows_road_vehicles(Some("all"), None));
+        assert!(allows_road_vehicles(None, Some("pedestrian bicycle")));
+        assert!(!allows_road_vehicles(None, Some("all")));
+        assert!(!allows_road_vehicles(Some("tram rail_urban"), None));
+    }
+
+    #[test]
+    fn offset_mitres() {
+        // A right-angle corner: the offset corner is at (d, d) diagonally, length d*sqrt(2).
+        let line = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 10.0)];
+        let left = offset_polyline(&line, 1.0);
+        assert_eq!(left.len(), 3);
+        assert!((left[1] - Vec2::new(9.0, 1.0)).norm() < 1e-9);
+        // A hairpin: the mitre is clipped at 3 offsets.
+        let hairpin = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(0.0, 0.1)];
+        let out = offset_polyline(&hairpin, 1.0);
+        assert!((out[1] - Vec2::new(10.0, 0.0)).norm() <= 3.0 + 1e-9);
+        // A full reversal does not produce NaN.
+        let back = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(5.0, 0.0)];
+        assert!(offset_polyline(&back, 1.0).iter().all(|p| p.is_finite()));
+    }
+
+    fn format_error_of(name: &str) -> String {
+        let e = load_file(&fixture(name), &LoadOptions::default()).expect_err(name);
+        assert_eq!(e.kind, ErrorKind::MapFormat, "{name}: {}", e.message);
+        assert!(e.message.contains(name), "{}", e.message);
+        e.message
+    }
+
+    #[test]
+    fn malformed_files() {
+        assert!(format_error_of("bad_truncated.net.xml").contains("malformed XML"));
+        let m = format_error_of("bad_shape.net.xml");
+        assert!(m.contains("lane 'CE_0'") && m.contains("'1x.20'"), "{m}");
+        let m = format_error_of("bad_connection.net.xml");
+        assert!(m.contains("lane 'XX_0' does not exist"), "{m}");
+        let m = format_error_of("bad_state.net.xml");
+        assert!(m.contains("tlLogic 'C' phase 0") && m.contains("'x'"), "{m}");
+        let e = load_file(&fixture("missing.net.xml"), &LoadOptions::default()).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Io);
+        assert!(e.message.contains("missing.net.xml"));
+    }
+
+    #[test]
+    fn malformed_strings() {
+        let opts = LoadOptions::default();
+        let bad = |text: &str| parse_str(text, "s.net.xml", &opts).unwrap_err().message;
+        assert!(bad("<osm/>").starts_with("s.net.xml: root element is <osm>"));
+        assert!(bad("<net><edge id='e'><lane id='e_0'/></edge></net>").contains("lane 'e_0' has no 'shape'"));
+        assert!(bad("<net><edge id='e'><lane id='e_0' shape='1,1 1,1'/></edge></net>").contains("fewer than 2"));
+        assert!(bad("<net><edge id='e'><lane id='e_0' shape='1,1 2'/></edge></net>").contains("not 'x,y'"));
+        assert!(bad("<net><edge id='e'><lane id='e_0' shape='0,0 9,0' width='w'/></edge></net>").contains("width"));
+        let one_lane = "<net><edge id='e'><lane id='e_0' shape='0,0 9,0'/></edge>";
+        let tl = |rest: &str| format!("{one_lane}<connection from='e' to='f' fromLane='0' toLane='0' tl='t' linkIndex='0'/>{rest}</net>");
+        assert!(parse_str(&tl(""), "ok", &opts).is_ok());
+        assert!(bad(&tl("<tlLogic id='t'/>")).contains("tlLogic 't' has no phases"));
+        assert!(bad(&tl("<tlLogic id='t'><phase duration='0' state='G'/></tlLogic>")).contains("duration 0"));
+        assert!(bad(&tl("<tlLogic id='t'><phase duration='5' state=''/></tlLogic>")).contains("has no link 0"));
+        let bad_link = format!("{one_lane}<connection from='e' fromLane='0' tl='t' linkIndex='-1'/></net>");
+        assert!(bad(&bad_link).contains("linkIndex '-1'"));
+    }
 }
