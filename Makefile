@@ -56,6 +56,9 @@ $(PYENV)/.installed: onnx/requirements-test.txt | $(BUILD)
 test-python: $(PYENV)/.installed lib
 	$(PYENV)/bin/python -m pytest -q onnx/tests
 
+# Host integration (mk/install.mk) and hardening (mk/hardening.mk) targets.
+-include mk/*.mk
+
 header:
 	CITRA_UPDATE_HEADER=1 $(CARGO) test --test header
 
