@@ -185,11 +185,15 @@ impl Net<'_> {
         // netconvert writes -1 for "default width" in some plain outputs.
         let width = if width > 0.0 { width } else { DEFAULT_LANE_WIDTH };
         let shape = dedup(parse_shape(src, &what, required_attr(l, "shape", src, &what)?)?);
-        let (Some(&end), Some(before)) = (shape.last(), shape.len().checked_sub(2).and_then(|i| shape.get(i))) else {
-            return Err(format_error(src, format!("{what}: shape has fewer than 2 distinct points")));
-        };
         let kept = road_function && allows_road_vehicles(l.attribute("allow"), l.attribute("disallow"));
-        let direction = (end - *before).normalized();
+        // netconvert writes zero-length internal lanes (all points equal) at
+        // some junctions: they cover no ground, so keep them out of the
+        // drivable area instead of refusing the whole net.
+        let (end, direction, kept) = match (shape.last(), shape.len().checked_sub(2).and_then(|i| shape.get(i))) {
+            (Some(&end), Some(before)) => (end, (end - *before).normalized(), kept),
+            (Some(&end), None) => (end, Vec2::new(1.0, 0.0), false),
+            _ => return Err(format_error(src, format!("{what}: empty shape"))),
+        };
         self.lanes.insert(id.to_string(), LaneEnd { end, direction, width, kept });
         Ok(Lane { index, shape, width, kept })
     }
@@ -239,6 +243,11 @@ impl Net<'_> {
         let what = format!("connection from '{from}'");
         let from_lane = required_attr(el, "fromLane", src, &what)?;
         let link = required_attr(el, "linkIndex", src, &what)?;
+        // netconvert writes linkIndex="-1" for connections a traffic light does
+        // not control (e.g. some turns at Berlin's junctions): no light for them.
+        if link.trim() == "-1" {
+            return Ok(());
+        }
         let link: usize =
             link.trim().parse().map_err(|_| format_error(src, format!("{what}: linkIndex '{link}' is not a non-negative integer")))?;
         let lane_id = format!("{from}_{}", from_lane.trim());
@@ -512,7 +521,7 @@ mod tests {
         let bad = |text: &str| parse_str(text, "s.net.xml", &opts).unwrap_err().message;
         assert!(bad("<osm/>").starts_with("s.net.xml: root element is <osm>"));
         assert!(bad("<net><edge id='e'><lane id='e_0'/></edge></net>").contains("lane 'e_0' has no 'shape'"));
-        assert!(bad("<net><edge id='e'><lane id='e_0' shape='1,1 1,1'/></edge></net>").contains("fewer than 2"));
+        assert!(bad("<net><edge id='e'><lane id='e_0' shape='1,1 1,1'/></edge></net>").contains("no drivable area"));
         assert!(bad("<net><edge id='e'><lane id='e_0' shape='1,1 2'/></edge></net>").contains("not 'x,y'"));
         assert!(bad("<net><edge id='e'><lane id='e_0' shape='0,0 9,0' width='w'/></edge></net>").contains("width"));
         let one_lane = "<net><edge id='e'><lane id='e_0' shape='0,0 9,0'/></edge>";
