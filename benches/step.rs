@@ -163,8 +163,23 @@ fn main() {
             scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
         }
         let mut marks = Vec::new();
+        let respawn = spawn(&map, 1000, 7);
+        let ids: Vec<u64> = scene.agents().map(|a| a.id).collect();
         let t0 = Instant::now();
         for s in 0..a.long {
+            // Keep the traffic on the map: every 50 steps, agents that went off
+            // road start again elsewhere with new controls.
+            if s % 50 == 0 {
+                for (k, id) in ids.iter().enumerate() {
+                    if scene.agent(*id).unwrap().infractions.off_road {
+                        let st = respawn[(s / 50 + k) % respawn.len()];
+                        scene.set_state(*id, st).unwrap();
+                        let ahead = Vec2::new(st.x + 30.0 * st.heading.cos(), st.y + 30.0 * st.heading.sin());
+                        scene.set_waypoints(*id, &[ahead]).unwrap();
+                        scene.set_target_speed(*id, if k % 2 == 0 { Some(4.0 + (k % 7) as f64) } else { None }).unwrap();
+                    }
+                }
+            }
             scene.step().unwrap();
             if s == 999 || (s + 1) % (a.long / 5).max(1) == 0 {
                 marks.push((s + 1, rss_kib("VmRSS:"), t0.elapsed().as_secs_f64()));

@@ -26,8 +26,8 @@ impl GridIndex {
                 continue;
             }
             let (x0, y0, x1, y1) = idx.cell_range(&b);
-            let count = (x1 - x0 + 1).saturating_mul(y1 - y0 + 1);
-            if !(1..=MAX_CELLS_PER_ITEM).contains(&count) {
+            let count = span(x0, x1).saturating_mul(span(y0, y1));
+            if !(1..=MAX_CELLS_PER_ITEM as i128).contains(&count) {
                 idx.large.push(i);
                 continue;
             }
@@ -61,7 +61,10 @@ impl GridIndex {
         if !area.is_empty() && area.min.is_finite() && area.max.is_finite() {
             let (x0, y0, x1, y1) = self.cell_range(area);
             // A query area wider than the whole grid scans the cells instead.
-            if (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) <= self.cells.len() as i64 * 4 + 64 {
+            // i128: a huge finite area spans i64::MIN..=i64::MAX cells, whose
+            // count overflows i64 (a debug panic, and in release a wrap to a
+            // small number that made this loop run practically forever).
+            if span(x0, x1).saturating_mul(span(y0, y1)) <= self.cells.len() as i128 * 4 + 64 {
                 for cx in x0..=x1 {
                     for cy in y0..=y1 {
                         if let Some(v) = self.cells.get(&(cx, cy)) {
@@ -79,6 +82,11 @@ impl GridIndex {
         out.dedup();
         out.into_iter()
     }
+}
+
+/// The number of cells from `a` to `b` inclusive, without overflow.
+fn span(a: i64, b: i64) -> i128 {
+    b as i128 - a as i128 + 1
 }
 
 #[cfg(test)]

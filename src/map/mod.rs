@@ -263,14 +263,14 @@ impl Map {
     /// Distance from p to the drivable area (0 inside), searched up to
     /// `max_search` metres; returns `max_search` when nothing is that close.
     pub fn distance_to_drivable(&self, p: Vec2, max_search: f64) -> f64 {
+        // Most queried points are on the road: one grid cell answers that.
+        if self.is_drivable(p) {
+            return 0.0;
+        }
         let area = Aabb { min: p, max: p }.expanded(max_search);
         let mut best = max_search;
         for i in self.drivable_index.query(&area) {
-            let poly = &self.drivable[i];
-            if point_in_polygon(p, poly) {
-                return 0.0;
-            }
-            best = best.min(distance_to_polygon_boundary(p, poly));
+            best = best.min(distance_to_polygon_boundary(p, &self.drivable[i]));
         }
         best
     }

@@ -530,7 +530,10 @@ mod tests {
         assert!(bad(&tl("<tlLogic id='t'/>")).contains("tlLogic 't' has no phases"));
         assert!(bad(&tl("<tlLogic id='t'><phase duration='0' state='G'/></tlLogic>")).contains("duration 0"));
         assert!(bad(&tl("<tlLogic id='t'><phase duration='5' state=''/></tlLogic>")).contains("has no link 0"));
-        let bad_link = format!("{one_lane}<connection from='e' fromLane='0' tl='t' linkIndex='-1'/></net>");
-        assert!(bad(&bad_link).contains("linkIndex '-1'"));
+        // linkIndex -1 marks a connection the light does not control: no light.
+        let uncontrolled = format!("{one_lane}<connection from='e' fromLane='0' tl='t' linkIndex='-1'/></net>");
+        assert!(parse_str(&uncontrolled, "ok", &opts).unwrap().light_ids.is_empty());
+        let bad_link = format!("{one_lane}<connection from='e' fromLane='0' tl='t' linkIndex='-2'/></net>");
+        assert!(bad(&bad_link).contains("linkIndex '-2'"));
     }
 }

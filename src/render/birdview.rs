@@ -69,7 +69,6 @@ fn front_part(b: &OrientedBox) -> [Vec2; 4] {
 /// [0, 1], channel order as in `spec`). `out.len()` must be `spec.len()`.
 pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]) {
     assert_eq!(out.len(), spec.len(), "birdview buffer size");
-    out.fill(0.0);
     let frame = EgoFrame::new(spec, &input.ego);
     let radius = spec.view_radius();
     let view = Aabb { min: input.ego.center, max: input.ego.center }.expanded(radius);
@@ -79,7 +78,11 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
     let mut static_planes: [Option<usize>; 2] = [None, None];
     for (k, ch) in spec.channels.iter().enumerate() {
         let base = k * plane_len;
-        let mut plane = Plane { data: &mut out[base..base + plane_len], width: w, height: h };
+        let data = &mut out[base..base + plane_len];
+        if !matches!(ch, Channel::DrivableArea | Channel::LaneBoundaries) {
+            data.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let mut plane = Plane { data, width: w, height: h };
         match ch {
             Channel::DrivableArea => static_planes[0] = Some(base),
             Channel::LaneBoundaries => static_planes[1] = Some(base),
@@ -126,7 +129,13 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
 /// Resamples the map tiles under every pixel centre.
 fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, view: &Aabb, out: &mut [f32], planes: [Option<usize>; 2]) {
     let style = TileStyle::for_birdview(spec.meters_per_pixel);
-    let Some(window) = TileWindow::new(map, style, view) else { return };
+    let Some(window) = TileWindow::new(map, style, view) else {
+        // Nothing of the map in view: the static planes are empty.
+        for b in planes.iter().flatten() {
+            out[*b..*b + spec.plane_len()].iter_mut().for_each(|v| *v = 0.0);
+        }
+        return;
+    };
     let mpp = spec.meters_per_pixel;
     let (w, h) = (spec.width as usize, spec.height as usize);
     // World position of pixel (0, 0)'s centre, and the steps along a row and down a column.
@@ -135,17 +144,31 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, view: &Aabb, ou
     let start = frame.center + frame.forward * f0 + frame.left * l0;
     let step_col = frame.left * -mpp;
     let step_row = frame.forward * -mpp;
-    let mut row_values = vec![[0.0f32; 2]; w];
-    for row in 0..h {
-        window.sample_row(start + step_row * row as f64, step_col, &mut row_values);
-        for (col, v) in row_values.iter().enumerate() {
-            let i = row * w + col;
-            if let Some(b) = planes[0] {
-                out[b + i] = v[0];
-            }
-            if let Some(b) = planes[1] {
-                out[b + i] = v[1];
-            }
+    // Split the output into the two static planes, then walk their rows.
+    let (mut d_plane, mut l_plane): (Option<&mut [f32]>, Option<&mut [f32]>) = (None, None);
+    let mut rest: &mut [f32] = out;
+    let mut offset = 0;
+    let mut starts: Vec<(usize, usize)> = planes.iter().enumerate().filter_map(|(k, p)| p.map(|b| (b, k))).collect();
+    starts.sort_unstable();
+    for (b, k) in starts {
+        let (_, tail) = std::mem::take(&mut rest).split_at_mut(b - offset);
+        let (plane, tail) = tail.split_at_mut(w * h);
+        rest = tail;
+        offset = b + w * h;
+        if k == 0 {
+            d_plane = Some(plane);
+        } else {
+            l_plane = Some(plane);
         }
+    }
+    for row in 0..h {
+        let span = row * w..(row + 1) * w;
+        window.sample_row(
+            start + step_row * row as f64,
+            step_col,
+            d_plane.as_deref_mut().map(|p| &mut p[span.clone()]),
+            l_plane.as_deref_mut().map(|p| &mut p[span.clone()]),
+            w,
+        );
     }
 }

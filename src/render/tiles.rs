@@ -31,12 +31,12 @@ const MAX_TILES: usize = 4096;
 /// so that every bilinear footprint lies within one tile.
 const STORED: usize = TILE + 1;
 
-/// Two 8-bit layers per texel: [drivable area, lane boundaries], STORED x
-/// STORED texels.
+/// Two 8-bit layers per texel packed in a u16 (drivable area in the low
+/// byte, lane boundaries in the high byte), STORED x STORED texels.
 #[derive(Debug)]
 pub struct Tile {
     /// Empty for a tile with nothing drawn (most of a large map's bounding box).
-    pub texels: Vec<[u8; 2]>,
+    pub texels: Vec<u16>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -142,12 +142,12 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
     if !any && lines.is_empty() {
         return Tile { texels: Vec::new() };
     }
-    let mut texels = vec![[0u8; 2]; STORED * STORED];
+    let mut texels = vec![0u16; STORED * STORED];
     if let (true, Some(path)) = (any, drivable.finish()) {
         if let Some(mut mask) = Mask::new(STORED as u32, STORED as u32) {
             mask.fill_path(&path, FillRule::Winding, true, Transform::identity());
             for (t, m) in texels.iter_mut().zip(mask.data()) {
-                t[0] = *m;
+                *t |= *m as u16;
             }
         }
     }
@@ -167,7 +167,7 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
                 }
             }
             for (t, m) in texels.iter_mut().zip(mask.data()) {
-                t[1] = *m;
+                *t |= (*m as u16) << 8;
             }
         }
     }
@@ -219,7 +219,7 @@ impl TileWindow {
     /// The texels of the tile holding global texel (u, v), or None outside
     /// the window or for an empty tile.
     #[inline]
-    fn tile_at(&self, u: i64, v: i64) -> Option<&[[u8; 2]]> {
+    fn tile_at(&self, u: i64, v: i64) -> Option<&[u16]> {
         let ti = (u >> TILE_SHIFT) - self.i0;
         let tj = (v >> TILE_SHIFT) - self.j0;
         if ti < 0 || tj < 0 || ti >= self.cols || tj >= self.rows {
@@ -234,11 +234,13 @@ impl TileWindow {
     }
 
     /// Samples both layers along a row of pixels: starts at world point
-    /// `start`, moves by `step` per pixel, writes `out[k]` for each pixel k.
+    /// `start`, moves by `step` per pixel, writes pixel k of the drivable and
+    /// boundary layers into `drivable[k]` and `lines[k]` when given.
     /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
     /// free of divisions and float rounding calls.
-    pub fn sample_row(&self, start: Vec2, step: Vec2, out: &mut [[f32; 2]]) {
+    pub fn sample_row(&self, start: Vec2, step: Vec2, mut drivable: Option<&mut [f32]>, mut lines: Option<&mut [f32]>, len: usize) {
         const FRAC: f64 = 65536.0;
+        const TO_UNIT: f32 = 1.0 / 255.0;
         let inv = 1.0 / self.style.texel;
         let mut u = ((start.x * inv - 0.5) * FRAC).round() as i64;
         let mut v = ((start.y * inv - 0.5) * FRAC).round() as i64;
@@ -247,36 +249,41 @@ impl TileWindow {
         // Consecutive pixels mostly stay in one tile: look it up only on change.
         let mask = TILE as i64 - 1;
         let mut cur_tile = (i64::MIN, i64::MIN);
-        let mut cur: Option<&[[u8; 2]]> = None;
-        for o in out.iter_mut() {
+        let mut cur: Option<&[u16]> = None;
+        for k in 0..len {
             let (iu, iv) = (u >> 16, v >> 16);
-            let ax = (u & 0xFFFF) as u32;
-            let ay = (v & 0xFFFF) as u32;
             let key = (iu >> TILE_SHIFT, iv >> TILE_SHIFT);
             if key != cur_tile {
                 cur_tile = key;
                 cur = self.tile_at(iu, iv);
             }
-            let q = match cur {
-                None => [[0u8, 0u8]; 4],
+            let (a, b) = match cur {
+                None => (0.0, 0.0),
                 Some(t) => {
                     let i = (iv & mask) as usize * STORED + (iu & mask) as usize;
-                    [t[i], t[i + 1], t[i + STORED], t[i + STORED + 1]]
+                    let q = [t[i], t[i + 1], t[i + STORED], t[i + STORED + 1]];
+                    if q[0] == q[1] && q[0] == q[2] && q[0] == q[3] {
+                        // Inside a uniform region (most of any view): no blending.
+                        ((q[0] & 0xFF) as f32 * TO_UNIT, (q[0] >> 8) as f32 * TO_UNIT)
+                    } else {
+                        let ax = (u & 0xFFFF) as f32 * (1.0 / FRAC as f32);
+                        let ay = (v & 0xFFFF) as f32 * (1.0 / FRAC as f32);
+                        let w = [(1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay];
+                        let mut lo = 0.0;
+                        let mut hi = 0.0;
+                        for j in 0..4 {
+                            lo += (q[j] & 0xFF) as f32 * w[j];
+                            hi += (q[j] >> 8) as f32 * w[j];
+                        }
+                        (lo * TO_UNIT, hi * TO_UNIT)
+                    }
                 }
             };
-            if q[0] == q[1] && q[0] == q[2] && q[0] == q[3] {
-                // Inside a uniform region (most of any view): no blending.
-                *o = [q[0][0] as f32 * (1.0 / 255.0), q[0][1] as f32 * (1.0 / 255.0)];
-                u += du;
-                v += dv;
-                continue;
+            if let Some(d) = drivable.as_deref_mut() {
+                d[k] = a;
             }
-            for k in 0..2 {
-                // Weights in 1/65536; products fit in u64.
-                let top = q[0][k] as u64 * (65536 - ax) as u64 + q[1][k] as u64 * ax as u64;
-                let bottom = q[2][k] as u64 * (65536 - ax) as u64 + q[3][k] as u64 * ax as u64;
-                let value = top * (65536 - ay) as u64 + bottom * ay as u64;
-                o[k] = value as f32 * (1.0 / (255.0 * 65536.0 * 65536.0));
+            if let Some(l) = lines.as_deref_mut() {
+                l[k] = b;
             }
             u += du;
             v += dv;
