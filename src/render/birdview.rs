@@ -144,31 +144,8 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, view: &Aabb, ou
     let start = frame.center + frame.forward * f0 + frame.left * l0;
     let step_col = frame.left * -mpp;
     let step_row = frame.forward * -mpp;
-    // Split the output into the two static planes, then walk their rows.
-    let (mut d_plane, mut l_plane): (Option<&mut [f32]>, Option<&mut [f32]>) = (None, None);
-    let mut rest: &mut [f32] = out;
-    let mut offset = 0;
-    let mut starts: Vec<(usize, usize)> = planes.iter().enumerate().filter_map(|(k, p)| p.map(|b| (b, k))).collect();
-    starts.sort_unstable();
-    for (b, k) in starts {
-        let (_, tail) = std::mem::take(&mut rest).split_at_mut(b - offset);
-        let (plane, tail) = tail.split_at_mut(w * h);
-        rest = tail;
-        offset = b + w * h;
-        if k == 0 {
-            d_plane = Some(plane);
-        } else {
-            l_plane = Some(plane);
-        }
-    }
     for row in 0..h {
-        let span = row * w..(row + 1) * w;
-        window.sample_row(
-            start + step_row * row as f64,
-            step_col,
-            d_plane.as_deref_mut().map(|p| &mut p[span.clone()]),
-            l_plane.as_deref_mut().map(|p| &mut p[span.clone()]),
-            w,
-        );
+        let at = |plane: Option<usize>| plane.map(|b| b + row * w);
+        window.sample_row(start + step_row * row as f64, step_col, out, at(planes[0]), at(planes[1]), w);
     }
 }

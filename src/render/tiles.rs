@@ -234,11 +234,12 @@ impl TileWindow {
     }
 
     /// Samples both layers along a row of pixels: starts at world point
-    /// `start`, moves by `step` per pixel, writes pixel k of the drivable and
-    /// boundary layers into `drivable[k]` and `lines[k]` when given.
+    /// `start`, moves by `step` per pixel, and writes pixel k of the drivable
+    /// and boundary layers to `out[drivable_at + k]` and `out[lines_at + k]`
+    /// (each only when given).
     /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
     /// free of divisions and float rounding calls.
-    pub fn sample_row(&self, start: Vec2, step: Vec2, mut drivable: Option<&mut [f32]>, mut lines: Option<&mut [f32]>, len: usize) {
+    pub fn sample_row(&self, start: Vec2, step: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize) {
         const FRAC: f64 = 65536.0;
         const TO_UNIT: f32 = 1.0 / 255.0;
         let inv = 1.0 / self.style.texel;
@@ -279,11 +280,11 @@ impl TileWindow {
                     }
                 }
             };
-            if let Some(d) = drivable.as_deref_mut() {
-                d[k] = a;
+            if let Some(d) = drivable_at {
+                out[d + k] = a;
             }
-            if let Some(l) = lines.as_deref_mut() {
-                l[k] = b;
+            if let Some(l) = lines_at {
+                out[l + k] = b;
             }
             u += du;
             v += dv;
