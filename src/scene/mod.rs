@@ -45,7 +45,7 @@ pub struct Scene {
     steps: u64,
     lights: Vec<LightState>,
     run_programs: bool,
-    /// Reused per-step buffers, so stepping allocates nothing in steady state.
+    /// Reused per-step buffers for the large arrays (birdviews, model inputs).
     scratch: Scratch,
 }
 
