@@ -33,8 +33,10 @@ demo: $(BUILD)/minimal
 
 test: test-rust test-c test-python
 
+# Benches are built, not run (harness = false binaries would run in full).
 test-rust: ort
-	$(CARGO) test --all-targets
+	$(CARGO) test
+	$(CARGO) build --release --benches
 
 # C examples and C tests under AddressSanitizer + UBSan; the header as C++ too.
 test-c: lib | $(BUILD)
