@@ -61,7 +61,7 @@ test-python: $(PYENV)/.installed lib
 # Host integration (mk/install.mk) and hardening (mk/hardening.mk) targets.
 -include mk/*.mk
 # Added here, after the include: prerequisites are read when the rule is parsed.
-test: $(INTEGRATION_TESTS)
+test: $(INTEGRATION_TESTS) $(HARDENING_TESTS)
 
 header:
 	CITRA_UPDATE_HEADER=1 $(CARGO) test --test header

@@ -95,9 +95,10 @@ pub unsafe extern "C" fn citra_scene_render_topdown(scene_ptr: *const citra_scen
             return Err(CError::new(citra_status::InvalidArgument, format!("stride {stride} is less than 4 x width = {}", v.width as usize * 4)));
         }
         let len = stride.checked_mul(v.height as usize).ok_or_else(|| CError::new(citra_status::InvalidArgument, "stride x height overflows"))?;
+        // Check the buffer before drawing: a picture can be 8192 x 8192.
+        let dst = slice_mut(rgba, len, "rgba")?;
         let s = scene(scene_ptr)?;
         let pm = s.render_topdown(&v)?;
-        let dst = slice_mut(rgba, len, "rgba")?;
         copy_rgba(&pm, dst, stride);
         Ok(())
     })

@@ -276,7 +276,8 @@ impl TileWindow {
                             lo += (q[j] & 0xFF) as f32 * w[j];
                             hi += (q[j] >> 8) as f32 * w[j];
                         }
-                        (lo * TO_UNIT, hi * TO_UNIT)
+                        // Float rounding of the weights can land a hair above 1.
+                        ((lo * TO_UNIT).min(1.0), (hi * TO_UNIT).min(1.0))
                     }
                 }
             };

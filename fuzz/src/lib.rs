@@ -1,0 +1,845 @@
+//! The logic of every fuzz target, in one self-contained file so that
+//! `tests/hardening.rs` can include it (`#[path]`) and replay the committed
+//! corpora and crash inputs through exactly the same code in `cargo test`.
+//!
+//! Each function takes the fuzzer's bytes and panics on a bug: a panic
+//! inside the library, an undocumented status, a failed call that changed
+//! the scene, a non-finite state, a loaded map that does not save and load
+//! back.
+#![allow(clippy::missing_safety_doc)]
+#![allow(dead_code)]
+
+use std::ffi::{c_char, CStr, CString};
+use std::path::PathBuf;
+use std::ptr::{null, null_mut};
+use std::sync::{Arc, OnceLock};
+
+use citra::capi::map::*;
+use citra::capi::model::*;
+use citra::capi::render::*;
+use citra::capi::runtime::*;
+use citra::capi::scene::*;
+use citra::capi::status::*;
+use citra::error::ErrorKind;
+use citra::kinematics::State;
+use citra::map::{LoadOptions, Map};
+use citra::model::ModelSpec;
+use citra::render::RasterSpec;
+use citra::scene::{AgentConfig, ControlMode, Scene, SceneConfig};
+
+/// The repository root (this file is compiled from `fuzz/` and from the root).
+pub fn root() -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    if d.join("onnx/models/fixture.onnx").exists() {
+        d
+    } else {
+        d.parent().map(PathBuf::from).unwrap_or(d)
+    }
+}
+
+/// Loads ONNX Runtime: `$CITRA_ONNXRUNTIME` if set, else the fetched copy.
+pub fn init_runtime() {
+    static DONE: OnceLock<()> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let status = if std::env::var_os("CITRA_ONNXRUNTIME").is_some_and(|v| !v.is_empty()) {
+            unsafe { citra_runtime_init(null()) }
+        } else {
+            let p = CString::new(root().join("third_party/onnxruntime/libonnxruntime.so").to_string_lossy().into_owned()).unwrap();
+            unsafe { citra_runtime_init(p.as_ptr()) }
+        };
+        assert!(matches!(status, citra_status::Ok | citra_status::Runtime), "runtime init: {status:?}");
+    });
+}
+
+// ---------------------------------------------------------------- maps
+
+/// Which loader a map target drives.
+#[derive(Debug, Clone, Copy)]
+pub enum MapKind {
+    Lanelet2,
+    Sumo,
+    Json,
+}
+
+type Parse = fn(&str, &str, &LoadOptions) -> citra::error::Result<Map>;
+
+fn parser(kind: MapKind) -> Parse {
+    match kind {
+        MapKind::Lanelet2 => citra::map::lanelet2::parse_str,
+        MapKind::Sumo => citra::map::sumo::parse_str,
+        MapKind::Json => citra::map::json::parse_str,
+    }
+}
+
+/// Parses the bytes (as lossy UTF-8) with default options and with
+/// left-handed + a lat/lon origin; a map that loads must be finite, save and
+/// load back as JSON, and render and step without trouble.
+pub fn map_target(kind: MapKind, data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    let parse = parser(kind);
+    for opts in [LoadOptions::default(), LoadOptions { left_handed: true, origin_lat: 49.0, origin_lon: 8.4 }] {
+        match parse(&text, "fuzz", &opts) {
+            Ok(map) => check_map(map),
+            Err(e) => {
+                assert!(matches!(e.kind, ErrorKind::MapFormat | ErrorKind::InvalidArgument), "{kind:?}: unexpected error kind {:?}: {}", e.kind, e.message);
+                assert!(e.message.starts_with("fuzz"), "{kind:?}: the message does not name the source: {}", e.message);
+            }
+        }
+    }
+}
+
+fn check_map(map: Map) {
+    let b = map.bounds;
+    assert!(b.min.is_finite() && b.max.is_finite(), "bounds not finite: {b:?}");
+    assert!(map.drivable.iter().all(|p| p.len() >= 3 && p.iter().all(|q| q.is_finite())));
+    assert!(map.stop_lines.iter().all(|s| s.light < map.light_ids.len() && s.direction.is_finite()));
+    // Any loaded map saves as JSON and loads back (README: "any loaded map can be converted").
+    let text = citra::map::json::to_string(&map);
+    let back = citra::map::json::parse_str(&text, "saved", &LoadOptions::default())
+        .unwrap_or_else(|e| panic!("a loaded map does not load back from its JSON: {}", e.message));
+    assert_eq!(back.drivable.len(), map.drivable.len());
+    assert_eq!(back.light_ids, map.light_ids);
+    assert_eq!(back.stop_lines.len(), map.stop_lines.len());
+    // Render a birdview at the centre and step a host agent there.
+    let centre = (b.min + b.max) * 0.5;
+    let map = Arc::new(map);
+    let mut scene = Scene::without_model(map.clone(), RasterSpec::standard(), SceneConfig::default());
+    let st = State { x: centre.x, y: centre.y, heading: 0.3, speed: 1.0 };
+    let Ok(id) = scene.add_agent(AgentConfig::default(), st, ControlMode::Host) else { return };
+    if !map.programs.is_empty() {
+        scene.run_light_programs(true).expect("a map with programs runs them");
+    }
+    let mut buf = vec![0.0f32; scene.raster().len()];
+    scene.render_birdview(id, &mut buf).expect("birdview of a loaded map");
+    if let Some(i) = buf.iter().position(|v| !(0.0..=1.0).contains(v)) {
+        let plane = scene.raster().plane_len();
+        panic!("birdview value {} outside [0, 1] in channel {:?} pixel {}", buf[i], scene.raster().channels[i / plane], i % plane);
+    }
+    scene.step().expect("a host-only step");
+}
+
+// ---------------------------------------------------------------- model spec
+
+/// The model-metadata check: Ok gives a usable spec, Err a ModelMismatch.
+pub fn model_spec_target(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    match ModelSpec::from_json(&text, "fuzz") {
+        Ok(s) => {
+            assert!(s.raster.len() > 0 && s.raster.view_radius().is_finite());
+            let l = s.limits;
+            for v in [l.max_acceleration, l.max_deceleration, l.max_steering, l.max_speed] {
+                assert!(v.is_finite() && v > 0.0);
+            }
+            assert!(s.recurrent_size >= 1 && s.latent_size >= 1);
+            for name in citra::model::spec::INPUTS.iter().chain(citra::model::spec::OUTPUTS.iter()) {
+                assert!(s.expected_shape(name).iter().skip(1).all(|&d| d >= 1));
+            }
+        }
+        Err(e) => {
+            assert_eq!(e.kind, ErrorKind::ModelMismatch, "{}", e.message);
+            assert!(e.message.starts_with("fuzz: "), "{}", e.message);
+        }
+    }
+}
+
+// ---------------------------------------------------------------- the C API
+
+struct Handles {
+    /// The fixture model, and the fixture that answers NaN.
+    models: [usize; 2],
+    /// tiny.json (lights and programs), a geometry map (one light, no programs).
+    maps: [usize; 2],
+}
+
+fn handles() -> &'static Handles {
+    static H: OnceLock<Handles> = OnceLock::new();
+    H.get_or_init(|| {
+        init_runtime();
+        let model = |p: PathBuf| {
+            let c = CString::new(p.to_string_lossy().into_owned()).unwrap();
+            let mut m = null_mut();
+            let s = unsafe { citra_model_load_file(c.as_ptr(), &mut m) };
+            assert_eq!(s, citra_status::Ok, "{}: {}", p.display(), last_error());
+            m as usize
+        };
+        let r = root();
+        let json = CString::new(r.join("tests/fixtures/maps/tiny.json").to_string_lossy().into_owned()).unwrap();
+        let mut tiny = null_mut();
+        assert_eq!(unsafe { citra_map_load_json(json.as_ptr(), null(), &mut tiny) }, citra_status::Ok, "{}", last_error());
+        let pts = [citra_point { x: -100.0, y: -10.0 }, citra_point { x: 100.0, y: -10.0 }, citra_point { x: 100.0, y: 10.0 }, citra_point { x: -100.0, y: 10.0 }];
+        let polys = [citra_polygon { points: pts.as_ptr(), len: 4 }];
+        let id = CString::new("L1").unwrap();
+        let stops = [citra_stop_line { a: citra_point { x: 0.0, y: -10.0 }, b: citra_point { x: 0.0, y: 0.0 }, direction: citra_point { x: 1.0, y: 0.0 }, light_id: id.as_ptr() }];
+        let g = citra_map_geometry { polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1 };
+        let mut geo = null_mut();
+        assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut geo) }, citra_status::Ok, "{}", last_error());
+        Handles {
+            models: [model(r.join("onnx/models/fixture.onnx")), model(r.join("tests/fixtures/models/nan_output.onnx"))],
+            maps: [tiny as usize, geo as usize],
+        }
+    })
+}
+
+pub fn last_error() -> String {
+    unsafe { CStr::from_ptr(citra_last_error_message()) }.to_string_lossy().into_owned()
+}
+
+/// The fuzzer's bytes as a stream of values; zeros once it runs out.
+pub struct Bytes<'a> {
+    data: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Bytes<'a> {
+    pub fn new(data: &'a [u8]) -> Self {
+        Bytes { data, pos: 0 }
+    }
+    pub fn done(&self) -> bool {
+        self.pos >= self.data.len()
+    }
+    pub fn u8(&mut self) -> u8 {
+        let v = self.data.get(self.pos).copied().unwrap_or(0);
+        self.pos += 1;
+        v
+    }
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        let mut b = [0u8; N];
+        for x in b.iter_mut() {
+            *x = self.u8();
+        }
+        b
+    }
+    pub fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take())
+    }
+    pub fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take())
+    }
+    /// A float: mostly plausible values near the map, often a special one.
+    pub fn f64(&mut self) -> f64 {
+        const SPECIAL: [f64; 20] = [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1.0e308,
+            -1.0e308,
+            1.0e7,
+            1.0e7 + 1.0,
+            -1.0e7 - 1.0,
+            f64::MIN_POSITIVE,
+            5.0e-324,
+            -1.0,
+            200.0,
+            200.000001,
+            1.0e200,
+            -5.0e5,
+            50.0,
+            f64::MAX,
+            f64::EPSILON,
+        ];
+        match self.u8() % 8 {
+            0 => SPECIAL[self.u8() as usize % SPECIAL.len()],
+            1 => f64::from_bits(self.u64()),
+            2 => self.u32() as f64 * 1.0e-3,
+            _ => (self.u8() as f64 - 128.0) * 0.5 + self.u8() as f64 / 256.0,
+        }
+    }
+    /// A length: small, or huge (as a negative C size would be).
+    pub fn len(&mut self, small: usize) -> usize {
+        match self.u8() % 8 {
+            0 => usize::MAX,
+            1 => isize::MAX as usize + 1,
+            2 => usize::MAX / 2 + self.u8() as usize,
+            3 => self.u32() as usize,
+            _ => self.u8() as usize % (small + 1),
+        }
+    }
+}
+
+/// How a caller buffer is passed: a real one of `len` elements, NULL, or a
+/// dangling non-NULL pointer (only with lengths no real buffer could have:
+/// the library must refuse them before touching memory).
+enum Buf {
+    Real,
+    Null,
+    Dangling,
+}
+
+fn buf_kind(b: &mut Bytes, len: usize, elem: usize) -> Buf {
+    let impossible = len > isize::MAX as usize / elem.max(1);
+    match b.u8() % 8 {
+        0 => Buf::Null,
+        1 if impossible => Buf::Dangling,
+        _ if impossible || len > 1 << 22 => Buf::Null,
+        _ => Buf::Real,
+    }
+}
+
+fn dangling<T>() -> *mut T {
+    std::ptr::NonNull::<T>::dangling().as_ptr()
+}
+
+/// Statuses a call may give, beyond the ones any scene call may give for a
+/// NULL or dead scene.
+fn expect(status: citra_status, allowed: &[citra_status], what: &str) {
+    assert_ne!(status, citra_status::Panic, "{what}: the library panicked: {}", last_error());
+    assert!(
+        status == citra_status::Ok || allowed.contains(&status),
+        "{what}: undocumented status {status:?} ({})",
+        last_error()
+    );
+    if status != citra_status::Ok {
+        assert!(!last_error().is_empty(), "{what}: failed with {status:?} but left no message");
+    }
+}
+
+use citra_status as S;
+
+/// Everything observable about a scene, floats as bits.
+fn snapshot(scene: *const citra_scene, recurrent: usize) -> Option<Vec<u64>> {
+    let mut steps = 0u64;
+    let mut n = 0usize;
+    if unsafe { citra_scene_counts(scene, &mut steps, &mut n) } != S::Ok {
+        return None;
+    }
+    let mut reports = vec![empty_report(); n];
+    let mut len = 0usize;
+    let s = unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), n, &mut len) };
+    assert_eq!(s, S::Ok, "get_agents: {}", last_error());
+    assert_eq!(len, n);
+    let mut out = vec![steps, n as u64];
+    let mut h = vec![0f32; recurrent];
+    for r in &reports {
+        out.extend(report_bits(r));
+        if recurrent > 0 {
+            let s = unsafe { citra_scene_get_recurrent_state(scene, r.id, h.as_mut_ptr(), h.len()) };
+            assert_eq!(s, S::Ok, "get_recurrent_state: {}", last_error());
+            out.extend(h.iter().map(|v| v.to_bits() as u64));
+        }
+    }
+    Some(out)
+}
+
+fn empty_report() -> citra_agent_report {
+    citra_agent_report {
+        id: 0,
+        state: citra_agent_state::default(),
+        mode: 0,
+        waypoints_total: 0,
+        waypoints_reached: 0,
+        has_target_speed: false,
+        target_speed: 0.0,
+        target_speed_reached: false,
+        target_speed_ever_reached: false,
+        collision: false,
+        collided_with: 0,
+        off_road: false,
+        red_light: false,
+        collision_steps: 0,
+        off_road_steps: 0,
+        red_light_violations: 0,
+    }
+}
+
+fn report_bits(r: &citra_agent_report) -> Vec<u64> {
+    vec![
+        r.id,
+        r.state.x.to_bits(),
+        r.state.y.to_bits(),
+        r.state.heading.to_bits(),
+        r.state.speed.to_bits(),
+        r.mode as u64,
+        r.waypoints_total,
+        r.waypoints_reached,
+        r.has_target_speed as u64,
+        r.target_speed.to_bits(),
+        r.target_speed_reached as u64,
+        r.target_speed_ever_reached as u64,
+        r.collision as u64,
+        r.collided_with,
+        r.off_road as u64,
+        r.red_light as u64,
+        r.collision_steps,
+        r.off_road_steps,
+        r.red_light_violations,
+    ]
+}
+
+fn check_finite_states(scene: *const citra_scene) {
+    let mut n = 0usize;
+    if unsafe { citra_scene_counts(scene, null_mut(), &mut n) } != S::Ok {
+        return;
+    }
+    let mut reports = vec![empty_report(); n];
+    let mut len = 0;
+    assert_eq!(unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), n, &mut len) }, S::Ok);
+    for r in &reports {
+        let s = r.state;
+        assert!(s.x.is_finite() && s.y.is_finite() && s.heading.is_finite() && s.speed.is_finite(), "agent {} state {s:?}", r.id);
+        assert!((0.0..=200.0).contains(&s.speed), "agent {} speed {}", r.id, s.speed);
+        assert!(r.waypoints_reached <= r.waypoints_total);
+    }
+}
+
+/// A scene driven by a sequence of C calls decoded from the bytes.
+pub fn capi_target(data: &[u8]) {
+    let h = handles();
+    let mut b = Bytes::new(data);
+    let head = b.u8();
+    let nan_model = head & 1 == 1 && head & 0x80 == 0x80; // rare: a model that answers NaN
+    let model = h.models[nan_model as usize] as *const citra_model;
+    let map = h.maps[(head >> 1) as usize & 1] as *const citra_map;
+    let map_has_programs = (head >> 1) & 1 == 0;
+    let light_names: &[&str] = if map_has_programs { &["west", "north"] } else { &["L1"] };
+    let cfg = citra_scene_config { seed: b.u64() };
+    let mut info = citra_model_info {
+        raster_width: 0,
+        raster_height: 0,
+        raster_channels: 0,
+        meters_per_pixel: 0.0,
+        ego_col: 0.0,
+        ego_row: 0.0,
+        recurrent_size: 0,
+        latent_size: 0,
+        max_acceleration: 0.0,
+        max_deceleration: 0.0,
+        max_steering: 0.0,
+        max_speed: 0.0,
+    };
+    assert_eq!(unsafe { citra_model_get_info(model, &mut info) }, S::Ok);
+    let mut scene: *mut citra_scene = null_mut();
+    expect(unsafe { citra_scene_new(model, map, &cfg, &mut scene) }, &[], "scene_new");
+    let mut recurrent = info.recurrent_size;
+    let mut render_only = false;
+    let mut ids: Vec<u64> = Vec::new();
+    let mut max_id = 0u64;
+    let mut steps = 0;
+    // A freed scene pointer kept to check it is refused.
+    let mut dead: *mut citra_scene = null_mut();
+    let mut ops = 0;
+    while !b.done() && ops < 300 {
+        ops += 1;
+        let op = b.u8() % 32;
+        // Which scene the call goes to: mostly the live one.
+        let target = match b.u8() % 32 {
+            0 => null_mut(),
+            1 if !dead.is_null() => dead,
+            _ => scene,
+        };
+        let live = target == scene;
+        let base: &[citra_status] = if live { &[] } else { &[S::NullPointer, S::InvalidHandle] };
+        let id = match b.u8() % 8 {
+            0 => 0,
+            1 => u64::MAX,
+            2 => max_id + 1,
+            3 => b.u64(),
+            _ if !ids.is_empty() => ids[b.u8() as usize % ids.len()],
+            _ => 1,
+        };
+        let known = ids.contains(&id);
+        // The live scene before the call: only a successful change may alter it.
+        let before = snapshot(scene, recurrent);
+        let allowed = |extra: &[citra_status]| -> Vec<citra_status> { base.iter().chain(extra.iter()).copied().collect() };
+        let status: citra_status;
+        let what: &str;
+        let mut changes = false;
+        match op {
+            0 | 1 | 2 => {
+                what = "add_agent";
+                let cfg = citra_agent_config { length: b.f64(), width: b.f64(), rear_axle_offset: b.f64() };
+                let plain = citra_agent_config { length: 4.0 + (b.u8() % 8) as f64 * 0.5, width: 1.8, rear_axle_offset: 1.3 };
+                let st = citra_agent_state { x: b.f64(), y: b.f64(), heading: b.f64(), speed: b.f64() };
+                let mode = match b.u8() % 8 {
+                    0 => b.u32(),
+                    1 | 2 => 1,
+                    _ => 0,
+                };
+                let cfgp: *const citra_agent_config = match b.u8() % 4 {
+                    0 => null(),
+                    1 => &cfg,
+                    _ => &plain,
+                };
+                let mut out = 0xDEAD_BEEFu64;
+                let outp: *mut u64 = if b.u8() % 16 == 0 { null_mut() } else { &mut out };
+                let n = ids.len();
+                if n >= 48 {
+                    continue;
+                }
+                status = unsafe { citra_scene_add_agent(target, cfgp, &st, mode, outp) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NullPointer]), what);
+                if status == S::Ok {
+                    assert!(out > max_id, "ids are never reused: {out} after {max_id}");
+                    max_id = out;
+                    ids.push(out);
+                    changes = true;
+                } else if !outp.is_null() {
+                    assert_eq!(out, 0xDEAD_BEEF, "add_agent wrote its out-param on error");
+                }
+            }
+            3 => {
+                what = "remove_agent";
+                status = unsafe { citra_scene_remove_agent(target, id) };
+                expect(status, &allowed(&[S::NotFound]), what);
+                if live {
+                    assert_eq!(status == S::Ok, known, "remove_agent {id}");
+                }
+                if status == S::Ok {
+                    ids.retain(|&x| x != id);
+                    changes = true;
+                }
+            }
+            4 | 5 => {
+                what = "set_agent_state";
+                let st = citra_agent_state { x: b.f64(), y: b.f64(), heading: b.f64(), speed: b.f64() };
+                let p: *const citra_agent_state = if b.u8() % 16 == 0 { null() } else { &st };
+                status = unsafe { citra_scene_set_agent_state(target, id, p) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+                changes = status == S::Ok;
+            }
+            6 => {
+                what = "set_agent_states";
+                let count = b.len(8);
+                let kind = buf_kind(&mut b, count, 32);
+                let real = count.min(64);
+                let idv: Vec<u64> = (0..real).map(|_| if ids.is_empty() || b.u8() % 8 == 0 { b.u64() } else { ids[b.u8() as usize % ids.len()] }).collect();
+                let sts: Vec<citra_agent_state> = (0..real).map(|_| citra_agent_state { x: b.f64(), y: b.f64(), heading: b.f64(), speed: b.f64() }).collect();
+                let (ip, sp): (*const u64, *const citra_agent_state) = match kind {
+                    Buf::Real if count <= real => (idv.as_ptr(), sts.as_ptr()),
+                    Buf::Dangling => (dangling(), dangling()),
+                    _ => (null(), null()),
+                };
+                let count = if matches!(kind, Buf::Real) { count.min(real) } else { count };
+                status = unsafe { citra_scene_set_agent_states(target, ip, sp, count) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+                changes = status == S::Ok;
+            }
+            7 => {
+                what = "set_control_mode";
+                let mode = if b.u8() % 4 == 0 { b.u32() } else { b.u8() as u32 % 2 };
+                status = unsafe { citra_scene_set_control_mode(target, id, mode) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound]), what);
+                changes = status == S::Ok;
+            }
+            8 | 9 => {
+                what = "set_waypoints";
+                let count = match b.u8() % 16 {
+                    0 => 100_001,
+                    1 => 5_000,
+                    _ => b.len(6),
+                };
+                let kind = buf_kind(&mut b, count, 16);
+                let real = if count <= 100_001 { count } else { 0 };
+                let (x0, y0, spread) = (b.f64(), b.f64(), b.u8() as f64);
+                let pts: Vec<citra_point> = (0..real)
+                    .map(|k| if k < 8 { citra_point { x: b.f64(), y: b.f64() } } else { citra_point { x: x0 + k as f64 % spread, y: y0 } })
+                    .collect();
+                let p: *const citra_point = match kind {
+                    Buf::Real if real == count => pts.as_ptr(),
+                    Buf::Dangling => dangling(),
+                    _ => null(),
+                };
+                status = unsafe { citra_scene_set_waypoints(target, id, p, count) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+                changes = status == S::Ok;
+            }
+            10 | 11 => {
+                what = "set_target_speed";
+                let v = b.f64();
+                status = if b.u8() % 4 == 0 { unsafe { citra_scene_clear_target_speed(target, id) } } else { unsafe { citra_scene_set_target_speed(target, id, v) } };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound]), what);
+                changes = status == S::Ok;
+            }
+            12 => {
+                what = "set_light_state";
+                let name = match b.u8() % 6 {
+                    0 => CString::new("nope").unwrap(),
+                    1 => CString::new("").unwrap(),
+                    2 => CString::new(vec![0xffu8, 0xfe, b'a']).unwrap(),
+                    _ => CString::new(light_names[b.u8() as usize % light_names.len()]).unwrap(),
+                };
+                let p = if b.u8() % 16 == 0 { null() } else { name.as_ptr() };
+                let v = if b.u8() % 8 == 0 { b.u32() } else { b.u8() as u32 % 4 };
+                status = unsafe { citra_scene_set_light_state(target, p, v) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+            }
+            13 => {
+                what = "set_light_states";
+                let count = b.len(3);
+                let kind = buf_kind(&mut b, count, 4);
+                let vals: Vec<u32> = (0..count.min(8)).map(|_| if b.u8() % 8 == 0 { b.u32() } else { b.u8() as u32 % 4 }).collect();
+                let p: *const u32 = match kind {
+                    Buf::Real if count <= 8 => vals.as_ptr(),
+                    Buf::Dangling => dangling(),
+                    _ => null(),
+                };
+                status = unsafe { citra_scene_set_light_states(target, p, count) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NullPointer]), what);
+            }
+            14 => {
+                what = "run_light_programs";
+                let on = b.u8() % 2 == 0;
+                status = unsafe { citra_scene_run_light_programs(target, on) };
+                expect(status, &allowed(&[S::InvalidArgument]), what);
+                if live && on {
+                    assert_eq!(status == S::Ok, map_has_programs);
+                }
+            }
+            15..=19 => {
+                what = "step";
+                if steps >= 12 {
+                    continue;
+                }
+                steps += 1;
+                let mut t = citra_step_timings::default();
+                let tp: *mut citra_step_timings = if b.u8() % 2 == 0 { null_mut() } else { &mut t };
+                status = unsafe { citra_scene_step(target, tp) };
+                let mut extra = vec![];
+                if nan_model {
+                    extra.push(S::NonFiniteOutput);
+                }
+                if render_only {
+                    extra.push(S::NoModel);
+                }
+                expect(status, &allowed(&extra), what);
+                if status == S::Ok {
+                    changes = true;
+                    assert!(t.render >= 0.0 && t.model >= 0.0 && t.kinematics_and_checks >= 0.0);
+                }
+            }
+            20 => {
+                what = "get_agent";
+                let mut r = empty_report();
+                r.id = 0x5EED;
+                let p: *mut citra_agent_report = if b.u8() % 16 == 0 { null_mut() } else { &mut r };
+                status = unsafe { citra_scene_get_agent(target, id, p) };
+                expect(status, &allowed(&[S::NotFound, S::NullPointer]), what);
+                if live && !p.is_null() {
+                    assert_eq!(status == S::Ok, known);
+                    if status == S::Ok {
+                        assert_eq!(r.id, id);
+                    } else {
+                        assert_eq!(r.id, 0x5EED, "get_agent wrote its out-param on error");
+                    }
+                }
+            }
+            21 => {
+                what = "get_agents";
+                let cap = b.len(64);
+                let kind = buf_kind(&mut b, cap, std::mem::size_of::<citra_agent_report>());
+                let mut v = vec![empty_report(); cap.min(64)];
+                let p: *mut citra_agent_report = match kind {
+                    Buf::Real if cap <= 64 => v.as_mut_ptr(),
+                    _ => null_mut(),
+                };
+                let cap = if p.is_null() { cap } else { cap.min(64) };
+                let mut len = usize::MAX;
+                let lp: *mut usize = if b.u8() % 16 == 0 { null_mut() } else { &mut len };
+                status = unsafe { citra_scene_get_agents(target, p, cap, lp) };
+                expect(status, &allowed(&[S::BufferTooSmall, S::NullPointer]), what);
+                if live && status == S::Ok {
+                    assert_eq!(len, ids.len());
+                }
+            }
+            22 => {
+                what = "get_recurrent_state";
+                let len = if b.u8() % 2 == 0 { recurrent } else { b.len(64) };
+                let kind = buf_kind(&mut b, len, 4);
+                let mut v = vec![7.0f32; len.min(4096)];
+                let p: *mut f32 = match kind {
+                    Buf::Real if len <= 4096 => v.as_mut_ptr(),
+                    Buf::Dangling => dangling(),
+                    _ => null_mut(),
+                };
+                status = unsafe { citra_scene_get_recurrent_state(target, id, p, len) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+                if status == S::Ok {
+                    assert!(v.iter().all(|x| x.is_finite()));
+                }
+            }
+            23 => {
+                what = "set_recurrent_state";
+                let len = if b.u8() % 2 == 0 { recurrent } else { b.len(64) };
+                let kind = buf_kind(&mut b, len, 4);
+                let v: Vec<f32> = (0..len.min(4096)).map(|_| if b.u8() % 32 == 0 { f32::NAN } else { b.f64() as f32 }).collect();
+                let p: *const f32 = match kind {
+                    Buf::Real if len <= 4096 => v.as_ptr(),
+                    Buf::Dangling => dangling(),
+                    _ => null(),
+                };
+                status = unsafe { citra_scene_set_recurrent_state(target, id, p, len) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+                changes = status == S::Ok;
+            }
+            24 | 25 => {
+                what = "render_birdview";
+                let mut per = 0usize;
+                let s = unsafe { citra_scene_birdview_len(target, &mut per) };
+                expect(s, base, "birdview_len");
+                let batch = b.u8() % 2 == 0;
+                let count = if batch { b.len(4) } else { 1 };
+                let want = per.saturating_mul(count.min(8));
+                let len = match b.u8() % 4 {
+                    0 => b.len(per),
+                    _ => want,
+                };
+                let kind = buf_kind(&mut b, len, 4);
+                let mut out = vec![-1.0f32; if matches!(kind, Buf::Real) { len } else { 0 }];
+                let op: *mut f32 = match kind {
+                    Buf::Real => out.as_mut_ptr(),
+                    Buf::Dangling => dangling(),
+                    Buf::Null => null_mut(),
+                };
+                status = if batch {
+                    let idv: Vec<u64> = (0..count.min(8)).map(|_| if ids.is_empty() || b.u8() % 8 == 0 { b.u64() } else { ids[b.u8() as usize % ids.len()] }).collect();
+                    let ip: *const u64 = if count <= 8 { idv.as_ptr() } else if count > isize::MAX as usize / 8 { dangling() } else { null() };
+                    unsafe { citra_scene_render_birdviews(target, ip, count, op, len) }
+                } else {
+                    unsafe { citra_scene_render_birdview(target, id, op, len) }
+                };
+                expect(status, &allowed(&[S::InvalidArgument, S::NotFound, S::NullPointer]), what);
+                if status == S::Ok {
+                    assert!(out.iter().all(|v| (0.0..=1.0).contains(v)), "birdview values outside [0, 1]");
+                }
+            }
+            26 => {
+                what = "render_topdown";
+                let side = |b: &mut Bytes| match b.u8() % 8 {
+                    0 => b.u32(),
+                    1 => 0,
+                    _ => 1 + b.u8() as u32 % 96,
+                };
+                let v = citra_view { center_x: b.f64(), center_y: b.f64(), meters_per_pixel: b.f64(), width: side(&mut b), height: side(&mut b) };
+                let stride = match b.u8() % 4 {
+                    0 => b.len(4096),
+                    _ => v.width as usize * 4 + (b.u8() % 4) as usize,
+                };
+                let bytes = stride.checked_mul(v.height as usize);
+                let mut rgba = vec![0u8; bytes.filter(|&n| n <= 1 << 20).unwrap_or(0)];
+                let p: *mut u8 = if rgba.is_empty() || b.u8() % 16 == 0 { null_mut() } else { rgba.as_mut_ptr() };
+                let vp: *const citra_view = if b.u8() % 16 == 0 { null() } else { &v };
+                // A huge picture is only asked for with a NULL buffer (refused, or drawn and then refused).
+                if p.is_null() && v.width as u64 * v.height as u64 > 1 << 20 && v.width <= 8192 && v.height <= 8192 {
+                    continue;
+                }
+                status = unsafe { citra_scene_render_topdown(target, vp, p, stride) };
+                expect(status, &allowed(&[S::InvalidArgument, S::NullPointer]), what);
+            }
+            27 => {
+                what = "free_and_renew";
+                // Free the scene (its pointer is kept to check it is refused) and make a new one.
+                if live {
+                    let s = unsafe { citra_scene_free(scene) };
+                    assert_eq!(s, S::Ok);
+                    dead = scene;
+                    scene = null_mut();
+                    ids.clear();
+                    max_id = 0;
+                    render_only = b.u8() % 4 == 0;
+                    if render_only {
+                        let names = match b.u8() % 4 {
+                            0 => CString::new("").unwrap(),
+                            1 => CString::new("ego,lidar").unwrap(),
+                            2 => CString::new("ego, waypoint ,drivable_area").unwrap(),
+                            _ => CString::new("drivable_area,lane_boundaries,other_agents,agent_fronts,ego,waypoint,light_red,light_yellow,light_green").unwrap(),
+                        };
+                        let side = |b: &mut Bytes| if b.u8() % 8 == 0 { b.u32() } else { 1 + b.u8() as u32 % 64 };
+                        let r = citra_raster_spec { width: side(&mut b), height: side(&mut b), meters_per_pixel: b.f64(), ego_col: b.f64(), ego_row: b.f64(), channels: names.as_ptr() };
+                        status = unsafe { citra_scene_new_render_only(map, &r, &cfg, &mut scene) };
+                        expect(status, &[S::InvalidArgument], "scene_new_render_only");
+                        assert_eq!(status == S::Ok, !scene.is_null(), "scene_new_render_only wrote its out-param on error");
+                        recurrent = 0;
+                    } else {
+                        status = unsafe { citra_scene_new(model, map, &cfg, &mut scene) };
+                        expect(status, &[], "scene_new");
+                        recurrent = info.recurrent_size;
+                    }
+                    if scene.is_null() {
+                        // The render-only spec was refused: go on with a model scene.
+                        render_only = false;
+                        assert_eq!(unsafe { citra_scene_new(model, map, &cfg, &mut scene) }, S::Ok);
+                        recurrent = info.recurrent_size;
+                    }
+                    steps = 0;
+                    continue;
+                } else {
+                    status = unsafe { citra_scene_free(target) };
+                    // NULL is a no-op; the dead pointer is refused (unless a new scene got its address).
+                    if target.is_null() {
+                        assert_eq!(status, S::Ok);
+                    } else if target != scene {
+                        assert_eq!(status, S::InvalidHandle);
+                    }
+                }
+            }
+            28 => {
+                what = "counts";
+                let mut st = 0u64;
+                let mut n = 0usize;
+                let (sp, np): (*mut u64, *mut usize) = match b.u8() % 4 {
+                    0 => (null_mut(), null_mut()),
+                    1 => (&mut st, null_mut()),
+                    _ => (&mut st, &mut n),
+                };
+                status = unsafe { citra_scene_counts(target, sp, np) };
+                expect(status, base, what);
+                if live && !np.is_null() {
+                    assert_eq!(n, ids.len());
+                }
+            }
+            29 => {
+                what = "strings";
+                // Buffer-copy functions with short, NULL and huge-but-NULL buffers.
+                let cap = b.len(40);
+                let mut buf = vec![0 as c_char; cap.min(64)];
+                let p: *mut c_char = if cap <= 64 && b.u8() % 4 != 0 { buf.as_mut_ptr() } else { null_mut() };
+                let cap = if p.is_null() { cap } else { cap.min(64) };
+                let mut len = 0usize;
+                let index = b.len(12);
+                let which = b.u8() % 5;
+                if which == 4 {
+                    // citra_last_error leaves the last error as it is (maybe empty).
+                    let s = unsafe { citra_last_error(p, cap, &mut len) };
+                    assert!(matches!(s, S::Ok | S::BufferTooSmall), "last_error: {s:?}");
+                    continue;
+                }
+                status = match which {
+                    0 => unsafe { citra_model_variant(model, p, cap, &mut len) },
+                    1 => unsafe { citra_model_channel_name(model, index, p, cap, &mut len) },
+                    2 => unsafe { citra_map_light_id(map, index, p, cap, &mut len) },
+                    3 => unsafe { citra_runtime_path(p, cap, &mut len) },
+                    _ => unsafe { citra_last_error(p, cap, &mut len) },
+                };
+                expect(status, &[S::BufferTooSmall, S::InvalidArgument, S::NullPointer], what);
+                if status == S::Ok && !p.is_null() {
+                    assert_eq!(unsafe { CStr::from_ptr(p) }.to_bytes().len(), len);
+                }
+                continue;
+            }
+            _ => {
+                // Wrong handles: a pointer that is not a handle, a map passed as a model.
+                let fake = &ids as *const Vec<u64> as *const citra_model;
+                let mut out = null_mut();
+                let s1 = unsafe { citra_scene_new(fake, map, null(), &mut out) };
+                assert_eq!(s1, S::InvalidHandle, "a foreign pointer as model");
+                let s2 = unsafe { citra_scene_new(model, map, null(), null_mut()) };
+                expect(s2, &[S::NullPointer], "scene_new with NULL out");
+                let mut bounds = citra_bounds { min_x: 0.0, min_y: 0.0, max_x: 0.0, max_y: 0.0 };
+                assert_eq!(unsafe { citra_map_bounds(map, &mut bounds) }, S::Ok);
+                assert!(out.is_null());
+                continue;
+            }
+        }
+        check_finite_states(scene);
+        if !changes {
+            // A failed call, a call on another (NULL, dead) scene, or one that
+            // only reads, renders or sets lights leaves the agents as they were.
+            let after = snapshot(scene, recurrent);
+            assert_eq!(before, after, "{what} on {} returned {status:?} and changed the scene", if live { "the scene" } else { "another handle" });
+        }
+    }
+    check_finite_states(scene);
+    assert_eq!(unsafe { citra_scene_free(scene) }, S::Ok);
+}
+
