@@ -1,0 +1,175 @@
+"""Training conditions (Control-ITRA, Algorithms 1-3) and their reach rules.
+
+- Algorithm 2 (waypoints sampled in space): from t_target (segment start)
+  draw d_r ~ U(d_min, d_max), take the farthest t_c >= t_target whose
+  position is within d_r of s_{t_target} *without leaving that disc in
+  between* (for tracks that do not come back this is the paper's "maximum
+  t_c"; for loops it keeps the waypoints in travel order), add s_{t_c},
+  continue from t_c, until N conditions or the end of the (clean) track.
+- Algorithm 3 (target speeds sampled in time): t_c = min(t_target + dt_r, T_max),
+  dt_r ~ U{dt_min..dt_max} steps; add v_{t_c}; continue from t_c.
+- "Last timestep": one waypoint = the ego's position at the segment's last
+  frame, one target speed = its speed there.
+- Reach: waypoint within R = 2.0 m of the box centre; target speed within
+  eps_v = 1.0 m/s. The current condition C_k is shown (drawn / fed) at step
+  t; after the step the new state is checked and k advances when reached
+  (the runtime's order). Past the last condition the agent is unconditioned.
+- Switches (Algorithm 1's p_C, split by type): with probability p_c the
+  segment is conditioned; a conditioned segment gets W only, TS only or
+  both with probabilities `mix` (default 1/3 each), so the model sees none,
+  W, TS and W/TS (p_c = 0.75 gives 25% each).
+
+The ego's track beyond the segment (`seg.ego_track_states`) is used up to
+its first flagged row or frame gap after the segment start.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+WAYPOINT_RADIUS = 2.0
+SPEED_EPS = 1.0
+
+
+@dataclass
+class ConditionConfig:
+    strategy: str = "sampled"       # "none" (ITRA), "last" (last timestep), "sampled" (Control-ITRA)
+    p_c: float = 0.75
+    mix: tuple = (1 / 3, 1 / 3, 1 / 3)   # W only, TS only, W and TS (given conditioned)
+    d_min: float = 5.0              # m
+    d_max: float = 30.0             # m
+    n_w: int = 10
+    dt_min: int = 10                # steps (1 s)
+    dt_max: int = 40                # steps (4 s)
+    n_ts: int = 10
+    radius: float = WAYPOINT_RADIUS
+    speed_eps: float = SPEED_EPS
+
+
+def clean_future_track(seg) -> np.ndarray:
+    """The ego's states from the segment's first frame on, [K, 4], cut at the
+    first flagged row or frame gap."""
+    fr = np.asarray(seg.ego_track_frames)
+    st = np.asarray(seg.ego_track_states, dtype=np.float64)
+    flags = np.asarray(seg.ego_track_flags)
+    i0 = int(np.searchsorted(fr, seg.frames[0]))
+    fr, st, flags = fr[i0:], st[i0:], flags[i0:]
+    bad = np.nonzero((flags != 0) | np.r_[False, np.diff(fr) != 1])[0]
+    end = int(bad[0]) if len(bad) else len(fr)
+    end = max(end, 1)
+    return st[:end]
+
+
+def sample_waypoints(xy: np.ndarray, rng: np.random.Generator, d_min: float, d_max: float, n_max: int) -> np.ndarray:
+    """Algorithm 2 on positions xy [K, 2]: an ordered list of waypoints [M, 2]."""
+    xy = np.asarray(xy, dtype=np.float64)
+    K = len(xy)
+    out = []
+    t = 0
+    while True:
+        d_r = rng.uniform(d_min, d_max)
+        dist = np.linalg.norm(xy[t:] - xy[t], axis=1)
+        outside = np.nonzero(dist > d_r)[0]
+        tc = t + (int(outside[0]) - 1 if len(outside) else K - 1 - t)
+        if tc <= t:               # the very next sample is already farther than d_r
+            tc = min(t + 1, K - 1)
+        out.append(xy[tc])
+        t = tc
+        if not (len(out) < n_max and t < K - 1):
+            break
+    return np.array(out).reshape(-1, 2)
+
+
+def sample_target_speeds(v: np.ndarray, rng: np.random.Generator, dt_min: int, dt_max: int, n_max: int) -> np.ndarray:
+    """Algorithm 3 on speeds v [K]: an ordered list of target speeds [M]."""
+    v = np.asarray(v, dtype=np.float64)
+    K = len(v)
+    out = []
+    t = 0
+    while True:
+        dt_r = int(rng.integers(dt_min, dt_max + 1))
+        tc = min(t + dt_r, K - 1)
+        out.append(v[tc])
+        t = tc
+        if not (len(out) < n_max and t < K - 1):
+            break
+    return np.array(out)
+
+
+@dataclass
+class EgoConditions:
+    waypoints: np.ndarray      # [M, 2] (M may be 0)
+    speeds: np.ndarray         # [M']
+
+    @property
+    def kind(self) -> str:
+        w, s = len(self.waypoints) > 0, len(self.speeds) > 0
+        return {(False, False): "-", (True, False): "W", (False, True): "TS", (True, True): "W/TS"}[(w, s)]
+
+
+def last_timestep_conditions(seg, use_w=True, use_ts=True) -> EgoConditions:
+    last = seg.states[seg.ego_index, -1]
+    return EgoConditions(np.array([last[:2]]) if use_w else np.zeros((0, 2)),
+                         np.array([last[3]]) if use_ts else np.zeros(0))
+
+
+def draw_switches(cfg: ConditionConfig, rng: np.random.Generator):
+    """(use_w, use_ts) for one segment."""
+    if cfg.strategy == "none" or rng.random() >= cfg.p_c:
+        return False, False
+    k = rng.choice(3, p=np.asarray(cfg.mix) / np.sum(cfg.mix))
+    return (k in (0, 2)), (k in (1, 2))
+
+
+def make_conditions(seg, cfg: ConditionConfig, rng: np.random.Generator) -> EgoConditions:
+    use_w, use_ts = draw_switches(cfg, rng)
+    if cfg.strategy == "none" or not (use_w or use_ts):
+        return EgoConditions(np.zeros((0, 2)), np.zeros(0))
+    if cfg.strategy == "last":
+        return last_timestep_conditions(seg, use_w, use_ts)
+    if cfg.strategy != "sampled":
+        raise ValueError(f"unknown condition strategy {cfg.strategy!r}")
+    track = clean_future_track(seg)
+    wps = sample_waypoints(track[:, :2], rng, cfg.d_min, cfg.d_max, cfg.n_w) if use_w else np.zeros((0, 2))
+    tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts) if use_ts else np.zeros(0)
+    return EgoConditions(wps, tss)
+
+
+class ConditionTracker:
+    """Per-batch condition state during a rollout (Algorithm 1's index k)."""
+
+    def __init__(self, conds: list[EgoConditions], radius=WAYPOINT_RADIUS, speed_eps=SPEED_EPS):
+        self.conds = conds
+        self.kw = np.zeros(len(conds), dtype=np.int64)
+        self.kts = np.zeros(len(conds), dtype=np.int64)
+        self.radius, self.eps = radius, speed_eps
+        self.w_reached = np.zeros(len(conds), dtype=np.int64)
+        self.ts_reached = np.zeros(len(conds), dtype=np.int64)
+
+    def waypoint(self, b):
+        c = self.conds[b]
+        return c.waypoints[self.kw[b]] if self.kw[b] < len(c.waypoints) else None
+
+    def target_speed(self):
+        ts = np.zeros(len(self.conds), dtype=np.float32)
+        m = np.zeros(len(self.conds), dtype=np.float32)
+        for b, c in enumerate(self.conds):
+            if self.kts[b] < len(c.speeds):
+                ts[b], m[b] = c.speeds[self.kts[b]], 1.0
+        return ts, m
+
+    def update(self, states: np.ndarray) -> np.ndarray:
+        """After a step: advance conditions reached by `states` [B, 4].
+        Returns a bool [B]: the shown waypoint changed."""
+        changed = np.zeros(len(self.conds), dtype=bool)
+        for b, c in enumerate(self.conds):
+            w = self.waypoint(b)
+            if w is not None and np.hypot(states[b, 0] - w[0], states[b, 1] - w[1]) <= self.radius:
+                self.kw[b] += 1
+                self.w_reached[b] += 1
+                changed[b] = True
+            if self.kts[b] < len(c.speeds) and abs(states[b, 3] - c.speeds[self.kts[b]]) <= self.eps:
+                self.kts[b] += 1
+                self.ts_reached[b] += 1
+        return changed

@@ -1,0 +1,124 @@
+"""Segments from onnx/citra_data's shards, and the per-batch render scenes.
+
+`SegmentPool` keeps a split's shards in memory and samples segments at
+random. `SceneBatch` builds one render-only libcitra scene per segment with
+every agent as a host agent, and renders the ego's birdview at each frame
+with the other agents replayed from the data (classmates forcing) and the
+ego wherever the rollout put it.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ONNX_DIR = Path(__file__).resolve().parents[1]
+if str(ONNX_DIR) not in sys.path:
+    sys.path.insert(0, str(ONNX_DIR))
+
+from citra_data.loader import DEFAULT_ROOT, Shard, list_shards, load_manifest  # noqa: E402
+
+from .render import PARK_X, PARK_Y, CitraError, MapCache, RenderScene  # noqa: E402
+
+
+class SegmentPool:
+    def __init__(self, split, root=None, locations=None, max_shards=None, seed=0, maps: MapCache | None = None,
+                 log=print):
+        self.root = Path(root or DEFAULT_ROOT)
+        paths = list_shards(split, self.root, locations)
+        if max_shards is not None:
+            rng = np.random.default_rng(seed)
+            paths = [paths[i] for i in sorted(rng.permutation(len(paths))[:max_shards])]
+        self.maps = maps or MapCache(self.root)
+        self.shards, self.index, self.skipped = [], [], {}
+        for p in paths:
+            sh = Shard(p, self.root)
+            try:
+                self.maps.get(sh.meta["map"])
+            except CitraError as e:          # a map the library cannot load: leave the location out
+                self.skipped[sh.meta["location"]] = str(e)
+                continue
+            k = len(self.shards)
+            self.shards.append(sh)
+            self.index.extend((k, i) for i in range(len(sh)))
+        for loc, msg in self.skipped.items():
+            log(f"[data] {split}: skipping location {loc}: {msg}")
+        if not self.index:
+            raise RuntimeError(f"no usable segments in split {split!r} under {self.root}")
+        self.split = split
+
+    def __len__(self):
+        return len(self.index)
+
+    def locations(self):
+        return sorted({sh.meta["location"] for sh in self.shards})
+
+    def get(self, j):
+        k, i = self.index[j]
+        return self.shards[k].segment(i)
+
+    def sample(self, rng, n):
+        return [self.get(int(j)) for j in rng.integers(0, len(self.index), n)]
+
+    def fixed(self, n, seed=123):
+        rng = np.random.default_rng(seed)
+        idx = rng.permutation(len(self.index))[:n]
+        return [self.get(int(j)) for j in idx]
+
+
+def dataset_version(root=None) -> str:
+    m = load_manifest(root)
+    return str(m.get("dataset", "unknown"))
+
+
+class SceneBatch:
+    """One render-only scene per segment; frame-by-frame birdviews of the egos."""
+
+    def __init__(self, segs, maps: MapCache, T=None):
+        self.segs = segs
+        self.T = T or min(s.states.shape[1] for s in segs)
+        self.scenes, self.ids, self.lightmaps = [], [], []
+        for s in segs:
+            m = maps.get(s.map_path)
+            sc = RenderScene(m)
+            st0 = self._frame_states(s, 0)
+            ids = sc.add_agents(s.length, s.width, s.lr, st0)
+            self.scenes.append(sc)
+            self.ids.append(ids)
+            self.lightmaps.append(m.light_mapping(s.light_ids))
+        self.bv = np.zeros((len(segs),) + self.scenes[0].shape, dtype=np.float32)
+        self._lights_t = [-1] * len(segs)
+
+    @staticmethod
+    def _frame_states(s, t):
+        st = s.states[:, t].copy()
+        st[~s.mask[:, t]] = (PARK_X, PARK_Y, 0.0, 0.0)
+        st[:, 3] = np.maximum(st[:, 3], 0.0)
+        return st
+
+    def ego_gt(self):
+        """[B, T, 4] ground-truth ego states."""
+        return np.stack([s.states[s.ego_index, :self.T] for s in self.segs])
+
+    def lr(self):
+        return np.array([s.lr[s.ego_index] for s in self.segs], dtype=np.float64)
+
+    def set_waypoint(self, b, point):
+        s = self.segs[b]
+        self.scenes[b].set_waypoint(self.ids[b][s.ego_index], point)
+
+    def render(self, t, ego_states):
+        """Birdviews [B, C, H, W] at frame t with the egos at `ego_states` [B, 4]."""
+        for b, (s, sc, ids) in enumerate(zip(self.segs, self.scenes, self.ids)):
+            st = self._frame_states(s, t)
+            e = np.asarray(ego_states[b], dtype=np.float64)
+            st[s.ego_index] = (e[0], e[1], e[2], max(0.0, float(e[3])))
+            sc.set_states(ids, st)
+            lm = self.lightmaps[b]
+            if len(lm) and self._lights_t[b] != t:
+                ls = s.light_states[t]
+                sc.set_lights(np.where(lm >= 0, ls[np.maximum(lm, 0)] if ls.size else 0, 0))
+                self._lights_t[b] = t
+            sc.render(ids[s.ego_index:s.ego_index + 1], out=self.bv[b:b + 1])
+        return self.bv

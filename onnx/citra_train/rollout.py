@@ -1,0 +1,159 @@
+"""Closed-loop rollouts of the ego (training and evaluation share this code).
+
+At every step t the ego's birdview is rendered by libcitra from the ego's
+*own predicted* state s^_t (others replayed from the data, the current
+condition drawn / fed), the model gives a_t, the kinematics give s^_{t+1}.
+In training z_t comes from the posterior q(z | a*_t, e_t, h_{t-1}) with
+a*_t = inverse_kinematics(s^_t, s_{t+1}) (clamped to the limits): the action
+that would take the predicted state to the next recorded one; the loss
+compares s^_{t+1} with s_{t+1}. In evaluation z_t ~ N(0, I) (the prior, as
+the runtime does).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from . import kinematics as K
+from .conditions import ConditionTracker, EgoConditions
+from .data import SceneBatch
+
+
+@dataclass
+class LossConfig:
+    sigma_pos: float = 0.5      # m
+    sigma_heading: float = 0.1  # rad (loose: SUMO headings are lane tangents, not always the direction of motion)
+    sigma_speed: float = 0.15   # m/s
+    free_bits: float = 0.02     # nats per latent dimension per step
+    lookahead: int = 10         # steps ahead of the 2nd posterior hint (0: none)
+    posterior_inputs: str = "lookahead"  # "lookahead": q sees only the 1 s target; "full": also a*_t and the next state
+    p_prior: float = 0.3        # fraction of segments rolled out with z from the prior (NLL only, no KL)
+    # ego start perturbation (ChauffeurNet-style recovery), per segment
+    detach_every: int = 1          # truncated BPTT through the kinematic chain: cut every k steps (0: never)
+    p_perturb: float = 0.3
+    perturb_lateral: float = 0.3   # m (std, clipped at 2.5 std)
+    perturb_heading: float = 0.03  # rad (std)
+    perturb_speed: float = 0.05    # relative (std)
+
+
+def perturb_start(s0: np.ndarray, rng, cfg: LossConfig) -> np.ndarray:
+    s = s0.copy()
+    for b in range(len(s)):
+        if rng.random() < cfg.p_perturb:
+            lat = float(np.clip(rng.normal(0, cfg.perturb_lateral), -2.5 * cfg.perturb_lateral, 2.5 * cfg.perturb_lateral))
+            psi = s[b, 2]
+            s[b, 0] += -np.sin(psi) * lat
+            s[b, 1] += np.cos(psi) * lat
+            s[b, 2] += float(np.clip(rng.normal(0, cfg.perturb_heading), -0.1, 0.1))
+            s[b, 3] = max(0.0, s[b, 3] * (1.0 + float(np.clip(rng.normal(0, cfg.perturb_speed), -0.15, 0.15))))
+    return s
+
+
+def relative(s, target, scale):
+    """target's position, heading and speed in the frame of state s, scaled: [B, 4]."""
+    dx, dy = target[:, 0] - s[:, 0], target[:, 1] - s[:, 1]
+    c, si = torch.cos(s[:, 2]), torch.sin(s[:, 2])
+    fwd, left = c * dx + si * dy, -si * dx + c * dy
+    return torch.stack([fwd / scale, left / (0.2 * scale), K.wrap_angle(target[:, 2] - s[:, 2]) / 0.3,
+                        (target[:, 3] - s[:, 3]) / 3.0], 1).clamp(-5, 5)
+
+
+def kl_std_normal(mu, logstd):
+    return 0.5 * (mu ** 2 + torch.exp(2 * logstd) - 1.0) - logstd
+
+
+def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "posterior",
+            T: int | None = None, start=None, loss_cfg: LossConfig | None = None, gen=None,
+            record_bv_stats=False, prior_mask=None):
+    """Rolls the egos of `batch` out for T-1 steps.
+
+    mode "posterior": returns a dict of loss terms (torch scalars, mean over
+    batch and steps) plus diagnostics; mode "prior": no gradients, returns the
+    predicted tracks. Both return "pred" [B, T, 4] (numpy) and condition stats.
+    """
+    cfg = core.cfg
+    T = T or batch.T
+    B = len(batch.segs)
+    gt_np = batch.ego_gt()[:, :T]
+    gt = torch.as_tensor(gt_np, dtype=torch.float32)
+    lr = torch.as_tensor(batch.lr(), dtype=torch.float32)
+    s0 = gt_np[:, 0] if start is None else start
+    s = torch.as_tensor(s0, dtype=torch.float32)
+    h = torch.zeros(B, cfg.recurrent)
+    tracker = ConditionTracker(conds)
+    for b in range(B):
+        batch.set_waypoint(b, tracker.waypoint(b))
+    post = mode == "posterior"
+    lc = loss_cfg or LossConfig()
+    prior_rows = torch.zeros(B, dtype=torch.bool)
+    if post and prior_mask is not None:
+        prior_rows = torch.as_tensor(prior_mask, dtype=torch.bool)
+    pred = [s.detach().numpy().astype(np.float64)]
+    nll_pos, nll_head, nll_speed, kls = [], [], [], []
+    collide = np.zeros(B, dtype=bool)
+    offroad = np.zeros(B, dtype=bool)
+    grad_ctx = torch.enable_grad() if post else torch.no_grad()
+    with grad_ctx:
+        for t in range(T - 1):
+            bv_np = batch.render(t, s.detach().numpy())
+            if record_bv_stats:
+                ego = bv_np[:, 4]
+                collide |= (ego * bv_np[:, 2]).sum((1, 2)) > 2.0
+                offroad |= (ego * (1.0 - bv_np[:, 0])).sum((1, 2)) > 4.0
+            bv = torch.from_numpy(bv_np)
+            ts_np, m_np = tracker.target_speed()
+            ts = torch.from_numpy(ts_np)[:, None]
+            m = torch.from_numpy(m_np)[:, None]
+            speed = s[:, 3:4]
+            if post:
+                a_star = K.inverse(s.detach(), gt[:, t + 1], lr)
+                a_star = torch.stack([a_star[:, 0].clamp(-cfg.max_deceleration, cfg.max_acceleration),
+                                      a_star[:, 1].clamp(-cfg.max_steering, cfg.max_steering)], 1)
+                far = relative(s.detach(), gt[:, min(t + lc.lookahead, T - 1)], lc.lookahead) if lc.lookahead else torch.zeros(B, 4)
+                hint = torch.cat([relative(s.detach(), gt[:, t + 1], 2.0), far], 1)
+                if lc.posterior_inputs == "lookahead":
+                    # q(z | 1 s target, e_t, h_{t-1}): z carries intent, not this step's action
+                    hint = torch.cat([torch.zeros(B, 4), far], 1)
+                    a_star = torch.zeros_like(a_star)
+                eps = torch.randn(B, cfg.latent)
+                if prior_rows.any():
+                    # z = eps (a prior sample) on prior rows: mu = 0, std = 1 there
+                    a, h, (mu, logstd) = core.step(bv, h, speed, ts, m, a_star=a_star, hint=hint, noise=eps,
+                                                   prior_rows=prior_rows)
+                else:
+                    a, h, (mu, logstd) = core.step(bv, h, speed, ts, m, a_star=a_star, hint=hint, noise=eps)
+                kls.append(kl_std_normal(mu, logstd)[~prior_rows] if prior_rows.any() else kl_std_normal(mu, logstd))
+            else:
+                z = torch.randn(B, cfg.latent, generator=gen)
+                a, h, _ = core.step(bv, h, speed, ts, m, z=z)
+            s_in = s.detach() if (post and lc.detach_every and (t + 1) % lc.detach_every == 0) else s
+            s = K.step(s_in, a, lr, K.DT, cfg.max_speed, wrap=False)
+            if post:
+                d = s - gt[:, t + 1]
+                nll_pos.append(0.5 * (d[:, 0] ** 2 + d[:, 1] ** 2) / lc.sigma_pos ** 2)
+                nll_head.append(0.5 * (K.wrap_angle(d[:, 2]) / lc.sigma_heading) ** 2)
+                nll_speed.append(0.5 * (d[:, 3] / lc.sigma_speed) ** 2)
+            s_np = s.detach().numpy().astype(np.float64)
+            changed = tracker.update(s_np)
+            for b in np.nonzero(changed)[0]:
+                batch.set_waypoint(int(b), tracker.waypoint(int(b)))
+            pred.append(s_np)
+    pred = np.stack(pred, 1)
+    out = {"pred": pred, "gt": gt_np, "w_reached": tracker.w_reached.copy(), "ts_reached": tracker.ts_reached.copy(),
+           "kw": tracker.kw.copy(), "kts": tracker.kts.copy(), "collide": collide, "offroad": offroad}
+    if post:
+        kl = torch.stack(kls, 0)                       # [T-1, B_q, Z]
+        kl_dim = kl.mean((0, 1)) if kl.shape[1] else torch.zeros(cfg.latent)
+        out.update({
+            "nll_pos": torch.stack(nll_pos).mean(), "nll_heading": torch.stack(nll_head).mean(),
+            "nll_speed": torch.stack(nll_speed).mean(),
+            "kl": kl_dim.sum(), "kl_fb": torch.clamp(kl_dim, min=lc.free_bits).sum(),
+        })
+    return out
+
+
+def displacement(pred, gt):
+    """Per-step ego position error [B, T]."""
+    return np.linalg.norm(pred[..., :2] - gt[..., :2], axis=-1)

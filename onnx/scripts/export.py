@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Export trained checkpoints to ONNX (the runtime's contract), check them
+with Python onnxruntime against torch, time them, copy the proposed model to
+onnx/models/default.onnx and draw the training curves.
+
+    onnx/.venv-train/bin/python onnx/scripts/export.py --all --default --plots
+    onnx/.venv-train/bin/python onnx/scripts/export.py --variant itra --checkpoint runs/itra/ckpt.pt
+
+train.py already exports at the end of a run; this re-exports from a
+checkpoint (e.g. after an interrupted run) and makes the default copy.
+"""
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "onnx"))
+
+from citra_train.train import VARIANTS  # noqa: E402
+
+
+def export_variant(variant, ckpt, out=None, training_data=None):
+    import torch
+    from citra_train.data import dataset_version
+    from citra_train.export import bench, check_export, export_onnx, make_spec
+    from citra_train.model import Core, ModelConfig
+    ck = torch.load(ckpt, weights_only=False, map_location="cpu")
+    if ck.get("variant") not in (None, variant):
+        raise SystemExit(f"{ckpt} holds variant {ck['variant']!r}, not {variant!r}")
+    core = Core(ModelConfig.from_dict(ck["model_cfg"]))
+    core.load_state_dict(ck["model"])
+    core.eval()
+    out = Path(out) if out else ROOT / "onnx" / "models" / VARIANTS[variant][1]
+    data = training_data or dataset_version((ck.get("args") or {}).get("data"))
+    export_onnx(core, out, make_spec(core, variant, data))
+    err = check_export(core, out)
+    b = bench(out)
+    size = out.stat().st_size
+    if size > 10 * 1024 * 1024:
+        raise SystemExit(f"{out} is {size / 1e6:.1f} MB, over the 10 MB limit")
+    info = {"variant": variant, "onnx": str(out), "bytes": size, "max_abs_err_torch_vs_ort": err, "bench": b,
+            "steps": ck["state"]["step"], "train_minutes": ck["state"]["elapsed"] / 60}
+    print(json.dumps(info))
+    return info
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--variant", choices=list(VARIANTS))
+    ap.add_argument("--all", action="store_true", help="every variant with a checkpoint in runs/<variant>/")
+    ap.add_argument("--checkpoint", default=None)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--runs", default=str(ROOT / "runs"))
+    ap.add_argument("--default", action="store_true", help="copy onnx/models/control_itra.onnx to onnx/models/default.onnx")
+    ap.add_argument("--plots", action="store_true", help="training curves into onnx/training_plots/")
+    args = ap.parse_args()
+    todo = []
+    if args.variant:
+        todo.append((args.variant, args.checkpoint or Path(args.runs) / args.variant / "ckpt.pt"))
+    if args.all:
+        todo += [(v, Path(args.runs) / v / "ckpt.pt") for v in VARIANTS if (Path(args.runs) / v / "ckpt.pt").exists()]
+    for v, ck in todo:
+        export_variant(v, ck, args.out if args.variant else None)
+    if args.default:
+        src = ROOT / "onnx/models/control_itra.onnx"
+        if not src.exists():
+            raise SystemExit(f"{src} does not exist: train or export control-itra first")
+        shutil.copyfile(src, ROOT / "onnx/models/default.onnx")
+        print(f"copied {src} -> onnx/models/default.onnx")
+    if args.plots:
+        from citra_train.plots import plot_all
+        for p in plot_all(Path(args.runs), ROOT / "onnx/training_plots", list(VARIANTS)):
+            print(f"wrote {p}")
+
+
+if __name__ == "__main__":
+    main()

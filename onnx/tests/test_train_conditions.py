@@ -1,0 +1,118 @@
+"""Algorithms 2 and 3, last-timestep conditions, reach rules and switches."""
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from citra_train.conditions import (ConditionConfig, ConditionTracker, EgoConditions, clean_future_track,  # noqa: E402
+                                    draw_switches, last_timestep_conditions, make_conditions,
+                                    sample_target_speeds, sample_waypoints)
+
+
+def straight_track(K=200, v=10.0):
+    t = np.arange(K)
+    xy = np.stack([t * v * 0.1, np.zeros(K)], 1)
+    return np.concatenate([xy, np.zeros((K, 1)), np.full((K, 1), v)], 1)
+
+
+def fake_segment(K=200, T=40, start=20, flag_at=None):
+    tr = straight_track(K)
+    flags = np.zeros(K, dtype=np.uint8)
+    if flag_at is not None:
+        flags[flag_at] = 1
+    frames = np.arange(K, dtype=np.int32) + 100
+    states = tr[None, start:start + T].copy()
+    return SimpleNamespace(ego_track_states=tr, ego_track_frames=frames, ego_track_flags=flags,
+                           frames=frames[start:start + T], states=states, ego_index=0)
+
+
+def test_waypoints_spacing_in_range_and_ordered():
+    tr = straight_track(400)
+    rng = np.random.default_rng(0)
+    wps = sample_waypoints(tr[:, :2], rng, 5.0, 30.0, 10)
+    assert 1 <= len(wps) <= 10
+    prev = tr[0, :2]
+    for w in wps[:-1]:
+        d = np.linalg.norm(w - prev)
+        assert 5.0 - 1.0 <= d <= 30.0 + 1e-9     # within d_r (samples are 1 m apart)
+        assert w[0] > prev[0]                     # in travel order
+        prev = w
+
+
+def test_waypoints_stop_at_track_end_or_n():
+    tr = straight_track(50)                      # 49 m long
+    wps = sample_waypoints(tr[:, :2], np.random.default_rng(1), 5.0, 10.0, 100)
+    assert np.allclose(wps[-1], tr[-1, :2])      # ends at the last sample
+    wps = sample_waypoints(straight_track(1000)[:, :2], np.random.default_rng(1), 5.0, 10.0, 3)
+    assert len(wps) == 3
+
+
+def test_waypoints_standing_still_progresses():
+    tr = np.zeros((30, 4))
+    wps = sample_waypoints(tr[:, :2], np.random.default_rng(0), 5.0, 10.0, 5)
+    assert len(wps) == 1 and np.allclose(wps[0], 0.0)
+
+
+def test_target_speeds_sampled_in_time():
+    v = np.arange(300, dtype=float)              # speed = index: reveals t_c
+    rng = np.random.default_rng(3)
+    ts = sample_target_speeds(v, rng, 10, 40, 10)
+    steps = np.diff(np.r_[0, ts])
+    assert len(ts) == 10
+    assert ((steps >= 10) & (steps <= 40)).all()
+    ts = sample_target_speeds(np.arange(25, dtype=float), rng, 10, 40, 10)
+    assert ts[-1] == 24 and ((np.diff(np.r_[0, ts]) >= 1).all())
+
+
+def test_last_timestep_conditions():
+    seg = fake_segment()
+    c = last_timestep_conditions(seg)
+    assert np.allclose(c.waypoints[0], seg.states[0, -1, :2]) and c.speeds[0] == seg.states[0, -1, 3]
+    assert last_timestep_conditions(seg, True, False).kind == "W"
+    assert last_timestep_conditions(seg, False, True).kind == "TS"
+
+
+def test_clean_track_starts_at_segment_and_stops_at_flag():
+    seg = fake_segment(start=20, flag_at=120)
+    tr = clean_future_track(seg)
+    assert np.allclose(tr[0], seg.states[0, 0])
+    assert len(tr) == 100
+
+
+def test_switches_give_all_four_kinds():
+    rng = np.random.default_rng(0)
+    cfg = ConditionConfig(strategy="sampled", p_c=0.75)
+    kinds = {"-": 0, "W": 0, "TS": 0, "W/TS": 0}
+    seg = fake_segment()
+    for _ in range(4000):
+        kinds[make_conditions(seg, cfg, rng).kind] += 1
+    for k, n in kinds.items():
+        assert 0.2 < n / 4000 < 0.3, kinds
+    assert make_conditions(seg, ConditionConfig(strategy="none"), rng).kind == "-"
+    assert all(draw_switches(ConditionConfig(strategy="none"), rng) == (False, False) for _ in range(50))
+
+
+def test_tracker_reach_rules():
+    c = EgoConditions(np.array([[10.0, 0.0], [30.0, 0.0]]), np.array([5.0, 12.0]))
+    tr = ConditionTracker([c])
+    assert np.allclose(tr.waypoint(0), [10, 0])
+    ts, m = tr.target_speed()
+    assert ts[0] == 5.0 and m[0] == 1.0
+    assert not tr.update(np.array([[7.9, 0.0, 0.0, 3.9]]))[0]          # 2.1 m away, 1.1 m/s off
+    assert tr.kw[0] == 0 and tr.kts[0] == 0
+    assert tr.update(np.array([[8.1, 0.0, 0.0, 4.1]]))[0]               # within 2 m and 1 m/s
+    assert np.allclose(tr.waypoint(0), [30, 0]) and tr.target_speed()[0][0] == 12.0
+    tr.update(np.array([[29.0, 1.0, 0.0, 12.5]]))
+    assert tr.waypoint(0) is None
+    ts, m = tr.target_speed()
+    assert m[0] == 0.0                                                  # past the list: unconditioned
+    assert tr.w_reached[0] == 2 and tr.ts_reached[0] == 2
+
+
+def test_unknown_strategy():
+    with pytest.raises(ValueError):
+        make_conditions(fake_segment(), ConditionConfig(strategy="bogus", p_c=1.0), np.random.default_rng(0))

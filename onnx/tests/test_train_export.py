@@ -1,0 +1,76 @@
+"""Export contract: names, shapes, metadata, torch = onnxruntime, FiLM masking,
+action bounds; and the shipped models honour the contract."""
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[2]
+CHANNELS = ["drivable_area", "lane_boundaries", "other_agents", "agent_fronts", "ego",
+            "waypoint", "light_red", "light_yellow", "light_green"]
+SPEC_KEYS = {"format", "version", "raster", "dt", "waypoint_radius", "kinematics", "recurrent_size",
+             "latent_size", "variant", "training_data", "source_commit"}
+
+
+def test_export_roundtrip(tmp_path):
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("onnxruntime")
+    from citra_train.export import check_export, export_onnx, make_spec, ort_session
+    from citra_train.model import Core, ModelConfig
+    torch.manual_seed(0)
+    core = Core(ModelConfig(conv_channels=(4, 8, 8), embed=16, recurrent=12, latent=3, dec_hidden=16,
+                            film_hidden=8, post_hidden=8))
+    # make FiLM non-trivial so masking is tested
+    torch.nn.init.normal_(core.film.fc2.weight, 0, 0.5)
+    p = export_onnx(core, tmp_path / "m.onnx", make_spec(core, "test", "unit", "abc"))
+    assert check_export(core, p) < 1e-5
+    sess = ort_session(p)
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
+    assert set(spec) == SPEC_KEYS
+    assert spec["raster"] == {"width": 64, "height": 64, "meters_per_pixel": 0.6, "ego_col": 32.0,
+                              "ego_row": 44.0, "channels": CHANNELS}
+    assert spec["dt"] == 0.1 and spec["waypoint_radius"] == 2.0
+    assert spec["recurrent_size"] == 12 and spec["latent_size"] == 3
+    rng = np.random.default_rng(0)
+    n = 5
+    feed = {"birdview": rng.random((n, 9, 64, 64), dtype=np.float32),
+            "recurrent_state": rng.normal(size=(n, 12)).astype(np.float32),
+            "latent_noise": rng.normal(size=(n, 3)).astype(np.float32),
+            "speed": np.full((n, 1), 5.0, np.float32), "target_speed": np.full((n, 1), 3.0, np.float32),
+            "target_speed_mask": np.zeros((n, 1), np.float32)}
+    a0, h0 = sess.run(None, feed)
+    feed2 = dict(feed, target_speed=np.full((n, 1), 25.0, np.float32))
+    a1, h1 = sess.run(None, feed2)
+    assert np.array_equal(a0, a1) and np.array_equal(h0, h1)       # mask 0: the target speed is ignored
+    feed3 = dict(feed2, target_speed_mask=np.ones((n, 1), np.float32))
+    a2, _ = sess.run(None, feed3)
+    assert not np.allclose(a0, a2)                                  # mask 1: it matters
+    k = spec["kinematics"]
+    big = dict(feed, latent_noise=np.full((n, 3), 50.0, np.float32))
+    a3, _ = sess.run(None, big)
+    assert (a3[:, 0] <= k["max_acceleration"] + 1e-5).all() and (a3[:, 0] >= -k["max_deceleration"] - 1e-5).all()
+    assert (np.abs(a3[:, 1]) <= k["max_steering"] + 1e-5).all()
+
+
+@pytest.mark.parametrize("name,variant", [("itra.onnx", "itra"),
+                                          ("control_itra_last_timestep.onnx", "control-itra-last-timestep"),
+                                          ("control_itra.onnx", "control-itra"),
+                                          ("default.onnx", "control-itra")])
+def test_shipped_models(name, variant):
+    ort = pytest.importorskip("onnxruntime")
+    p = ROOT / "onnx/models" / name
+    if not p.exists():
+        pytest.skip(f"{p} not trained yet")
+    assert p.stat().st_size <= 10 * 1024 * 1024
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
+    assert set(spec) == SPEC_KEYS and spec["variant"] == variant
+    assert spec["raster"]["channels"] == CHANNELS
+    assert [i.name for i in sess.get_inputs()] == ["birdview", "recurrent_state", "latent_noise", "speed",
+                                                   "target_speed", "target_speed_mask"]
+    assert [o.name for o in sess.get_outputs()] == ["action", "next_recurrent_state"]
