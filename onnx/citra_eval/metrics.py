@@ -1,0 +1,134 @@
+"""Metric functions (pure numpy, no library needed).
+
+In-distribution (the paper's Tables 1-2), per segment with K samples:
+- ADE: mean displacement to the recording over steps 1..T-1 (step 0 is the
+  observed state), averaged over samples; minADE: the best sample's ADE.
+- FDE: displacement at the last step; minFDE: the best sample's.
+- miss: a sample is a miss when it is ever more than 2 m from the recording
+  (the rate is over samples).
+- MFD: the largest distance between two samples' final positions.
+- waypoint reached: the sample's box centre came within 2 m of the condition
+  point at some step >= 1; target speed reached: |v - v*| <= 1 m/s at some
+  step >= 1 (the library's own rules, R = 2 m and eps_v = 1 m/s).
+
+Out of domain: TorchDriveEnv's waypoint rule (within 3 m of the current
+waypoint, which starts at index 1) and its per-step reward.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MISS_THRESHOLD = 2.0
+WAYPOINT_RADIUS = 2.0
+SPEED_EPS = 1.0
+
+
+def displacement(pred_xy: np.ndarray, gt_xy: np.ndarray) -> np.ndarray:
+    """pred [K, T, 2], gt [T, 2] -> [K, T] distances."""
+    return np.linalg.norm(np.asarray(pred_xy)[..., :2] - np.asarray(gt_xy)[None, :, :2], axis=-1)
+
+
+def segment_metrics(pred: np.ndarray, gt: np.ndarray, waypoint=None, target_speed=None) -> dict:
+    """pred [K, T, >=2] (x, y[, heading, speed]) samples, gt [T, >=2].
+
+    Returns per-segment values: ADE, minADE, FDE, minFDE, miss (fraction of
+    samples), MFD, and when given, waypoint/target-speed reach (fraction of
+    samples)."""
+    pred = np.asarray(pred, dtype=np.float64)
+    gt = np.asarray(gt, dtype=np.float64)
+    err = displacement(pred[..., :2], gt[..., :2])          # [K, T]
+    ade = err[:, 1:].mean(axis=1)
+    fde = err[:, -1]
+    fin = pred[:, -1, :2]
+    mfd = float(np.max(np.linalg.norm(fin[:, None] - fin[None], axis=-1))) if len(fin) > 1 else 0.0
+    out = {"ADE": float(ade.mean()), "minADE": float(ade.min()), "FDE": float(fde.mean()),
+           "minFDE": float(fde.min()), "miss_rate": float((err.max(axis=1) > MISS_THRESHOLD).mean()),
+           "MFD": mfd}
+    if waypoint is not None:
+        d = np.linalg.norm(pred[:, 1:, :2] - np.asarray(waypoint)[None, None, :2], axis=-1)
+        out["waypoint_reach_rate"] = float((d <= WAYPOINT_RADIUS).any(axis=1).mean())
+    if target_speed is not None:
+        out["target_speed_reach_rate"] = float(speed_reached(pred[:, 1:, 3], target_speed).mean())
+    return out
+
+
+def speed_reached(speeds: np.ndarray, target: float, eps: float = SPEED_EPS) -> np.ndarray:
+    """speeds [..., T] -> bool [...]: within eps of target at some step."""
+    return (np.abs(np.asarray(speeds) - float(target)) <= eps).any(axis=-1)
+
+
+def mean_and_se(values) -> tuple[float, float]:
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return float("nan"), float("nan")
+    se = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+    return float(v.mean()), se
+
+
+# --- oriented boxes -----------------------------------------------------------
+
+def box_corners(x, y, heading, length, width) -> np.ndarray:
+    c, s = math.cos(heading), math.sin(heading)
+    hl, hw = length / 2.0, width / 2.0
+    pts = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]])
+    rot = np.array([[c, -s], [s, c]])
+    return pts @ rot.T + np.array([x, y])
+
+
+def boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test on two convex quads [4, 2]."""
+    for poly in (a, b):
+        for i in range(4):
+            e = poly[(i + 1) % 4] - poly[i]
+            n = np.array([-e[1], e[0]])
+            pa, pb = a @ n, b @ n
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+# --- TorchDriveEnv ------------------------------------------------------------
+
+class TDEReward:
+    """TorchDriveEnv's WaypointSuiteEnv reward and waypoint bookkeeping
+    (torchdriveenv 0.1.1, gym_env.py): per step
+        +distance_bonus   if the ego moved more than distance_cutoff this step
+        -heading_penalty * (1 - cos(psi - psi_prev))
+        +waypoint_bonus   when within 3 m of the current waypoint (which then
+                          advances; the first current waypoint is index 1, the
+                          ego starts between waypoints 0 and 1).
+    Defaults are the paper's (NOTES.md section 5): cutoff 0.25 m; the wheel's
+    EnvConfig default is 0.5 m."""
+
+    def __init__(self, waypoints, distance_cutoff=0.25, waypoint_bonus=100.0, heading_penalty=25.0,
+                 distance_bonus=1.0, radius=3.0, first_index=1):
+        self.waypoints = [tuple(map(float, p)) for p in waypoints]
+        self.idx = first_index
+        self.cutoff, self.wb, self.hp, self.db, self.radius = distance_cutoff, waypoint_bonus, heading_penalty, distance_bonus, radius
+        self.reached = 0
+        self.total = 0.0
+
+    @property
+    def current(self):
+        return self.waypoints[self.idx] if self.idx < len(self.waypoints) else None
+
+    def remaining(self):
+        return self.waypoints[self.idx:]
+
+    def step(self, prev, now) -> tuple[float, bool]:
+        """prev, now: (x, y, heading, ...) before and after one 0.1 s step.
+        Returns (reward, whether the current waypoint was reached)."""
+        d = math.hypot(now[0] - prev[0], now[1] - prev[1])
+        r = self.db if d > self.cutoff else 0.0
+        r -= self.hp * (1.0 - math.cos(now[2] - prev[2]))
+        hit = False
+        w = self.current
+        if w is not None and math.hypot(now[0] - w[0], now[1] - w[1]) < self.radius:
+            r += self.wb
+            self.reached += 1
+            self.idx += 1
+            hit = True
+        self.total += r
+        return r, hit

@@ -1,0 +1,71 @@
+#!/usr/bin/env python3
+"""Evaluation of the exported ONNX models through libcitra (the paper's Tables 1-5).
+
+Every number comes from target/release/libcitra.so (ctypes binding
+onnx/citra_eval/capi.py) running onnx/models/*.onnx; torch is never imported.
+
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py indist      # Tables 1-2  -> onnx/eval/table1_indist_4s.md, table2_indist_8s.md
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py ood         # Tables 3-4  -> onnx/eval/table3_ood_single.md, table4_ood_multi.md
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py speeds      # Table 5     -> onnx/eval/table5_ood_target_speed.md
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py figures     # onnx/eval/*.png, *.gif
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py tables      # rewrite the tables from onnx/eval/raw/*.json
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py all         # everything above
+
+Development against the fixture: `--model onnx/models/fixture.onnx --out /tmp/evaldev`
+(uses that file for every model name).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ONNX = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ONNX))
+
+from citra_eval import run  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=["indist", "ood", "speeds", "figures", "tables", "all"])
+    ap.add_argument("--out", type=Path, default=run.DEFAULT_OUT)
+    ap.add_argument("--model", default=None, help="use this ONNX file for every model name (development)")
+    ap.add_argument("--models", default="itra,control_itra_last_timestep,control_itra",
+                    help="in-distribution models (names of onnx/models/<name>.onnx)")
+    ap.add_argument("--segments", type=int, default=200, help="validation segments (random subset, seeded)")
+    ap.add_argument("--samples", type=int, default=6, help="samples per validation segment")
+    ap.add_argument("--inits", type=int, default=20, help="OOD initialisations per case (Tables 3-4)")
+    ap.add_argument("--ood-samples", type=int, default=4, help="OOD samples per initialisation (Tables 3-4)")
+    ap.add_argument("--modes", default="single,multi")
+    ap.add_argument("--speed-inits", type=int, default=10, help="initialisations per case for Table 5's conditioned rows")
+    ap.add_argument("--speed-samples", type=int, default=2, help="samples per initialisation for Table 5's conditioned rows")
+    ap.add_argument("--multi-inits", type=int, default=None, help="initialisations per case in multi-agent mode (default: --inits)")
+    ap.add_argument("--traffic-radius", type=float, default=50.0)
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    modes = [m for m in a.modes.split(",") if m]
+    if a.what in ("indist", "all"):
+        run.run_indist([m for m in a.models.split(",") if m], a.out, a.segments, a.samples, a.jobs, a.seed, a.model)
+    if a.what in ("ood", "all"):
+        for mode in modes:
+            n = a.multi_inits if (mode == "multi" and a.multi_inits) else a.inits
+            run.run_ood("waypoints", [mode], a.out, n, a.ood_samples, a.jobs, a.seed, a.model, a.traffic_radius)
+    if a.what in ("speeds", "all"):
+        for mode in modes:
+            run.run_ood("speeds", [mode], a.out, a.speed_inits, a.speed_samples, a.jobs, a.seed, a.model, a.traffic_radius)
+    if a.what in ("figures", "all"):
+        from citra_eval import figures
+        figures.make_all(a.out, override=a.model)
+    if a.what == "tables":
+        run.write_indist_tables(a.out)
+        run.write_ood_tables(a.out)
+    run.log(f"{a.what} done in {time.time() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
