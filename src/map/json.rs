@@ -170,9 +170,7 @@ mod tests {
     use super::*;
     use crate::error::ErrorKind;
 
-    fn fixture(name: &str) -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/maps").join(name)
-    }
+    use crate::map::load_util::test_support::fixture;
 
     /// tiny.json: a 4-arm crossroads of two 7 m wide roads, an east-west road
     /// (x -50..50, y -3.5..3.5) and a north-south one, with a light per arm.
@@ -234,10 +232,7 @@ mod tests {
     }
 
     fn format_error_of(name: &str) -> String {
-        let e = load_file(&fixture(name), &LoadOptions::default()).expect_err(name);
-        assert_eq!(e.kind, ErrorKind::MapFormat, "{name}: {}", e.message);
-        assert!(e.message.contains(name), "{}", e.message);
-        e.message
+        crate::map::load_util::test_support::format_error_of(load_file, name)
     }
 
     #[test]

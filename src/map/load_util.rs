@@ -97,3 +97,26 @@ mod tests {
         }
     }
 }
+
+/// Test helpers shared by the loaders' unit tests.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use std::path::{Path, PathBuf};
+
+    use crate::error::{ErrorKind, Result};
+    use crate::map::{LoadOptions, Map};
+
+    /// A file in tests/fixtures/maps.
+    pub(crate) fn fixture(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/maps").join(name)
+    }
+
+    /// Loads a malformed fixture with `load`, checks the error is MapFormat
+    /// and names the file, and returns its message.
+    pub(crate) fn format_error_of(load: fn(&Path, &LoadOptions) -> Result<Map>, name: &str) -> String {
+        let e = load(&fixture(name), &LoadOptions::default()).expect_err(name);
+        assert_eq!(e.kind, ErrorKind::MapFormat, "{name}: {}", e.message);
+        assert!(e.message.contains(name), "{}", e.message);
+        e.message
+    }
+}

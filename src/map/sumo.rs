@@ -392,9 +392,7 @@ mod tests {
     use super::*;
     use crate::error::ErrorKind;
 
-    fn fixture(name: &str) -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/maps").join(name)
-    }
+    use crate::map::load_util::test_support::fixture;
 
     fn tiny() -> Map {
         load_file(&fixture("tiny.net.xml"), &LoadOptions::default()).unwrap_or_else(|e| panic!("{}", e.message))
@@ -495,10 +493,7 @@ mod tests {
     }
 
     fn format_error_of(name: &str) -> String {
-        let e = load_file(&fixture(name), &LoadOptions::default()).expect_err(name);
-        assert_eq!(e.kind, ErrorKind::MapFormat, "{name}: {}", e.message);
-        assert!(e.message.contains(name), "{}", e.message);
-        e.message
+        crate::map::load_util::test_support::format_error_of(load_file, name)
     }
 
     #[test]
