@@ -10,10 +10,17 @@
   dt_r ~ U{dt_min..dt_max} steps; add v_{t_c}; continue from t_c.
 - "Last timestep": one waypoint = the ego's position at the segment's last
   frame, one target speed = its speed there.
-- Reach: waypoint within R = 2.0 m of the box centre; target speed within
-  eps_v = 1.0 m/s. The current condition C_k is shown (drawn / fed) at step
-  t; after the step the new state is checked and k advances when reached
-  (the runtime's order). Past the last condition the agent is unconditioned.
+- Reach and what follows, the runtime's rules (src/scene/mod.rs,
+  `advance_conditions`; cross-checked against the library in
+  onnx/tests/test_train_conditions.py): a waypoint is reached within
+  R = 2.0 m of the box centre, and after a step every waypoint reached in a
+  row is passed (several in one step if they lie close together); past the
+  last waypoint none is drawn. A target speed is reached within
+  eps_v = 1.0 m/s; the training host then sets the next one of the list,
+  and the LAST target speed holds (mask stays 1) for the rest of the
+  rollout, as a target set through citra_scene_set_target_speed holds until
+  the host clears it. The current condition is shown (drawn / fed) at
+  step t; after the step the new state is checked (the runtime's order).
 - Switches (Algorithm 1's p_C, split by type): with probability p_c the
   segment is conditioned; a conditioned segment gets W only, TS only or
   both with probabilities `mix` (default 1/3 each), so the model sees none,
@@ -152,11 +159,13 @@ class ConditionTracker:
         return c.waypoints[self.kw[b]] if self.kw[b] < len(c.waypoints) else None
 
     def target_speed(self):
+        """The target speed shown at this step and its mask: the current one
+        of the list, or the last one once all were reached (it holds)."""
         ts = np.zeros(len(self.conds), dtype=np.float32)
         m = np.zeros(len(self.conds), dtype=np.float32)
         for b, c in enumerate(self.conds):
-            if self.kts[b] < len(c.speeds):
-                ts[b], m[b] = c.speeds[self.kts[b]], 1.0
+            if len(c.speeds):
+                ts[b], m[b] = c.speeds[min(self.kts[b], len(c.speeds) - 1)], 1.0
         return ts, m
 
     def update(self, states: np.ndarray) -> np.ndarray:
@@ -165,10 +174,11 @@ class ConditionTracker:
         changed = np.zeros(len(self.conds), dtype=bool)
         for b, c in enumerate(self.conds):
             w = self.waypoint(b)
-            if w is not None and np.hypot(states[b, 0] - w[0], states[b, 1] - w[1]) <= self.radius:
+            while w is not None and np.hypot(states[b, 0] - w[0], states[b, 1] - w[1]) <= self.radius:
                 self.kw[b] += 1
                 self.w_reached[b] += 1
                 changed[b] = True
+                w = self.waypoint(b)
             if self.kts[b] < len(c.speeds) and abs(states[b, 3] - c.speeds[self.kts[b]]) <= self.eps:
                 self.kts[b] += 1
                 self.ts_reached[b] += 1

@@ -87,7 +87,7 @@ class SceneBatch:
             self.scenes.append(sc)
             self.ids.append(ids)
             self.lightmaps.append(m.light_mapping(s.light_ids))
-        self.bv = np.zeros((len(segs),) + self.scenes[0].shape, dtype=np.float32)
+        self.shape = (len(segs),) + self.scenes[0].shape
         self._lights_t = [-1] * len(segs)
 
     @staticmethod
@@ -109,7 +109,16 @@ class SceneBatch:
         self.scenes[b].set_waypoint(self.ids[b][s.ego_index], point)
 
     def render(self, t, ego_states):
-        """Birdviews [B, C, H, W] at frame t with the egos at `ego_states` [B, 4]."""
+        """Birdviews [B, C, H, W] at frame t with the egos at `ego_states` [B, 4].
+
+        Returns a NEW array at every call. The rollout wraps it with
+        torch.from_numpy and autograd keeps that tensor for conv1's weight
+        gradient until backward: a buffer reused between steps would be
+        overwritten by the next render, and conv1 would learn from the last
+        birdview only (the defect of the driving-quality issue;
+        onnx/tests/test_train_rollout.py::test_conv1_gradient_sees_every_step).
+        """
+        bv = np.empty(self.shape, dtype=np.float32)
         for b, (s, sc, ids) in enumerate(zip(self.segs, self.scenes, self.ids)):
             st = self._frame_states(s, t)
             e = np.asarray(ego_states[b], dtype=np.float64)
@@ -120,5 +129,5 @@ class SceneBatch:
                 ls = s.light_states[t]
                 sc.set_lights(np.where(lm >= 0, ls[np.maximum(lm, 0)] if ls.size else 0, 0))
                 self._lights_t[b] = t
-            sc.render(ids[s.ego_index:s.ego_index + 1], out=self.bv[b:b + 1])
-        return self.bv
+            sc.render(ids[s.ego_index:s.ego_index + 1], out=bv[b:b + 1])
+        return bv

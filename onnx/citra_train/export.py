@@ -30,7 +30,7 @@ def source_commit() -> str:
         return "unknown"
 
 
-def make_spec(core: Core, variant: str, training_data: str, commit: str | None = None) -> dict:
+def make_spec(core: Core, variant: str, training_data: str, commit: str | None = None, training: dict | None = None) -> dict:
     c = core.cfg
     return {
         "format": "citra-model", "version": 1,
@@ -41,6 +41,8 @@ def make_spec(core: Core, variant: str, training_data: str, commit: str | None =
                        "max_steering": c.max_steering, "max_speed": c.max_speed},
         "recurrent_size": c.recurrent, "latent_size": c.latent, "variant": variant,
         "training_data": training_data, "source_commit": commit if commit is not None else source_commit(),
+        # steps, segments seen, recipe, dataset manifest hash, phases (train.training_record)
+        "training": training or {},
     }
 
 

@@ -81,6 +81,8 @@ def film(x, gb):
 
 
 class Core(nn.Module):
+    fast_conv1 = True   # conv1 on channels-last input in training (conv1_apply); False only to benchmark NCHW
+
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
@@ -106,8 +108,18 @@ class Core(nn.Module):
     def films(self, ts, mask, h):
         return self.film(ts, mask, h)
 
+    def conv1_apply(self, bv):
+        """conv1 on a channels-last copy of the birdview: the same function as
+        self.conv1 (tested in test_train_model.py), but oneDNN's NHWC kernels
+        make its weight gradient ~2x cheaper than NCHW on CPU (measured in
+        MODEL_CARD.md, "Throughput"). The ONNX export keeps the plain NCHW
+        Conv node: the runtime graph does not change."""
+        if not self.fast_conv1 or torch.onnx.is_in_onnx_export():
+            return self.conv1(bv)
+        return self.conv1(bv.contiguous(memory_format=torch.channels_last))
+
     def encode(self, bv, fl):
-        x = F.relu(self.conv1(bv))
+        x = F.relu(self.conv1_apply(bv))
         x = F.relu(self.conv2(film(x, fl[0])))
         x = F.relu(self.conv3(film(x, fl[1])))
         x = film(x, fl[2]).flatten(1)
@@ -149,7 +161,7 @@ class Core(nn.Module):
         q = None
         if a_star is not None:
             if hint is None:
-                hint = torch.zeros(a_star.shape[0], 8)
+                hint = torch.zeros(a_star.shape[0], 8, device=a_star.device)
             mu, logstd = self.posterior(a_star, hint, e, h)
             if prior_rows is not None:
                 keep = (~prior_rows).float()[:, None]

@@ -66,7 +66,7 @@ def kl_std_normal(mu, logstd):
 
 def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "posterior",
             T: int | None = None, start=None, loss_cfg: LossConfig | None = None, gen=None,
-            record_bv_stats=False, prior_mask=None):
+            record_bv_stats=False, prior_mask=None, device="cpu"):
     """Rolls the egos of `batch` out for T-1 steps.
 
     mode "posterior": returns a dict of loss terms (torch scalars, mean over
@@ -77,11 +77,12 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
     T = T or batch.T
     B = len(batch.segs)
     gt_np = batch.ego_gt()[:, :T]
-    gt = torch.as_tensor(gt_np, dtype=torch.float32)
-    lr = torch.as_tensor(batch.lr(), dtype=torch.float32)
+    dev = torch.device(device)
+    gt = torch.as_tensor(gt_np, dtype=torch.float32, device=dev)
+    lr = torch.as_tensor(batch.lr(), dtype=torch.float32, device=dev)
     s0 = gt_np[:, 0] if start is None else start
-    s = torch.as_tensor(s0, dtype=torch.float32)
-    h = torch.zeros(B, cfg.recurrent)
+    s = torch.as_tensor(s0, dtype=torch.float32, device=dev)
+    h = torch.zeros(B, cfg.recurrent, device=dev)
     tracker = ConditionTracker(conds)
     for b in range(B):
         batch.set_waypoint(b, tracker.waypoint(b))
@@ -89,35 +90,35 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
     lc = loss_cfg or LossConfig()
     prior_rows = torch.zeros(B, dtype=torch.bool)
     if post and prior_mask is not None:
-        prior_rows = torch.as_tensor(prior_mask, dtype=torch.bool)
-    pred = [s.detach().numpy().astype(np.float64)]
+        prior_rows = torch.as_tensor(prior_mask, dtype=torch.bool, device=dev)
+    pred = [s.detach().cpu().numpy().astype(np.float64)]
     nll_pos, nll_head, nll_speed, kls = [], [], [], []
     collide = np.zeros(B, dtype=bool)
     offroad = np.zeros(B, dtype=bool)
     grad_ctx = torch.enable_grad() if post else torch.no_grad()
     with grad_ctx:
         for t in range(T - 1):
-            bv_np = batch.render(t, s.detach().numpy())
+            bv_np = batch.render(t, pred[-1])
             if record_bv_stats:
                 ego = bv_np[:, 4]
                 collide |= (ego * bv_np[:, 2]).sum((1, 2)) > 2.0
                 offroad |= (ego * (1.0 - bv_np[:, 0])).sum((1, 2)) > 4.0
-            bv = torch.from_numpy(bv_np)
+            bv = torch.from_numpy(bv_np).to(dev)       # a fresh array per step (SceneBatch.render)
             ts_np, m_np = tracker.target_speed()
-            ts = torch.from_numpy(ts_np)[:, None]
-            m = torch.from_numpy(m_np)[:, None]
+            ts = torch.from_numpy(ts_np)[:, None].to(dev)
+            m = torch.from_numpy(m_np)[:, None].to(dev)
             speed = s[:, 3:4]
             if post:
                 a_star = K.inverse(s.detach(), gt[:, t + 1], lr)
                 a_star = torch.stack([a_star[:, 0].clamp(-cfg.max_deceleration, cfg.max_acceleration),
                                       a_star[:, 1].clamp(-cfg.max_steering, cfg.max_steering)], 1)
-                far = relative(s.detach(), gt[:, min(t + lc.lookahead, T - 1)], lc.lookahead) if lc.lookahead else torch.zeros(B, 4)
+                far = relative(s.detach(), gt[:, min(t + lc.lookahead, T - 1)], lc.lookahead) if lc.lookahead else torch.zeros(B, 4, device=dev)
                 hint = torch.cat([relative(s.detach(), gt[:, t + 1], 2.0), far], 1)
                 if lc.posterior_inputs == "lookahead":
                     # q(z | 1 s target, e_t, h_{t-1}): z carries intent, not this step's action
-                    hint = torch.cat([torch.zeros(B, 4), far], 1)
+                    hint = torch.cat([torch.zeros(B, 4, device=dev), far], 1)
                     a_star = torch.zeros_like(a_star)
-                eps = torch.randn(B, cfg.latent)
+                eps = torch.randn(B, cfg.latent).to(dev)
                 if prior_rows.any():
                     # z = eps (a prior sample) on prior rows: mu = 0, std = 1 there
                     a, h, (mu, logstd) = core.step(bv, h, speed, ts, m, a_star=a_star, hint=hint, noise=eps,
@@ -126,16 +127,16 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                     a, h, (mu, logstd) = core.step(bv, h, speed, ts, m, a_star=a_star, hint=hint, noise=eps)
                 kls.append(kl_std_normal(mu, logstd)[~prior_rows] if prior_rows.any() else kl_std_normal(mu, logstd))
             else:
-                z = torch.randn(B, cfg.latent, generator=gen)
+                z = torch.randn(B, cfg.latent, generator=gen).to(dev)
                 a, h, _ = core.step(bv, h, speed, ts, m, z=z)
             s_in = s.detach() if (post and lc.detach_every and (t + 1) % lc.detach_every == 0) else s
-            s = K.step(s_in, a, lr, K.DT, cfg.max_speed, wrap=False)
+            s = K.step(s_in, a.float(), lr, K.DT, cfg.max_speed, wrap=False)   # kinematics in fp32 under bf16 autocast
             if post:
                 d = s - gt[:, t + 1]
                 nll_pos.append(0.5 * (d[:, 0] ** 2 + d[:, 1] ** 2) / lc.sigma_pos ** 2)
                 nll_head.append(0.5 * (K.wrap_angle(d[:, 2]) / lc.sigma_heading) ** 2)
                 nll_speed.append(0.5 * (d[:, 3] / lc.sigma_speed) ** 2)
-            s_np = s.detach().numpy().astype(np.float64)
+            s_np = s.detach().cpu().numpy().astype(np.float64)
             changed = tracker.update(s_np)
             for b in np.nonzero(changed)[0]:
                 batch.set_waypoint(int(b), tracker.waypoint(int(b)))
@@ -145,7 +146,7 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
            "kw": tracker.kw.copy(), "kts": tracker.kts.copy(), "collide": collide, "offroad": offroad}
     if post:
         kl = torch.stack(kls, 0)                       # [T-1, B_q, Z]
-        kl_dim = kl.mean((0, 1)) if kl.shape[1] else torch.zeros(cfg.latent)
+        kl_dim = kl.mean((0, 1)) if kl.shape[1] else torch.zeros(cfg.latent, device=dev)
         out.update({
             "nll_pos": torch.stack(nll_pos).mean(), "nll_heading": torch.stack(nll_head).mean(),
             "nll_speed": torch.stack(nll_speed).mean(),

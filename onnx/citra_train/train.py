@@ -1,13 +1,23 @@
 """Training loop: ELBO with closed-loop ego rollouts, classmates forcing and
 Control-ITRA conditions. Entry point: onnx/scripts/train.py (see --help).
+
+Training accumulates: the budget is a number of optimiser steps (`--steps`),
+the learning-rate and KL schedules are functions of the step, and every
+invocation (`--minutes` of wall clock at most) resumes from
+onnx/runs/<variant>/ckpt.pt (model, optimiser, RNG states) and appends a
+"phase" (steps, machine, device, commit, arguments) to the run's history.
+The run directory is committed, so the next session, on any machine,
+continues exactly where this one stopped.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import hashlib
 import json
 import math
 import os
-import shutil
+import platform
 import sys
 import time
 from dataclasses import asdict
@@ -27,26 +37,35 @@ VARIANTS = {
     "control-itra-last-timestep": ("last", "control_itra_last_timestep.onnx"),
     "control-itra": ("sampled", "control_itra.onnx"),
 }
+RUNS = ROOT / "onnx" / "runs"
+# Arguments that define the optimisation; a resumed run keeps the checkpoint's
+# values unless they are given again on the command line (then a new phase
+# records the change).
+RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
+               "posterior_inputs", "lookahead", "sigma_pos", "bf16")
 
 
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--variant", choices=list(VARIANTS), default="control-itra")
-    p.add_argument("--minutes", type=float, default=55.0, help="training time budget (wall clock, resumes included)")
+    p.add_argument("--steps", type=int, default=None, help="total optimiser-step budget of the run (schedules use it)")
+    p.add_argument("--minutes", type=float, default=None, help="wall-clock limit of THIS invocation (then checkpoint and stop)")
     p.add_argument("--quick", action="store_true", help="about a minute on a tiny subset, end to end incl. export")
-    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/ckpt.pt")
-    p.add_argument("--run-dir", default=None, help="default runs/<variant> (runs/quick/<variant> with --quick)")
+    p.add_argument("--fresh", action="store_true", help="start over even if the run directory holds a checkpoint")
+    p.add_argument("--run-dir", default=None, help="default onnx/runs/<variant> (onnx/runs/quick/<variant> with --quick)")
     p.add_argument("--data", default=None, help="dataset root (default onnx/datasets/v1)")
-    p.add_argument("--batch", type=int, default=16)
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--batch", type=int, default=None, help="segments per optimiser step (default 32)")
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 1e-3)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--device", default="cpu", help="torch device for the network (rendering stays on the CPU)")
+    p.add_argument("--bf16", type=int, choices=[0, 1], default=None, help="bf16 autocast for convs and matmuls (CPU AMX / GPU)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--log-every", type=int, default=20)
-    p.add_argument("--ckpt-minutes", type=float, default=4.0)
-    p.add_argument("--val-minutes", type=float, default=8.0)
+    p.add_argument("--log-every", type=int, default=25)
+    p.add_argument("--ckpt-minutes", type=float, default=5.0)
+    p.add_argument("--val-every", type=int, default=500, help="validate every N steps")
     p.add_argument("--val-segments", type=int, default=48)
-    p.add_argument("--kl-warmup", type=float, default=0.2, help="fraction of the budget over which beta goes 0 -> 1")
-    p.add_argument("--export", default=None, help="ONNX path (default onnx/models/<variant>.onnx; run dir with --quick)")
+    p.add_argument("--kl-warmup", type=float, default=None, help="fraction of the step budget over which beta goes 0 -> 1")
+    p.add_argument("--export", default=None, help="ONNX path written when the step budget is reached")
     p.add_argument("--no-export", action="store_true")
     p.add_argument("--detach-every", type=int, default=None, help="truncated BPTT window through the kinematics (steps; 0 = full)")
     p.add_argument("--p-perturb", type=float, default=None)
@@ -59,6 +78,9 @@ def parse(argv=None):
     return p.parse_args(argv)
 
 
+DEFAULTS = {"batch": 32, "lr": 1e-3, "steps": 20000, "kl_warmup": 0.1, "bf16": 0}
+
+
 def lr_at(frac, base):
     warm = 0.02
     if frac < warm:
@@ -66,72 +88,135 @@ def lr_at(frac, base):
     return base * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, (frac - warm) / (1 - warm)))))
 
 
+def manifest_hash(data_root=None) -> str:
+    from citra_data.loader import DEFAULT_ROOT
+    p = Path(data_root or DEFAULT_ROOT) / "manifest.json"
+    return hashlib.sha256(p.read_bytes()).hexdigest()[:16] if p.exists() else "none"
+
+
+def loss_config(recipe) -> LossConfig:
+    lc = LossConfig()
+    for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos"):
+        if recipe.get(k) is not None:
+            setattr(lc, k, recipe[k])
+    return lc
+
+
+class Trainer:
+    """One optimiser step = one batch of closed-loop posterior rollouts."""
+
+    def __init__(self, core, opt, pool, maps, ccfg, lcfg, batch, device="cpu", bf16=False):
+        self.core, self.opt, self.pool, self.maps = core, opt, pool, maps
+        self.ccfg, self.lcfg, self.batch = ccfg, lcfg, batch
+        self.device, self.bf16 = torch.device(device), bf16
+
+    def autocast(self):
+        if not self.bf16:
+            return contextlib.nullcontext()
+        return torch.autocast(self.device.type, dtype=torch.bfloat16)
+
+    def step(self, rng, lr, beta) -> dict:
+        for gp in self.opt.param_groups:
+            gp["lr"] = lr
+        segs = self.pool.sample(rng, self.batch)
+        batch = SceneBatch(segs, self.maps)
+        conds = [make_conditions(s, self.ccfg, rng) for s in segs]
+        start = perturb_start(batch.ego_gt()[:, 0], rng, self.lcfg)
+        prior_rows = rng.random(len(segs)) < self.lcfg.p_prior
+        with self.autocast():
+            r = rollout(self.core, batch, conds, "posterior", start=start, loss_cfg=self.lcfg, prior_mask=prior_rows,
+                        device=self.device)
+        nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
+        loss = nll + beta * r["kl_fb"]
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
+        if torch.isfinite(loss):
+            self.opt.step()
+        rec = {k: float(v.detach()) for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
+                                                  ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn))}
+        rec["ade_post"] = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
+        rec["segments"] = len(segs)
+        return rec
+
+
+def build_core(mcfg, device):
+    core = Core(mcfg).to(device)
+    return core, torch.optim.Adam(core.parameters(), lr=1e-3)
+
+
 def main(argv=None):
     args = parse(argv)
     torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
     cond_strategy, onnx_name = VARIANTS[args.variant]
-    run_dir = Path(args.run_dir or (ROOT / "runs" / ("quick" if args.quick else "") / args.variant))
+    run_dir = Path(args.run_dir or (RUNS / ("quick" if args.quick else "") / args.variant))
     run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = run_dir / "ckpt.pt"
     log_f = open(run_dir / "train.log", "a")
 
     def log(msg):
-        line = f"{time.strftime('%H:%M:%S')} {msg}"
+        line = f"{time.strftime('%Y-%m-%d %H:%M:%S')} {msg}"
         print(line, flush=True)
         log_f.write(line + "\n")
         log_f.flush()
 
+    given = {k: getattr(args, k) for k in RECIPE_ARGS}
     if args.quick:
-        args.minutes = min(args.minutes, 0.75)
-        args.batch = min(args.batch, 8)
+        given.update(steps=given["steps"] or 12, batch=min(given["batch"] or 8, 8))
         args.val_segments = min(args.val_segments, 8)
         args.eval_segments = min(args.eval_segments, 8)
-        args.log_every = 5
-        args.val_minutes = 0.4
-    budget = args.minutes * 60.0
+        args.log_every, args.val_every = 4, 1000000
+    device = torch.device(args.device)
+    mcfg = ModelConfig()
+    resumed = ckpt.exists() and not args.fresh
+    if resumed:
+        ck = torch.load(ckpt, weights_only=False, map_location="cpu")
+        if ck.get("variant") != args.variant:
+            raise SystemExit(f"{ckpt} holds variant {ck.get('variant')!r}, not {args.variant!r} (use --run-dir or --fresh)")
+        recipe = dict(ck["recipe"])
+        recipe.update({k: v for k, v in given.items() if v is not None})
+        mcfg = ModelConfig.from_dict(ck["model_cfg"])
+    else:
+        recipe = {k: (v if v is not None else DEFAULTS.get(k)) for k, v in given.items()}
+    recipe["bf16"] = int(recipe.get("bf16") or 0)
+    torch.manual_seed(args.seed)
+    core, opt = build_core(mcfg, device)
+    state = {"step": 0, "elapsed": 0.0, "segments": 0, "history": [], "val": [], "phases": []}
+    rng = np.random.default_rng(args.seed)
+    if resumed:
+        core.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        state = ck["state"]
+        state.setdefault("phases", [])
+        rng = np.random.default_rng()
+        rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        log(f"[resume] {ckpt}: step {state['step']} of {recipe['steps']}, {state['segments']} segments, "
+            f"{state['elapsed'] / 60:.1f} min of training so far")
+    from .export import source_commit
+    phase = {"start_step": state["step"], "end_step": state["step"], "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+             "machine": f"{platform.node()} {platform.processor() or platform.machine()} {os.cpu_count()} cpus",
+             "device": str(device) if device.type != "cuda" else f"cuda {torch.cuda.get_device_name(device)}",
+             "threads": args.threads, "commit": source_commit(), "recipe": dict(recipe), "seconds": 0.0}
+    state["phases"].append(phase)
+
     maps = MapCache(Path(args.data) if args.data else Path(__import__("citra_data.loader", fromlist=["x"]).DEFAULT_ROOT))
     t_load = time.time()
     train = SegmentPool("train", args.data, max_shards=3 if args.quick else None, seed=args.seed, maps=maps, log=log)
     val = SegmentPool("val", args.data, max_shards=2 if args.quick else None, seed=args.seed, maps=maps, log=log)
     data_version = dataset_version(args.data)
-    log(f"[data] {data_version}: train {len(train)} segments / {len(train.locations())} locations, "
+    data_hash = manifest_hash(args.data)
+    if resumed and ck.get("data_hash") not in (None, data_hash):
+        log(f"[data] WARNING: the dataset manifest changed ({ck.get('data_hash')} -> {data_hash}); recorded in the phase")
+    phase["data"] = {"version": data_version, "manifest_sha256_16": data_hash, "train_segments": len(train)}
+    log(f"[data] {data_version} ({data_hash}): train {len(train)} segments / {len(train.locations())} locations, "
         f"val {len(val)} segments ({time.time() - t_load:.1f} s)")
 
-    mcfg = ModelConfig()
     ccfg = ConditionConfig(strategy=cond_strategy)
-    lcfg = LossConfig()
-    if args.detach_every is not None:
-        lcfg.detach_every = args.detach_every
-    if args.p_perturb is not None:
-        lcfg.p_perturb = args.p_perturb
-    if args.posterior_inputs is not None:
-        lcfg.posterior_inputs = args.posterior_inputs
-    if args.p_prior is not None:
-        lcfg.p_prior = args.p_prior
-    if args.free_bits is not None:
-        lcfg.free_bits = args.free_bits
-    if args.lookahead is not None:
-        lcfg.lookahead = args.lookahead
-    if args.sigma_pos is not None:
-        lcfg.sigma_pos = args.sigma_pos
-    core = Core(mcfg)
-    opt = torch.optim.Adam(core.parameters(), lr=args.lr)
-    state = {"step": 0, "elapsed": 0.0, "segments": 0, "history": [], "val": []}
-    rng = np.random.default_rng(args.seed)
-    ckpt = run_dir / "ckpt.pt"
-    if args.resume and ckpt.exists():
-        ck = torch.load(ckpt, weights_only=False)
-        core.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["opt"])
-        state = ck["state"]
-        rng = np.random.default_rng()
-        rng.bit_generator.state = ck["rng"]
-        torch.set_rng_state(ck["torch_rng"])
-        log(f"[resume] step {state['step']}, {state['elapsed'] / 60:.1f} min done")
-    elif args.resume:
-        log(f"[resume] no checkpoint in {run_dir}; starting fresh")
+    lcfg = loss_config(recipe)
+    trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]))
     log(f"[model] {args.variant}: {count_params(core)} exported parameters, {macs_per_agent(mcfg)['total'] / 1e6:.2f} M MACs/agent; "
-        f"conditions {asdict(ccfg)}; loss {asdict(lcfg)}; batch {args.batch}, lr {args.lr}, budget {args.minutes} min, threads {args.threads}")
+        f"conditions {asdict(ccfg)}; loss {asdict(lcfg)}; recipe {recipe}; device {phase['device']}, threads {args.threads}")
 
     val_segs = val.fixed(args.val_segments)
 
@@ -139,8 +224,9 @@ def main(argv=None):
         tmp = run_dir / "ckpt.tmp"
         torch.save({"model": core.state_dict(), "opt": opt.state_dict(), "state": state, "rng": rng.bit_generator.state,
                     "torch_rng": torch.get_rng_state(), "model_cfg": mcfg.to_dict(), "variant": args.variant,
-                    "args": vars(args)}, tmp)
+                    "recipe": recipe, "data_hash": data_hash, "data_version": data_version}, tmp)
         os.replace(tmp, ckpt)
+        write_history(run_dir, args.variant, state, recipe)
 
     def validate():
         core.eval()
@@ -149,101 +235,99 @@ def main(argv=None):
         vrng = np.random.default_rng(7)
         conds = [make_conditions(s, ccfg, vrng) for s in val_segs]
         with torch.no_grad():
-            r = rollout(core, vb, conds, "posterior", T=40, loss_cfg=lcfg)
+            r = rollout(core, vb, conds, "posterior", T=40, loss_cfg=lcfg, device=device)
         g = torch.Generator().manual_seed(7)
         none = [make_conditions(s, ConditionConfig(strategy="none"), vrng) for s in val_segs]
         vb2 = SceneBatch(val_segs, maps, T=40)
-        rp = rollout(core, vb2, none, "prior", T=40, gen=g)
+        rp = rollout(core, vb2, none, "prior", T=40, gen=g, device=device, record_bv_stats=True)
         err = displacement(rp["pred"], rp["gt"])
         core.train()
-        v = {"step": state["step"], "elapsed": state["elapsed"], "nll_pos": float(r["nll_pos"]),
-             "nll_heading": float(r["nll_heading"]), "nll_speed": float(r["nll_speed"]), "kl": float(r["kl"]),
-             "elbo": float(r["nll_pos"] + r["nll_heading"] + r["nll_speed"] + r["kl"]),
+        v = {"step": state["step"], "segments": state["segments"], "elapsed": state["elapsed"],
+             "nll_pos": float(r["nll_pos"]), "nll_heading": float(r["nll_heading"]), "nll_speed": float(r["nll_speed"]),
+             "kl": float(r["kl"]), "elbo": float(r["nll_pos"] + r["nll_heading"] + r["nll_speed"] + r["kl"]),
              "prior_ade": float(err[:, 1:].mean()), "prior_fde": float(err[:, -1].mean()),
+             "prior_offroad": float(rp["offroad"].mean()), "prior_collision": float(rp["collide"].mean()),
              "seconds": time.time() - t0}
         state["val"].append(v)
         log(f"[val] step {v['step']} -ELBO/step {v['elbo']:.3f} (pos {v['nll_pos']:.3f} head {v['nll_heading']:.3f} "
-            f"speed {v['nll_speed']:.3f} kl {v['kl']:.3f}) prior-rollout ADE {v['prior_ade']:.2f} m FDE {v['prior_fde']:.2f} m "
-            f"({v['seconds']:.0f} s)")
+            f"speed {v['nll_speed']:.3f} kl {v['kl']:.3f}) prior 4 s ADE {v['prior_ade']:.2f} m FDE {v['prior_fde']:.2f} m "
+            f"off-road {v['prior_offroad']:.3f} coll {v['prior_collision']:.3f} ({v['seconds']:.0f} s)")
 
     core.train()
-    t_start = time.time() - state["elapsed"]
-    last_ckpt = last_val = time.time()
+    t_inv = time.time()
+    t_cpu = time.process_time()
+    elapsed0 = state["elapsed"]
+    last_ckpt = time.time()
     if not state["val"]:
         validate()
-    agg = {}
-    t_log = time.time()
-    segs_log = 0
-    while True:
-        state["elapsed"] = time.time() - t_start
-        frac = state["elapsed"] / budget
-        if frac >= 1.0:
-            break
-        for gp in opt.param_groups:
-            gp["lr"] = lr_at(frac, args.lr)
-        beta = min(1.0, frac / args.kl_warmup) if args.kl_warmup > 0 else 1.0
-        segs = train.sample(rng, args.batch)
-        batch = SceneBatch(segs, maps)
-        conds = [make_conditions(s, ccfg, rng) for s in segs]
-        start = perturb_start(batch.ego_gt()[:, 0], rng, lcfg)
-        prior_rows = rng.random(len(segs)) < lcfg.p_prior
-        r = rollout(core, batch, conds, "posterior", start=start, loss_cfg=lcfg, prior_mask=prior_rows)
-        nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
-        loss = nll + beta * r["kl_fb"]
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        gn = torch.nn.utils.clip_grad_norm_(core.parameters(), 5.0)
-        if torch.isfinite(loss):
-            opt.step()
+    agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
+    limit = args.minutes * 60.0 if args.minutes else float("inf")
+    steps = recipe["steps"]
+    while state["step"] < steps and time.time() - t_inv < limit:
+        frac = state["step"] / steps
+        beta = min(1.0, frac / recipe["kl_warmup"]) if recipe["kl_warmup"] > 0 else 1.0
+        rec = trainer.step(rng, lr_at(frac, recipe["lr"]), beta)
         state["step"] += 1
-        state["segments"] += len(segs)
-        segs_log += len(segs)
-        ade = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
-        for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
-                     ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn)):
-            agg.setdefault(k, []).append(float(v.detach()) if torch.is_tensor(v) else float(v))
-        agg.setdefault("ade_post", []).append(ade)
+        state["segments"] += rec.pop("segments")
+        segs_log += recipe["batch"]
+        state["elapsed"] = elapsed0 + time.time() - t_inv
+        for k, v in rec.items():
+            agg.setdefault(k, []).append(v)
         if state["step"] % args.log_every == 0:
-            dt = time.time() - t_log
-            rec = {k: float(np.mean(v)) for k, v in agg.items()}
-            rec.update({"step": state["step"], "elapsed": state["elapsed"], "beta": beta,
-                        "lr": opt.param_groups[0]["lr"], "seg_per_s": segs_log / dt})
-            state["history"].append(rec)
-            log(f"step {rec['step']:6d} {rec['elapsed'] / 60:5.1f}/{args.minutes:.0f} min | loss {rec['loss']:8.3f} "
-                f"pos {rec['nll_pos']:7.3f} head {rec['nll_heading']:6.3f} speed {rec['nll_speed']:6.3f} kl {rec['kl']:6.3f} "
-                f"beta {beta:.2f} | ADE(q) {rec['ade_post']:.2f} m | gn {rec['gnorm']:.1f} lr {rec['lr']:.1e} | "
-                f"{rec['seg_per_s']:.1f} seg/s")
-            agg, t_log, segs_log = {}, time.time(), 0
-        if time.time() - last_val > args.val_minutes * 60:
+            dt, dcpu = time.time() - t_log, time.process_time() - cpu_log
+            h = {k: round(float(np.mean(v)), 4) for k, v in agg.items()}
+            h.update({"step": state["step"], "segments": state["segments"], "elapsed": round(state["elapsed"], 1),
+                      "beta": round(beta, 3), "lr": opt.param_groups[0]["lr"], "seg_per_s": round(segs_log / dt, 2),
+                      "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
+            state["history"].append(h)
+            log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
+                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
+                f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
+            agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
+        if state["step"] % args.val_every == 0:
             validate()
-            last_val = time.time()
         if time.time() - last_ckpt > args.ckpt_minutes * 60:
+            phase.update(end_step=state["step"], seconds=round(time.time() - t_inv, 1))
             save()
             last_ckpt = time.time()
-    state["elapsed"] = min(state["elapsed"], budget)
-    validate()
+    done = state["step"] >= steps
+    if done and (not state["val"] or state["val"][-1]["step"] != state["step"]):
+        validate()
+    phase.update(end_step=state["step"], seconds=round(time.time() - t_inv, 1),
+                 cpu_seconds=round(time.process_time() - t_cpu, 1))
     save()
-    log(f"[done] {state['step']} steps, {state['segments']} segments, {state['elapsed'] / 60:.1f} min")
-    (run_dir / "history.json").write_text(json.dumps({"variant": args.variant, "history": state["history"],
-                                                       "val": state["val"], "args": vars(args)}, indent=1))
-    summary = {"variant": args.variant, "steps": state["step"], "segments": state["segments"],
-               "train_minutes": state["elapsed"] / 60, "final_train": state["history"][-1] if state["history"] else None,
-               "final_val": state["val"][-1], "training_data": data_version,
-               "train_segments_available": len(train), "locations": train.locations(),
-               "skipped_locations": train.skipped}
-    if not args.no_export:
+    log(f"[{'done' if done else 'paused'}] step {state['step']}/{steps}, {state['segments']} segments, "
+        f"{state['elapsed'] / 60:.1f} min in all; checkpoint {ckpt}")
+    summary = {"variant": args.variant, "steps": state["step"], "step_budget": steps, "done": done,
+               "segments": state["segments"], "train_minutes": state["elapsed"] / 60,
+               "final_train": state["history"][-1] if state["history"] else None,
+               "final_val": state["val"][-1] if state["val"] else None, "training_data": data_version,
+               "manifest_sha256_16": data_hash, "locations": train.locations(), "skipped_locations": train.skipped}
+    if done and not args.no_export:
         from .export import bench, check_export, export_onnx, make_spec
-        out = Path(args.export) if args.export else (run_dir / onnx_name if args.quick else ROOT / "onnx" / "models" / onnx_name)
-        export_onnx(core, out, make_spec(core, args.variant, data_version))
-        err = check_export(core, out)
+        out = Path(args.export) if args.export else (run_dir / onnx_name if args.quick else run_dir / onnx_name)
+        core_cpu = core.to("cpu")
+        export_onnx(core_cpu, out, make_spec(core_cpu, args.variant, data_version, training=training_record(state, recipe, data_hash)))
+        err = check_export(core_cpu, out)
         b = bench(out)
         summary.update({"onnx": str(out), "onnx_bytes": out.stat().st_size, "onnx_max_abs_err": err, "bench": b})
         log(f"[export] {out} ({out.stat().st_size / 1e6:.2f} MB), torch vs onnxruntime max |diff| {err:.2e}, "
             f"{b['us_per_agent']:.1f} us/agent at batch {b['batch']} (1 thread)")
-    if args.eval_segments > 0:
-        from .evaluate import evaluate
-        ev = evaluate(core, val, maps, args.eval_segments, log=log)
-        summary["eval"] = ev
+        if args.eval_segments > 0:
+            from .evaluate import evaluate
+            summary["eval"] = evaluate(core_cpu, val, maps, args.eval_segments, log=log)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
-    log(f"[summary] {run_dir / 'summary.json'}")
     return summary
+
+
+def training_record(state, recipe, data_hash) -> dict:
+    """What the exported model's citra.spec says about how it was trained."""
+    return {"steps": state["step"], "segments_seen": state["segments"], "train_minutes": round(state["elapsed"] / 60, 1),
+            "recipe": recipe, "manifest_sha256_16": data_hash,
+            "phases": [{k: p.get(k) for k in ("start_step", "end_step", "device", "commit", "seconds")} for p in state["phases"]]}
+
+
+def write_history(run_dir, variant, state, recipe):
+    (run_dir / "history.json").write_text(json.dumps(
+        {"variant": variant, "recipe": recipe, "step": state["step"], "segments": state["segments"],
+         "phases": state["phases"], "val": state["val"], "history": state["history"]}, indent=0, default=str))

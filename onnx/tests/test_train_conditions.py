@@ -109,10 +109,50 @@ def test_tracker_reach_rules():
     tr.update(np.array([[29.0, 1.0, 0.0, 12.5]]))
     assert tr.waypoint(0) is None
     ts, m = tr.target_speed()
-    assert m[0] == 0.0                                                  # past the list: unconditioned
+    assert m[0] == 1.0 and ts[0] == 12.0                                # past the list: the last target holds
     assert tr.w_reached[0] == 2 and tr.ts_reached[0] == 2
 
 
 def test_unknown_strategy():
     with pytest.raises(ValueError):
         make_conditions(fake_segment(), ConditionConfig(strategy="bogus", p_c=1.0), np.random.default_rng(0))
+
+
+def test_tracker_holds_last_target_speed_and_passes_close_waypoints():
+    c = EgoConditions(np.array([[10.0, 0.0], [11.0, 0.0], [30.0, 0.0]]), np.array([5.0]))
+    tr = ConditionTracker([c])
+    assert tr.update(np.array([[9.5, 0.0, 0.0, 5.5]]))[0]
+    assert tr.kw[0] == 2 and np.allclose(tr.waypoint(0), [30, 0])    # both close waypoints passed in one step
+    ts, m = tr.target_speed()
+    assert ts[0] == 5.0 and m[0] == 1.0                               # the last target speed holds
+
+
+def test_tracker_follows_the_library_rules():
+    """The same host-driven trajectory through libcitra's scene and through
+    ConditionTracker: waypoints passed and target-speed flags agree at
+    every step (one rule, two implementations, this test keeps them equal)."""
+    from citra_eval import capi
+    lib = capi.Citra()
+    m = lib.load_map(Path(__file__).resolve().parents[2] / "tests/fixtures/maps/tiny.json")
+    sc = capi.Scene(None, m)
+    wps = np.array([[10.0, 0.0], [11.5, 0.0], [12.5, 0.5], [25.0, 0.0], [40.0, 0.0]])
+    target = 6.0
+    aid = sc.add_agent((4.5, 2.0, 1.4), (0.0, 0.0, 0.0, 2.0), 1)
+    sc.set_waypoints(aid, wps)
+    sc.set_target_speed(aid, target)
+    tr = ConditionTracker([EgoConditions(wps, np.array([target]))])
+    x, v, seen_reach = 0.0, 2.0, False
+    for k in range(60):
+        v = min(9.0, v + 0.3)
+        x += v * 0.1 * (3.0 if k == 30 else 1.0)      # one long jump: several waypoints in one step
+        st = np.array([[x, 0.2, 0.0, v]])
+        sc.set_states(np.array([aid], dtype=np.uint64), st)
+        sc.step()
+        r = sc.report(aid)
+        tr.update(st)
+        ts, mask = tr.target_speed()
+        assert r.waypoints_reached == tr.kw[0], (k, r.waypoints_reached, tr.kw[0])
+        assert r.has_target_speed == bool(mask[0]) and r.target_speed == ts[0]
+        assert r.target_speed_ever_reached == (tr.ts_reached[0] > 0)
+        seen_reach |= r.target_speed_ever_reached
+    assert tr.kw[0] == len(wps) and seen_reach

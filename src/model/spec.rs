@@ -55,6 +55,11 @@ pub struct SpecJson {
     pub training_data: String,
     /// The source commit of the training code.
     pub source_commit: String,
+    /// How the model was trained (optimiser steps, segments seen, recipe,
+    /// dataset manifest hash, phases). Informational: read by people and
+    /// tools, never by the runtime, so it is kept as free-form JSON.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training: Option<serde_json::Value>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
