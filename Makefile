@@ -55,8 +55,18 @@ $(PYENV)/.installed: onnx/requirements-test.txt | $(BUILD)
 	$(PYENV)/bin/pip install -q -r onnx/requirements-test.txt
 	touch $@
 
-test-python: $(PYENV)/.installed lib
-	$(PYENV)/bin/python -m pytest -q onnx/tests
+# The quick dataset (a few SUMO-only locations plus CARLA Town01's net, ~1-2 min)
+# that the data, training and evaluation tests read through $$CITRA_DATA.
+QUICK_DATA := $(BUILD)/dataset-quick
+QUICK_LOCATIONS := gen_grid_4x4_1lane_tls gen_roundabout_r18_4arm sumo_cross carla_Town01
+$(QUICK_DATA)/manifest.json: $(PYENV)/.installed onnx/citra_data/*.py
+	rm -rf $(QUICK_DATA)
+	PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/python onnx/scripts/make_dataset.py --quick --procs 2 \
+	  --out $(QUICK_DATA) --only $(QUICK_LOCATIONS)
+
+# Every Python test must run here: a skip fails (onnx/tests/conftest.py).
+test-python: $(PYENV)/.installed $(QUICK_DATA)/manifest.json lib
+	CITRA_DATA=$(CURDIR)/$(QUICK_DATA) CITRA_TESTS_REQUIRE_ALL=1 $(PYENV)/bin/python -m pytest -q onnx/tests
 
 # Host integration (mk/install.mk) and hardening (mk/hardening.mk) targets.
 -include mk/*.mk

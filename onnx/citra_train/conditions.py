@@ -52,6 +52,10 @@ class ConditionConfig:
     n_ts: int = 10
     radius: float = WAYPOINT_RADIUS
     speed_eps: float = SPEED_EPS
+    # lateral jitter of training waypoints (std, m; clipped at 1.5 m so the
+    # recorded track still passes within the 2 m radius): hosts place
+    # waypoints up to ~1.5 m off the lane centre, SUMO's data never does
+    waypoint_jitter: float = 0.0
 
 
 def clean_future_track(seg) -> np.ndarray:
@@ -104,6 +108,18 @@ def sample_target_speeds(v: np.ndarray, rng: np.random.Generator, dt_min: int, d
     return np.array(out)
 
 
+def jitter_waypoints(wps, track, rng, std, clip=1.5):
+    """Moves each waypoint sideways (normal to the track's heading at its
+    nearest track point) by N(0, std) clipped at +-clip metres."""
+    out = wps.copy()
+    for k, w in enumerate(wps):
+        i = int(np.argmin(np.linalg.norm(track[:, :2] - w, axis=1)))
+        psi = track[i, 2]
+        off = float(np.clip(rng.normal(0.0, std), -clip, clip))
+        out[k] += off * np.array([-np.sin(psi), np.cos(psi)])
+    return out
+
+
 @dataclass
 class EgoConditions:
     waypoints: np.ndarray      # [M, 2] (M may be 0)
@@ -139,6 +155,8 @@ def make_conditions(seg, cfg: ConditionConfig, rng: np.random.Generator) -> EgoC
         raise ValueError(f"unknown condition strategy {cfg.strategy!r}")
     track = clean_future_track(seg)
     wps = sample_waypoints(track[:, :2], rng, cfg.d_min, cfg.d_max, cfg.n_w) if use_w else np.zeros((0, 2))
+    if len(wps) and cfg.waypoint_jitter > 0:
+        wps = jitter_waypoints(wps, track, rng, cfg.waypoint_jitter)
     tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts) if use_ts else np.zeros(0)
     return EgoConditions(wps, tss)
 

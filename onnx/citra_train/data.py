@@ -101,6 +101,10 @@ class SceneBatch:
         """[B, T, 4] ground-truth ego states."""
         return np.stack([s.states[s.ego_index, :self.T] for s in self.segs])
 
+    def ego_dims(self):
+        """[B, 2] ego length and width (m)."""
+        return np.array([(s.length[s.ego_index], s.width[s.ego_index]) for s in self.segs], dtype=np.float64)
+
     def lr(self):
         return np.array([s.lr[s.ego_index] for s in self.segs], dtype=np.float64)
 

@@ -36,6 +36,10 @@ class LossConfig:
     perturb_lateral: float = 0.3   # m (std, clipped at 2.5 std)
     perturb_heading: float = 0.03  # rad (std)
     perturb_speed: float = 0.05    # relative (std)
+    # auxiliary off-road loss (a documented deviation from the paper): the
+    # predicted box's corners sampled on the (blurred) drivable-area channel
+    # of the step's own birdview; 0 turns it off
+    offroad_weight: float = 0.0
 
 
 def perturb_start(s0: np.ndarray, rng, cfg: LossConfig) -> np.ndarray:
@@ -58,6 +62,40 @@ def relative(s, target, scale):
     fwd, left = c * dx + si * dy, -si * dx + c * dy
     return torch.stack([fwd / scale, left / (0.2 * scale), K.wrap_angle(target[:, 2] - s[:, 2]) / 0.3,
                         (target[:, 3] - s[:, 3]) / 3.0], 1).clamp(-5, 5)
+
+
+def box_corners_px(s_prev, s_next, length, width, mpp=0.6, ego_col=32.0, ego_row=44.0):
+    """Corners [B, 4, 2] of the box at s_next as continuous (col, row) image
+    coordinates of the birdview rendered at s_prev (the renderer's frame:
+    col = ego_col - left / mpp, row = ego_row - forward / mpp, see
+    src/render/birdview.rs). Differentiable in s_next."""
+    dx, dy = s_next[:, 0] - s_prev[:, 0], s_next[:, 1] - s_prev[:, 1]
+    c0, s0 = torch.cos(s_prev[:, 2]), torch.sin(s_prev[:, 2])
+    fwd, left = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
+    rel = s_next[:, 2] - s_prev[:, 2]
+    cr, sr = torch.cos(rel), torch.sin(rel)
+    out = []
+    for kf, kl in ((0.5, 0.5), (0.5, -0.5), (-0.5, -0.5), (-0.5, 0.5)):
+        cf, cl = kf * length, kl * width
+        f = fwd + cf * cr - cl * sr
+        l = left + cf * sr + cl * cr
+        out.append(torch.stack([ego_col - l / mpp, ego_row - f / mpp], -1))
+    return torch.stack(out, 1)
+
+
+def offroad_penalty(drivable, corners_px):
+    """Mean over boxes of sum over corners of relu(0.5 - d)^2, d the
+    drivable-area channel [B, H, W] box-blurred at two scales (7 and 15
+    pixels, so d = 0.5 on the road's edge and the gradient reaches ~4 m
+    beyond it) and sampled bilinearly at the corners."""
+    import torch.nn.functional as F
+    B, H, W = drivable.shape
+    x = drivable[:, None]
+    soft = 0.5 * (F.avg_pool2d(x, 7, stride=1, padding=3, count_include_pad=False)
+                  + F.avg_pool2d(x, 15, stride=1, padding=7, count_include_pad=False))
+    grid = torch.stack([corners_px[..., 0] / W * 2 - 1, corners_px[..., 1] / H * 2 - 1], -1)[:, :, None]
+    d = F.grid_sample(soft, grid.to(soft.dtype), align_corners=False, padding_mode="border")[:, 0, :, 0]  # [B, 4]
+    return (torch.relu(0.5 - d) ** 2).sum(1).mean()
 
 
 def kl_std_normal(mu, logstd):
@@ -92,7 +130,9 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
     if post and prior_mask is not None:
         prior_rows = torch.as_tensor(prior_mask, dtype=torch.bool, device=dev)
     pred = [s.detach().cpu().numpy().astype(np.float64)]
-    nll_pos, nll_head, nll_speed, kls = [], [], [], []
+    nll_pos, nll_head, nll_speed, kls, offroad_pen = [], [], [], [], []
+    if post and lc.offroad_weight > 0:
+        dims = torch.as_tensor(batch.ego_dims(), dtype=torch.float32, device=dev)   # [B, 2] length, width
     collide = np.zeros(B, dtype=bool)
     offroad = np.zeros(B, dtype=bool)
     grad_ctx = torch.enable_grad() if post else torch.no_grad()
@@ -131,6 +171,9 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 a, h, _ = core.step(bv, h, speed, ts, m, z=z)
             s_in = s.detach() if (post and lc.detach_every and (t + 1) % lc.detach_every == 0) else s
             s = K.step(s_in, a.float(), lr, K.DT, cfg.max_speed, wrap=False)   # kinematics in fp32 under bf16 autocast
+            if post and lc.offroad_weight > 0:
+                corners = box_corners_px(s_in.detach(), s, dims[:, 0], dims[:, 1])
+                offroad_pen.append(offroad_penalty(bv[:, 0].float(), corners))
             if post:
                 d = s - gt[:, t + 1]
                 nll_pos.append(0.5 * (d[:, 0] ** 2 + d[:, 1] ** 2) / lc.sigma_pos ** 2)
@@ -151,6 +194,7 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
             "nll_pos": torch.stack(nll_pos).mean(), "nll_heading": torch.stack(nll_head).mean(),
             "nll_speed": torch.stack(nll_speed).mean(),
             "kl": kl_dim.sum(), "kl_fb": torch.clamp(kl_dim, min=lc.free_bits).sum(),
+            "offroad": torch.stack(offroad_pen).mean() if offroad_pen else torch.zeros((), device=dev),
         })
     return out
 

@@ -42,7 +42,7 @@ RUNS = ROOT / "onnx" / "runs"
 # values unless they are given again on the command line (then a new phase
 # records the change).
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
-               "posterior_inputs", "lookahead", "sigma_pos", "bf16")
+               "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter")
 
 
 def parse(argv=None):
@@ -74,6 +74,9 @@ def parse(argv=None):
     p.add_argument("--posterior-inputs", choices=["lookahead", "full"], default=None)
     p.add_argument("--lookahead", type=int, default=None)
     p.add_argument("--sigma-pos", type=float, default=None)
+    p.add_argument("--perturb-lateral", type=float, default=None, help="std (m) of the start's lateral perturbation")
+    p.add_argument("--offroad-weight", type=float, default=None, help="weight of the auxiliary off-road loss (0: off)")
+    p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
     p.add_argument("--eval-segments", type=int, default=120, help="val segments for the final closed-loop evaluation (0: skip)")
     return p.parse_args(argv)
 
@@ -96,7 +99,8 @@ def manifest_hash(data_root=None) -> str:
 
 def loss_config(recipe) -> LossConfig:
     lc = LossConfig()
-    for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos"):
+    for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos",
+              "perturb_lateral", "offroad_weight"):
         if recipe.get(k) is not None:
             setattr(lc, k, recipe[k])
     return lc
@@ -127,14 +131,15 @@ class Trainer:
             r = rollout(self.core, batch, conds, "posterior", start=start, loss_cfg=self.lcfg, prior_mask=prior_rows,
                         device=self.device)
         nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
-        loss = nll + beta * r["kl_fb"]
+        loss = nll + beta * r["kl_fb"] + self.lcfg.offroad_weight * r["offroad"]
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
         if torch.isfinite(loss):
             self.opt.step()
         rec = {k: float(v.detach()) for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
-                                                  ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn))}
+                                                  ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn),
+                                                  ("offroad", r["offroad"]))}
         rec["ade_post"] = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
         rec["segments"] = len(segs)
         return rec
@@ -212,7 +217,7 @@ def main(argv=None):
     log(f"[data] {data_version} ({data_hash}): train {len(train)} segments / {len(train.locations())} locations, "
         f"val {len(val)} segments ({time.time() - t_load:.1f} s)")
 
-    ccfg = ConditionConfig(strategy=cond_strategy)
+    ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0))
     lcfg = loss_config(recipe)
     trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]))
     log(f"[model] {args.variant}: {count_params(core)} exported parameters, {macs_per_agent(mcfg)['total'] / 1e6:.2f} M MACs/agent; "
@@ -281,7 +286,7 @@ def main(argv=None):
                       "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
             state["history"].append(h)
             log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
-                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
+                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
                 f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
             agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
         if state["step"] % args.val_every == 0:

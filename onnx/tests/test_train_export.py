@@ -13,6 +13,7 @@ CHANNELS = ["drivable_area", "lane_boundaries", "other_agents", "agent_fronts", 
             "waypoint", "light_red", "light_yellow", "light_green"]
 SPEC_KEYS = {"format", "version", "raster", "dt", "waypoint_radius", "kinematics", "recurrent_size",
              "latent_size", "variant", "training_data", "source_commit"}
+OPTIONAL_KEYS = {"training"}      # how it was trained (steps, segments, recipe, data hash, phases)
 
 
 def test_export_roundtrip(tmp_path):
@@ -29,7 +30,7 @@ def test_export_roundtrip(tmp_path):
     assert check_export(core, p) < 1e-5
     sess = ort_session(p)
     spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
-    assert set(spec) == SPEC_KEYS
+    assert set(spec) == SPEC_KEYS | OPTIONAL_KEYS
     assert spec["raster"] == {"width": 64, "height": 64, "meters_per_pixel": 0.6, "ego_col": 32.0,
                               "ego_row": 44.0, "channels": CHANNELS}
     assert spec["dt"] == 0.1 and spec["waypoint_radius"] == 2.0
@@ -69,8 +70,36 @@ def test_shipped_models(name, variant):
     so.intra_op_num_threads = 1
     sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
     spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
-    assert set(spec) == SPEC_KEYS and spec["variant"] == variant
+    assert SPEC_KEYS <= set(spec) <= SPEC_KEYS | OPTIONAL_KEYS and spec["variant"] == variant
     assert spec["raster"]["channels"] == CHANNELS
     assert [i.name for i in sess.get_inputs()] == ["birdview", "recurrent_state", "latent_noise", "speed",
                                                    "target_speed", "target_speed_mask"]
     assert [o.name for o in sess.get_outputs()] == ["action", "next_recurrent_state"]
+
+
+def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
+    """train.py --quick end to end (dataset -> closed-loop training ->
+    checkpoint -> resume -> export -> onnxruntime parity), then the library
+    loads the exported file and drives a car with it."""
+    torch = pytest.importorskip("torch")
+    from citra_train.train import main
+    run = tmp_path / "run"
+    s1 = main(["--quick", "--run-dir", str(run), "--steps", "6", "--eval-segments", "0"])
+    assert s1["done"] and s1["steps"] == 6 and (run / "ckpt.pt").exists() and s1["onnx_max_abs_err"] < 1e-4
+    # the budget raised: the run resumes from its checkpoint and records a second phase
+    s2 = main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0"])
+    assert s2["steps"] == 10 and s2["segments"] == 10 * 8
+    hist = json.loads((run / "history.json").read_text())
+    assert [(p["start_step"], p["end_step"]) for p in hist["phases"]] == [(0, 6), (6, 10)]
+    from citra_eval import capi
+    lib = capi.Citra()
+    model = lib.load_model(run / "control_itra.onnx")
+    m = lib.load_map(ROOT / "tests/fixtures/maps/tiny.net.xml")
+    sc = capi.Scene(model, m, seed=1)
+    aid = sc.add_agent((4.5, 2.0, 1.4), (0.0, 0.0, 0.0, 3.0), 0)
+    for _ in range(5):
+        sc.step()
+    assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
+    spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
+    assert spec["training"]["steps"] == 10 and spec["training"]["segments_seen"] == 80
+    assert len(spec["training"]["manifest_sha256_16"]) == 16

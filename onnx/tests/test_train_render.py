@@ -7,10 +7,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from citra_data.loader import DEFAULT_ROOT  # noqa: E402
 from citra_train import render as R  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-MAPS = sorted((ROOT / "onnx/datasets/v1/maps").glob("*.net.xml"))
+MAPS = sorted((DEFAULT_ROOT / "maps").glob("*.net.xml"))
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def _map(citra):
             return citra.load_map(p)
         except R.CitraError:
             continue
-    pytest.skip("no loadable map under onnx/datasets/v1/maps")
+    pytest.skip(f"no loadable map under {DEFAULT_ROOT / 'maps'}")
 
 
 def test_missing_map_is_a_clear_error(citra):

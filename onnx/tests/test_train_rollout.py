@@ -115,3 +115,40 @@ def test_conv1_gradient_sees_every_step(pool):
         assert rel(bad["conv1.weight"], ref["conv1.weight"]) > 1e-2
     finally:
         Core.fast_conv1 = True
+
+
+def test_box_corners_match_the_rendered_ego_box(pool):
+    """box_corners_px puts the corners where libcitra draws the ego: render
+    the ego at s_next into a view centred on s_prev (a second agent at
+    s_prev carries the view) and check the ego channel around each corner."""
+    from citra_train.rollout import box_corners_px
+    seg = pool.fixed(1)[0]
+    s_prev = seg.states[seg.ego_index, 0].astype(np.float64)
+    psi = s_prev[2]
+    # 3 m ahead, 1 m to the left, turned by 0.3 rad
+    s_next = s_prev + np.array([3 * np.cos(psi) - np.sin(psi), 3 * np.sin(psi) + np.cos(psi), 0.3, 0.0])
+    L, W = 4.6, 1.9
+    from citra_train.render import RenderScene
+    sc = RenderScene(pool.maps.get(seg.map_path))
+    ids = sc.add_agents([L, L], [W, W], [1.4, 1.4], np.stack([s_prev, s_next]))
+    bv = sc.render(ids[:1])[0]       # the view of agent 0 (at s_prev); agent 1 is in "other_agents"
+    other = bv[2]
+    cp = box_corners_px(torch.tensor(s_prev[None]), torch.tensor(s_next[None]), torch.tensor([L]), torch.tensor([W]))[0]
+    centre = cp.mean(0)
+    for c in cp:
+        inside = centre + 0.85 * (c - centre)        # just inside the corner: covered
+        outside = centre + 1.25 * (c - centre)       # just outside: empty
+        assert other[int(inside[1]), int(inside[0])] > 0.5, (c, inside)
+        assert other[int(outside[1]), int(outside[0])] < 0.5, (c, outside)
+
+
+def test_offroad_penalty_pushes_back_onto_the_road():
+    from citra_train.rollout import offroad_penalty
+    drivable = torch.zeros(1, 64, 64)
+    drivable[:, :, 20:44] = 1.0                                  # a vertical road, columns 20-43
+    on = torch.tensor([[[30.0, 30.0], [34.0, 30.0], [34.0, 38.0], [30.0, 38.0]]])
+    assert float(offroad_penalty(drivable, on)) == 0.0
+    off = (on + torch.tensor([12.0, 0.0])).requires_grad_(True)   # right corners at column 46: off the road
+    pen = offroad_penalty(drivable, off)
+    pen.backward()
+    assert float(pen) > 0 and float(off.grad[0, :, 0].sum()) > 0  # descending the gradient moves left (onto the road)
