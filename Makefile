@@ -62,7 +62,7 @@ QUICK_LOCATIONS := gen_grid_4x4_1lane_tls gen_roundabout_r18_4arm sumo_cross car
 $(QUICK_DATA)/manifest.json: $(PYENV)/.installed onnx/citra_data/*.py
 	rm -rf $(QUICK_DATA)
 	PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/python onnx/scripts/make_dataset.py --quick --procs 2 \
-	  --out $(QUICK_DATA) --only $(QUICK_LOCATIONS)
+	  --out $(CURDIR)/$(QUICK_DATA) --only $(QUICK_LOCATIONS)
 
 # Every Python test must run here: a skip fails (onnx/tests/conftest.py).
 test-python: $(PYENV)/.installed $(QUICK_DATA)/manifest.json lib

@@ -1111,8 +1111,10 @@ const char *citra_last_error_message(void);
  * Copies the last error message of this thread into `buf` (NUL-terminated,
  * `capacity` bytes). `*out_len` (may be NULL) receives the message length
  * without the NUL. Returns CITRA_STATUS_BUFFER_TOO_SMALL (and the length)
- * when it does not fit; `buf` is then unchanged. Does not itself change the
- * last error.
+ * when it does not fit; `buf` is then unchanged. `buf` NULL with `capacity`
+ * 0 asks for the length only (BUFFER_TOO_SMALL with `*out_len` set); `buf`
+ * NULL with a non-zero `capacity` is CITRA_STATUS_NULL_POINTER. Does not
+ * itself change the last error.
  *
  * # Safety
  * `buf` must point to `capacity` writable bytes (or be NULL with capacity 0).

@@ -26,6 +26,8 @@ pub enum ErrorKind {
     NonFiniteOutput,
     /// The operation needs a model but the scene has none.
     NoModel,
+    /// An output buffer is smaller than what the call must write.
+    BufferTooSmall,
 }
 
 /// An error with a human-readable message that names the culprit

@@ -6,6 +6,7 @@
 //! infractions) -> out through `capi` (the C ABI).
 
 pub mod error;
+pub mod files;
 pub mod geometry;
 pub mod kinematics;
 pub mod map;

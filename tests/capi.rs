@@ -56,6 +56,10 @@ fn statuses_have_names_and_errors_have_messages() {
     let mut big = vec![0 as std::ffi::c_char; len + 1];
     assert_eq!(unsafe { citra_last_error(big.as_mut_ptr(), big.len(), null_mut()) }, citra_status::Ok);
     assert_eq!(unsafe { CStr::from_ptr(big.as_ptr()) }.to_str().unwrap(), last_error());
+    // NULL with a capacity is a NULL pointer; NULL with capacity 0 asks for the length.
+    assert_eq!(unsafe { citra_last_error(null_mut(), 100, &mut len) }, citra_status::NullPointer);
+    assert_eq!(unsafe { citra_last_error(null_mut(), 0, &mut len) }, citra_status::BufferTooSmall);
+    assert_eq!(len, last_error().len());
 }
 
 #[test]
@@ -109,7 +113,12 @@ fn scene_calls_check_everything() {
         let mut len = 0usize;
         assert_eq!(citra_scene_birdview_len(scene, &mut len), citra_status::Ok);
         let mut bv = vec![0.0f32; len];
-        assert_eq!(citra_scene_render_birdview(scene, id, bv.as_mut_ptr(), len - 1), citra_status::InvalidArgument);
+        assert_eq!(citra_scene_render_birdview(scene, id, bv.as_mut_ptr(), len - 1), citra_status::BufferTooSmall);
+        let mut two = vec![0.0f32; 2 * len];
+        assert_eq!(citra_scene_render_birdview(scene, id, two.as_mut_ptr(), len + 1), citra_status::InvalidArgument);
+        let ids2 = [id, id];
+        assert_eq!(citra_scene_render_birdviews(scene, ids2.as_ptr(), 2, two.as_mut_ptr(), 2 * len - 1), citra_status::BufferTooSmall);
+        assert_eq!(citra_scene_render_birdviews(scene, ids2.as_ptr(), 2, two.as_mut_ptr(), 2 * len), citra_status::Ok);
         assert_eq!(citra_scene_render_birdview(scene, id, bv.as_mut_ptr(), len), citra_status::Ok);
         assert!(bv.iter().any(|v| *v > 0.0));
         let mut info = std::mem::zeroed::<citra_model_info>();
@@ -200,4 +209,38 @@ fn render_only_scenes_parse_their_channels() {
         citra_map_free(map);
     }
     assert!(!citra_version().is_null());
+}
+
+#[test]
+fn a_stale_handle_never_aliases_a_new_one() {
+    // Free a scene, make a new one (the allocator reuses the memory), use
+    // the old handle: it must be refused every time, and the new scene must
+    // not be touched (issue: 19 of 20 tries used to act on the new scene).
+    unsafe {
+        let model = fixture();
+        let map = square_map();
+        for _ in 0..20 {
+            let mut old = null_mut();
+            assert_eq!(citra_scene_new(model, map, null(), &mut old), citra_status::Ok);
+            assert_eq!(citra_scene_free(old), citra_status::Ok);
+            let mut new = null_mut();
+            assert_eq!(citra_scene_new(model, map, null(), &mut new), citra_status::Ok);
+            assert_ne!(old, new);
+            let mut id = 0u64;
+            let cfg = citra_agent_config { length: 4.5, width: 2.0, rear_axle_offset: 1.4 };
+            let st = state(0.0);
+            assert_eq!(citra_scene_add_agent(old, &cfg, &st, 0, &mut id), citra_status::InvalidHandle);
+            assert_eq!(citra_scene_step(old, null_mut()), citra_status::InvalidHandle);
+            assert_eq!(citra_scene_free(old), citra_status::InvalidHandle);
+            let mut reports = [std::mem::zeroed::<citra_agent_report>(); 1];
+            let mut n = 7usize;
+            assert_eq!(citra_scene_get_agents(new, reports.as_mut_ptr(), 1, &mut n), citra_status::Ok);
+            assert_eq!(n, 0, "the stale handle acted on the new scene");
+            assert_eq!(citra_scene_free(new), citra_status::Ok);
+        }
+        // Handles are tokens, never addresses: a value that is not one is refused.
+        assert_eq!(citra_scene_step(std::ptr::dangling_mut(), null_mut()), citra_status::InvalidHandle);
+        assert_eq!(citra_model_free(model), citra_status::Ok);
+        assert_eq!(citra_map_free(map), citra_status::Ok);
+    }
 }

@@ -214,3 +214,47 @@ fn json_map_crash_birdview_above_1() {
     let data = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/json_map/crash-birdview-above-1.json")).unwrap();
     fuzz_logic::map_target(MapKind::Json, &data);
 }
+
+/// Nesting 30,000 deep (a few hundred KB) used to overflow the host's stack
+/// in both XML loaders, and a device path was read until memory ran out.
+/// Both are refused with a clear status through the C API, on a thread with
+/// a small stack, quickly.
+#[test]
+fn deep_xml_and_device_paths_are_refused_through_the_c_api() {
+    use citra::capi::map::*;
+    use std::ffi::CString;
+    let dir = std::env::temp_dir().join(format!("citra-hardening-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let deep = dir.join("deep.net.xml");
+    std::fs::write(&deep, format!("<net>{}{}</net>", "<edge>".repeat(30_000), "</edge>".repeat(30_000))).unwrap();
+    let deep_osm = dir.join("deep.osm");
+    std::fs::write(&deep_osm, format!("<osm>{}{}</osm>", "<way>".repeat(30_000), "</way>".repeat(30_000))).unwrap();
+    let paths: Vec<(CString, bool, citra_status)> = vec![
+        (CString::new(deep.to_str().unwrap()).unwrap(), true, citra_status::MapFormat),
+        (CString::new(deep_osm.to_str().unwrap()).unwrap(), false, citra_status::MapFormat),
+        (CString::new("/dev/zero").unwrap(), true, citra_status::Io),
+        (CString::new("/dev/urandom").unwrap(), false, citra_status::Io),
+    ];
+    let statuses = within(30, move || {
+        std::thread::Builder::new()
+            .stack_size(512 * 1024)
+            .spawn(move || {
+                paths
+                    .iter()
+                    .map(|(p, sumo, want)| {
+                        let mut map = null_mut();
+                        let got = unsafe { if *sumo { citra_map_load_sumo(p.as_ptr(), std::ptr::null(), &mut map) } else { citra_map_load_lanelet2(p.as_ptr(), std::ptr::null(), &mut map) } };
+                        assert!(map.is_null());
+                        (got, *want)
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .unwrap()
+            .join()
+            .unwrap()
+    });
+    for (got, want) in statuses {
+        assert_eq!(got, want);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

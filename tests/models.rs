@@ -51,6 +51,10 @@ fn garbage_and_truncated_files_are_refused() {
     let e = Model::from_file(std::path::Path::new("/nonexistent/model.onnx")).unwrap_err();
     assert_eq!(e.kind, ErrorKind::Io);
     assert!(e.message.contains("/nonexistent/model.onnx"));
+    // A device is refused before a byte is read (it used to be read until memory ran out).
+    let e = Model::from_file(std::path::Path::new("/dev/zero")).unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Io);
+    assert!(e.message.contains("not a regular file"), "{}", e.message);
 }
 
 #[test]
@@ -65,6 +69,8 @@ fn metadata_fields_are_checked_one_by_one() {
         ("\"recurrent_size\":8", "\"recurrent_size\":0", "'recurrent_size'"),
         ("\"width\":64", "\"width\":0", "'raster'"),
         ("\"variant\":\"x\",", "\"variant\":\"x\",\"extra\":1,", "unknown field"),
+        ("\"variant\":\"x\"", "\"variant\":\"x\\u0000y\"", "'variant' contains a NUL"),
+        ("\"source_commit\":\"c\"", "\"source_commit\":\"\\u0000\"", "'source_commit' contains a NUL"),
     ] {
         let bad = good.replace(from, to);
         let e = citra::model::ModelSpec::from_json(&bad, "m").unwrap_err();

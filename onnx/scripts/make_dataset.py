@@ -57,6 +57,10 @@ def main():
                  log=lambda s: print(s, flush=True))
     print(f"done in {m['generation_seconds']} s: {m['totals']} segments; drops {m['drops']}")
     print(f"manifest: {a.out / 'manifest.json'}")
+    failed = [r for r in m["runs"] if not r["ok"]]
+    if failed or not m["totals"]:
+        # a data set with missing runs is not the one the manifest's plans describe
+        sys.exit(f"{len(failed)} of {len(m['runs'])} SUMO runs failed (first: {failed[0]['error'] if failed else 'no segments'})")
     if a.plots:
         from citra_data.plots import make_all
         make_all(a.out, a.plots)

@@ -2,9 +2,10 @@
 //! registry of live handles, and checked access to caller memory.
 
 use std::any::TypeId;
-use std::collections::HashSet;
+use std::collections::HashMap;
 use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use super::status::{citra_status, set_last_error, CError};
@@ -33,24 +34,43 @@ pub fn boundary(f: impl FnOnce() -> CResult<()>) -> citra_status {
     }
 }
 
-/// Addresses of live handles with their type, so that a freed or foreign
-/// pointer gives CITRA_STATUS_INVALID_HANDLE instead of undefined behaviour
-/// (as long as its memory has not been reused for a new handle).
-static LIVE: Mutex<Option<HashSet<(usize, TypeId)>>> = Mutex::new(None);
+/// A handle given to the host is a token, never an address: tokens come
+/// from a counter and are never reused, so a freed handle stays invalid for
+/// good (CITRA_STATUS_INVALID_HANDLE) even after its memory is reused for a
+/// new object, and one of another type is refused too. The tokens are
+/// non-canonical x86-64 addresses (bits 63 and 62 set, bits 61-48 clear),
+/// so no real pointer equals one and dereferencing one faults at once.
+struct Entry {
+    type_id: TypeId,
+    object: usize,
+}
 
-fn live() -> std::sync::MutexGuard<'static, Option<HashSet<(usize, TypeId)>>> {
+static LIVE: Mutex<Option<HashMap<usize, Entry>>> = Mutex::new(None);
+static NEXT_TOKEN: AtomicUsize = AtomicUsize::new(1);
+const TOKEN_TAG: usize = if usize::BITS == 64 { 0xC000_0000_0000_0000u64 as usize } else { 0 };
+
+fn live() -> std::sync::MutexGuard<'static, Option<HashMap<usize, Entry>>> {
     LIVE.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Moves `value` to the heap and registers it; the caller owns the pointer.
-pub fn into_handle<T: 'static>(value: T) -> *mut T {
-    let p = Box::into_raw(Box::new(value));
-    live().get_or_insert_with(HashSet::new).insert((p as usize, TypeId::of::<T>()));
-    p
+fn next_token() -> usize {
+    let n = NEXT_TOKEN.fetch_add(1, Ordering::Relaxed);
+    // 16-byte steps keep tokens looking like aligned pointers to C tools.
+    TOKEN_TAG | ((n << 4) & !TOKEN_TAG)
 }
 
-fn is_live<T: 'static>(p: *const T) -> bool {
-    live().as_ref().is_some_and(|s| s.contains(&(p as usize, TypeId::of::<T>())))
+/// Moves `value` to the heap and registers it; the host gets a token.
+pub fn into_handle<T: 'static>(value: T) -> *mut T {
+    let object = Box::into_raw(Box::new(value)) as usize;
+    let token = next_token();
+    live().get_or_insert_with(HashMap::new).insert(token, Entry { type_id: TypeId::of::<T>(), object });
+    token as *mut T
+}
+
+fn lookup<T: 'static>(p: *const T) -> Option<*mut T> {
+    let guard = live();
+    let e = guard.as_ref()?.get(&(p as usize))?;
+    (e.type_id == TypeId::of::<T>()).then_some(e.object as *mut T)
 }
 
 /// Borrows a handle after checking it is non-NULL and live.
@@ -58,25 +78,35 @@ pub fn handle<'a, T: 'static>(p: *const T, what: &str) -> CResult<&'a T> {
     if p.is_null() {
         return Err(CError::new(citra_status::NullPointer, format!("{what} is NULL")));
     }
-    if !is_live(p) {
-        return Err(CError::new(citra_status::InvalidHandle, format!("{what} is not a live handle (freed already?)")));
+    match lookup(p) {
+        // SAFETY: registered objects are live boxed values until freed.
+        Some(object) => Ok(unsafe { &*object }),
+        None => Err(CError::new(citra_status::InvalidHandle, format!("{what} is not a live handle (freed already, or not made by this library)"))),
     }
-    // SAFETY: registered handles point to live boxed values until freed.
-    Ok(unsafe { &*p })
 }
 
 /// Frees a handle made by [`into_handle`]; NULL is a no-op. Returns false
-/// for a pointer that is not a live handle (nothing is freed then).
+/// for a value that is not a live handle of this type (nothing is freed then).
 pub fn free_handle<T: 'static>(p: *mut T) -> bool {
     if p.is_null() {
         return true;
     }
-    let removed = live().as_mut().is_some_and(|s| s.remove(&(p as usize, TypeId::of::<T>())));
-    if removed {
-        // SAFETY: it was registered by into_handle and is removed exactly once.
-        drop(unsafe { Box::from_raw(p) });
+    let object = {
+        let mut guard = live();
+        let Some(map) = guard.as_mut() else { return false };
+        match map.get(&(p as usize)) {
+            Some(e) if e.type_id == TypeId::of::<T>() => map.remove(&(p as usize)).map(|e| e.object),
+            _ => None,
+        }
+    };
+    match object {
+        Some(object) => {
+            // SAFETY: it was boxed by into_handle and unregistered exactly once.
+            drop(unsafe { Box::from_raw(object as *mut T) });
+            true
+        }
+        None => false,
     }
-    removed
 }
 
 /// Refuses a NULL pointer argument.

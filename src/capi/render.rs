@@ -37,7 +37,8 @@ pub unsafe extern "C" fn citra_scene_birdview_len(scene_ptr: *const citra_scene,
 }
 
 /// Renders agent `id`'s birdview as the model would see it now into `out`:
-/// `len` floats (must be the birdview length), planes in channel order, each
+/// `len` floats (must be the birdview length: less is
+/// CITRA_STATUS_BUFFER_TOO_SMALL, more CITRA_STATUS_INVALID_ARGUMENT), planes in channel order, each
 /// plane row-major with row 0 at the top (ahead of the ego), values in [0, 1].
 ///
 /// # Safety
@@ -52,7 +53,8 @@ pub unsafe extern "C" fn citra_scene_render_birdview(scene_ptr: *mut citra_scene
 }
 
 /// Renders the birdviews of `count` agents (ids in `ids`) one after the
-/// other into `out` (`len` = count x birdview length floats).
+/// other into `out` (`len` = count x birdview length floats; less is
+/// CITRA_STATUS_BUFFER_TOO_SMALL, more CITRA_STATUS_INVALID_ARGUMENT).
 ///
 /// # Safety
 /// `scene` is live; `ids` holds `count` ids; `out` holds `len` floats.
@@ -62,8 +64,12 @@ pub unsafe extern "C" fn citra_scene_render_birdviews(scene_ptr: *mut citra_scen
         let mut s = scene(scene_ptr)?;
         let ids = slice(ids, count, "ids")?;
         let per = s.raster().len();
-        if count.checked_mul(per) != Some(len) {
-            return Err(CError::new(citra_status::InvalidArgument, format!("len is {len}, {count} birdviews need {}", count.saturating_mul(per))));
+        let need = count.checked_mul(per).ok_or_else(|| CError::new(citra_status::InvalidArgument, format!("{count} birdviews overflow the address space")))?;
+        if len < need {
+            return Err(CError::new(citra_status::BufferTooSmall, format!("len is {len}, {count} birdviews need {need}")));
+        }
+        if len != need {
+            return Err(CError::new(citra_status::InvalidArgument, format!("len is {len}, {count} birdviews need exactly {need}")));
         }
         for id in ids {
             s.agent(*id)?;

@@ -562,8 +562,7 @@ mod tests {
         let map = Arc::new(Map::new(parts, "t", &LoadOptions::default()).unwrap());
         let s = Scene::without_model(map, RasterSpec::standard(), SceneConfig::default());
         let handle = super::super::ffi::into_handle(citra_scene { inner: Mutex::new(s) });
-        // SAFETY: the handle is live until freed below.
-        let guard = unsafe { &*handle }.inner.lock().unwrap();
+        let guard = super::super::ffi::handle(handle, "scene").unwrap().inner.lock().unwrap();
         let mut steps = 0u64;
         let addr = handle as usize;
         let status = std::thread::spawn(move || {

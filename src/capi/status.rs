@@ -56,6 +56,7 @@ impl From<ErrorKind> for citra_status {
             ErrorKind::Inference => citra_status::Inference,
             ErrorKind::NonFiniteOutput => citra_status::NonFiniteOutput,
             ErrorKind::NoModel => citra_status::NoModel,
+            ErrorKind::BufferTooSmall => citra_status::BufferTooSmall,
         }
     }
 }
@@ -128,8 +129,10 @@ pub extern "C" fn citra_last_error_message() -> *const c_char {
 /// Copies the last error message of this thread into `buf` (NUL-terminated,
 /// `capacity` bytes). `*out_len` (may be NULL) receives the message length
 /// without the NUL. Returns CITRA_STATUS_BUFFER_TOO_SMALL (and the length)
-/// when it does not fit; `buf` is then unchanged. Does not itself change the
-/// last error.
+/// when it does not fit; `buf` is then unchanged. `buf` NULL with `capacity`
+/// 0 asks for the length only (BUFFER_TOO_SMALL with `*out_len` set); `buf`
+/// NULL with a non-zero `capacity` is CITRA_STATUS_NULL_POINTER. Does not
+/// itself change the last error.
 ///
 /// # Safety
 /// `buf` must point to `capacity` writable bytes (or be NULL with capacity 0).
@@ -139,6 +142,9 @@ pub unsafe extern "C" fn citra_last_error(buf: *mut c_char, capacity: usize, out
     if !out_len.is_null() {
         // SAFETY: the caller gives a writable usize or NULL.
         unsafe { *out_len = msg.len() };
+    }
+    if buf.is_null() && capacity > 0 {
+        return citra_status::NullPointer;
     }
     if buf.is_null() || capacity < msg.len() + 1 {
         return citra_status::BufferTooSmall;

@@ -143,7 +143,12 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
     let mut stop_lines = Vec::with_capacity(file.stop_lines.len());
     for (i, s) in file.stop_lines.iter().enumerate() {
         let light = light(&s.light, &format!("stop line {i}"))?;
-        stop_lines.push(StopLine { a: v(s.a), b: v(s.b), direction: v(s.direction).normalized(), light });
+        let direction = v(s.direction);
+        // As citra_map_from_geometry: a zero direction would never flag a red light.
+        if !(direction.is_finite() && direction.norm() > 0.0) {
+            return Err(format_error(source, format!("stop line {i}: direction must be finite and non-zero, not {:?}", s.direction)));
+        }
+        stop_lines.push(StopLine { a: v(s.a), b: v(s.b), direction: direction.normalized(), light });
     }
     let mut programs = Vec::with_capacity(file.programs.len());
     for p in &file.programs {
@@ -260,5 +265,7 @@ mod tests {
         assert!(bad(&format!(r#"{base}, "programs": [{{"name": "p", "lights": [], "phases": []}}]}}"#)).contains("has no phases"));
         assert!(bad(&format!(r#"{base}, "lights": ["a", "a"]}}"#)).contains("appears twice"));
         assert!(bad(&format!(r#"{base}, "drivable": [[[1e999, 0]]]}}"#)).starts_with("s.json: "));
+        let zero_dir = r#", "lights": ["l"], "stop_lines": [{"a": [0, 0], "b": [0, 1], "direction": [0, 0], "light": "l"}]}"#;
+        assert!(bad(&format!("{base}{zero_dir}")).contains("stop line 0: direction must be finite and non-zero"));
     }
 }

@@ -4,14 +4,14 @@
 use std::fmt::Display;
 use std::path::Path;
 
-use crate::error::{Error, ErrorKind, Result};
+use crate::error::{Error, Result};
 use crate::geometry::Vec2;
 
 /// Reads a map file as UTF-8. Returns the text and the source name used in
 /// messages (the path as given).
 pub(crate) fn read_map_file(path: &Path) -> Result<(String, String)> {
     let source = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| Error::new(ErrorKind::Io, format!("{source}: cannot read the file: {e}")))?;
+    let bytes = crate::files::read_regular_file(path, crate::files::MAX_MAP_FILE_BYTES, "map file")?;
     let text = String::from_utf8(bytes)
         .map_err(|e| format_error(&source, format!("not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to())))?;
     Ok((text, source))
@@ -22,9 +22,71 @@ pub(crate) fn format_error(source: &str, msg: impl Display) -> Error {
     Error::map_format(format!("{source}: {msg}"))
 }
 
-/// Parses XML, reporting the position of a syntax error.
+/// The deepest element nesting the XML loaders accept. SUMO nets and
+/// Lanelet2 files nest 3-4 deep; a hostile file nested 30,000 deep used to
+/// overflow the host's stack in the parser.
+pub(crate) const MAX_XML_DEPTH: usize = 256;
+
+/// Parses XML, reporting the position of a syntax error; refuses nesting
+/// deeper than [`MAX_XML_DEPTH`] before the parser sees the text.
 pub(crate) fn parse_xml<'a>(text: &'a str, source: &str) -> Result<roxmltree::Document<'a>> {
+    check_xml_depth(text).map_err(|at| {
+        format_error(source, format!("XML nested deeper than {MAX_XML_DEPTH} elements (at byte {at}); not a map file"))
+    })?;
     roxmltree::Document::parse(text).map_err(|e| format_error(source, format!("malformed XML: {e}")))
+}
+
+/// An iterative scan of element nesting (start tags, end tags, empty-element
+/// tags; comments, CDATA, processing instructions and declarations skipped,
+/// quoted attribute values honoured). Err(byte offset) past the limit. Not a
+/// validator: malformed input is left to the parser.
+pub(crate) fn check_xml_depth(text: &str) -> std::result::Result<(), usize> {
+    let b = text.as_bytes();
+    let find = |from: usize, pat: &[u8]| -> usize {
+        b.get(from..).and_then(|rest| rest.windows(pat.len()).position(|w| w == pat)).map_or(b.len(), |k| from + k + pat.len())
+    };
+    let (mut depth, mut i) = (0usize, 0usize);
+    while i < b.len() {
+        if b[i] != b'<' {
+            i += 1;
+            continue;
+        }
+        let rest = &b[i..];
+        if rest.starts_with(b"<!--") {
+            i = find(i + 4, b"-->");
+        } else if rest.starts_with(b"<![CDATA[") {
+            i = find(i + 9, b"]]>");
+        } else if rest.starts_with(b"<?") {
+            i = find(i + 2, b"?>");
+        } else if rest.starts_with(b"<!") {
+            i = find(i + 2, b">");
+        } else if rest.starts_with(b"</") {
+            depth = depth.saturating_sub(1);
+            i = find(i + 2, b">");
+        } else {
+            let mut j = i + 1;
+            let mut quote = None;
+            while j < b.len() {
+                let c = b[j];
+                match quote {
+                    Some(q) if c == q => quote = None,
+                    Some(_) => {}
+                    None if c == b'"' || c == b'\'' => quote = Some(c),
+                    None if c == b'>' => break,
+                    None => {}
+                }
+                j += 1;
+            }
+            if !(j < b.len() && b[j - 1] == b'/') {
+                depth += 1;
+                if depth > MAX_XML_DEPTH {
+                    return Err(i);
+                }
+            }
+            i = j + 1;
+        }
+    }
+    Ok(())
 }
 
 /// Parses a finite number; `what` names the element and attribute.
@@ -95,6 +157,30 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// 30,000 nested elements (a few hundred KB) used to overflow the stack;
+    /// both XML loaders now refuse them with a MapFormat error, even on a
+    /// thread with a small stack, and real nesting still parses.
+    #[test]
+    fn deep_xml_nesting_is_refused_without_recursion() {
+        let deep = format!("<?xml version=\"1.0\"?><osm>{}{}</osm>", "<a x='>'>".repeat(30_000), "</a>".repeat(30_000));
+        std::thread::Builder::new()
+            .stack_size(256 * 1024)
+            .spawn(move || {
+                for (parse, name) in [(lanelet2::parse_str as fn(&str, &str, &LoadOptions) -> _, "deep.osm"), (sumo::parse_str, "deep.net.xml")] {
+                    let e = parse(&deep, name, &LoadOptions::default()).unwrap_err();
+                    assert_eq!(e.kind, crate::error::ErrorKind::MapFormat);
+                    assert!(e.message.contains("nested deeper than"), "{}", e.message);
+                }
+            })
+            .unwrap()
+            .join()
+            .unwrap();
+        let ok = format!("<r>{}<!-- <x><x><x> --><![CDATA[<y><y>]]><e a=\"/>\"/>{}</r>", "<a>".repeat(250), "</a>".repeat(250));
+        assert_eq!(super::check_xml_depth(&ok), Ok(()));
+        let too_deep = format!("<r>{}{}</r>", "<a>".repeat(256), "</a>".repeat(256));
+        assert!(super::check_xml_depth(&too_deep).is_err());
     }
 }
 

@@ -84,6 +84,7 @@ pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
 /// The `netOffset` of `<location>`: what netconvert added to the original
 /// (projected) coordinates. None when absent or unreadable.
 pub fn net_offset(text: &str) -> Option<Vec2> {
+    super::load_util::check_xml_depth(text).ok()?;
     let doc = roxmltree::Document::parse(text).ok()?;
     let loc = doc.root_element().children().find(|c| c.has_tag_name("location"))?;
     let (x, y) = loc.attribute("netOffset")?.split_once(',')?;

@@ -74,7 +74,7 @@ impl Model {
 
     /// Loads and checks a model file.
     pub fn from_file(path: &std::path::Path) -> Result<Model> {
-        let bytes = std::fs::read(path).map_err(|e| Error::new(ErrorKind::Io, format!("{}: {e}", path.display())))?;
+        let bytes = crate::files::read_regular_file(path, crate::files::MAX_MODEL_FILE_BYTES, "model file")?;
         Self::from_bytes(&bytes, &path.display().to_string())
     }
 

@@ -132,6 +132,13 @@ impl ModelSpec {
                 return Err(mismatch(source, format!("metadata field 'kinematics.{name}' is {v}, expected in (0, {hi}]")));
             }
         }
+        for (name, v) in [("variant", &j.variant), ("training_data", &j.training_data), ("source_commit", &j.source_commit)] {
+            // C hosts read these as NUL-terminated strings: an embedded NUL
+            // would make the reported length and the C string disagree.
+            if v.contains('\0') {
+                return Err(mismatch(source, format!("metadata field '{name}' contains a NUL character")));
+            }
+        }
         if !(1..=4096).contains(&j.recurrent_size) {
             return Err(mismatch(source, format!("metadata field 'recurrent_size' is {}, expected 1..=4096", j.recurrent_size)));
         }

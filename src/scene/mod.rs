@@ -274,8 +274,11 @@ impl Scene {
 
     /// Renders agent `id`'s birdview into `out` (`raster().len()` floats).
     pub fn render_birdview(&mut self, id: u64, out: &mut [f32]) -> Result<()> {
+        if out.len() < self.raster.len() {
+            return Err(Error::new(ErrorKind::BufferTooSmall, format!("birdview buffer holds {} floats, the raster needs {}", out.len(), self.raster.len())));
+        }
         if out.len() != self.raster.len() {
-            return Err(Error::invalid(format!("birdview buffer holds {} floats, the raster needs {}", out.len(), self.raster.len())));
+            return Err(Error::invalid(format!("birdview buffer holds {} floats, the raster needs exactly {}", out.len(), self.raster.len())));
         }
         self.agent(id)?;
         let mut others = std::mem::take(&mut self.scratch.others);
