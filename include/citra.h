@@ -782,7 +782,8 @@ citra_status citra_scene_birdview_len(const citra_scene *scene_ptr, size_t *out)
 
 /**
  * Renders agent `id`'s birdview as the model would see it now into `out`:
- * `len` floats (must be the birdview length), planes in channel order, each
+ * `len` floats (must be the birdview length: less is
+ * CITRA_STATUS_BUFFER_TOO_SMALL, more CITRA_STATUS_INVALID_ARGUMENT), planes in channel order, each
  * plane row-major with row 0 at the top (ahead of the ego), values in [0, 1].
  *
  * # Safety
@@ -795,7 +796,8 @@ citra_status citra_scene_render_birdview(citra_scene *scene_ptr,
 
 /**
  * Renders the birdviews of `count` agents (ids in `ids`) one after the
- * other into `out` (`len` = count x birdview length floats).
+ * other into `out` (`len` = count x birdview length floats; less is
+ * CITRA_STATUS_BUFFER_TOO_SMALL, more CITRA_STATUS_INVALID_ARGUMENT).
  *
  * # Safety
  * `scene` is live; `ids` holds `count` ids; `out` holds `len` floats.
@@ -858,6 +860,19 @@ citra_status citra_runtime_init(const char *path);
  * `buf` points to `capacity` writable bytes; `out_len` is NULL or writable.
  */
 citra_status citra_runtime_path(char *buf, size_t capacity, size_t *out_len);
+
+/**
+ * Copies the runtime's model contract and condition rules, as one JSON
+ * object, into `buf` (see citra_last_error for the buffer rules): format
+ * and version of the `citra.spec` metadata, dt, the waypoint radius, the
+ * target-speed tolerance and what happens after a target is reached, the
+ * standard raster and every channel name, input and output names and
+ * shapes. Training pipelines read it instead of copying the constants.
+ *
+ * # Safety
+ * `buf` points to `capacity` writable bytes; `out_len` is NULL or writable.
+ */
+citra_status citra_contract_json(char *buf, size_t capacity, size_t *out_len);
 
 /**
  * Default scene settings (seed 0).

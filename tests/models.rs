@@ -112,3 +112,27 @@ fn batch_sizes_agree() {
     let e = m.run(&StepInputs { n, birdview: &bv[1..], recurrent_state: &h, latent_noise: &noise, speed: &speed, target_speed: &target, target_speed_mask: &mask }).unwrap_err();
     assert_eq!(e.kind, ErrorKind::InvalidArgument);
 }
+
+#[test]
+fn the_contract_json_is_what_the_runtime_applies() {
+    use citra::capi::runtime::citra_contract_json;
+    let mut len = 0usize;
+    assert_eq!(unsafe { citra_contract_json(std::ptr::null_mut(), 0, &mut len) }, citra::capi::status::citra_status::BufferTooSmall);
+    let mut buf = vec![0 as std::ffi::c_char; len + 1];
+    assert_eq!(unsafe { citra_contract_json(buf.as_mut_ptr(), buf.len(), &mut len) }, citra::capi::status::citra_status::Ok);
+    let text = unsafe { std::ffi::CStr::from_ptr(buf.as_ptr()) }.to_str().unwrap();
+    let j: serde_json::Value = serde_json::from_str(text).unwrap();
+    assert_eq!(j["dt"], citra::model::spec::DT);
+    assert_eq!(j["waypoint_radius"], citra::model::spec::WAYPOINT_RADIUS);
+    assert_eq!(j["target_speed_tolerance"], citra::scene::TARGET_SPEED_TOLERANCE);
+    let r = citra::render::RasterSpec::standard();
+    assert_eq!(j["standard_raster"]["width"], r.width);
+    assert_eq!(j["standard_raster"]["meters_per_pixel"], r.meters_per_pixel);
+    let names: Vec<&str> = j["channels"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(names, r.channels.iter().map(|c| c.name()).collect::<Vec<_>>());
+    let inputs: Vec<&str> = j["inputs"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
+    assert_eq!(inputs, citra::model::spec::INPUTS);
+    // The fixture model (as every shipped model) declares exactly this raster.
+    let m = common::fixture_model();
+    assert_eq!(m.spec.raster, r);
+}

@@ -84,17 +84,28 @@ def box_corners_px(s_prev, s_next, length, width, mpp=0.6, ego_col=32.0, ego_row
 
 
 def offroad_penalty(drivable, corners_px):
-    """Mean over boxes of sum over corners of relu(0.5 - d)^2, d the
-    drivable-area channel [B, H, W] box-blurred at two scales (7 and 15
-    pixels, so d = 0.5 on the road's edge and the gradient reaches ~4 m
-    beyond it) and sampled bilinearly at the corners."""
+    """Mean over boxes of sum over corners of relu(0.5 - d)^2, d the mean of
+    the drivable-area channel [B, H, W] over a 7x7 and a 15x15 pixel box
+    around each corner (averaged), so d = 0.5 on the road's edge and the
+    gradient reaches ~4 m beyond it. The box means come from an integral
+    image sampled bilinearly at the box corners: cost per corner, not per
+    pixel (a full-image blur cost as much as the rest of the step)."""
     import torch.nn.functional as F
     B, H, W = drivable.shape
-    x = drivable[:, None]
-    soft = 0.5 * (F.avg_pool2d(x, 7, stride=1, padding=3, count_include_pad=False)
-                  + F.avg_pool2d(x, 15, stride=1, padding=7, count_include_pad=False))
-    grid = torch.stack([corners_px[..., 0] / W * 2 - 1, corners_px[..., 1] / H * 2 - 1], -1)[:, :, None]
-    d = F.grid_sample(soft, grid.to(soft.dtype), align_corners=False, padding_mode="border")[:, 0, :, 0]  # [B, 4]
+    S = F.pad(drivable.cumsum(-1).cumsum(-2), (1, 0, 1, 0))[:, None]      # [B, 1, H+1, W+1]: S[i, j] = sum x[:i, :j]
+    u, v = corners_px[..., 0], corners_px[..., 1]                        # [B, 4] continuous (col, row)
+
+    def at(uu, vv):   # S at continuous edge coordinates (bilinear)
+        grid = torch.stack([uu / W * 2 - 1, vv / H * 2 - 1], -1)[:, :, None].to(S.dtype)
+        return F.grid_sample(S, grid, align_corners=True, padding_mode="border")[:, 0, :, 0]
+
+    def box_mean(r):
+        u1, u2 = (u - r).clamp(0, W), (u + r).clamp(0, W)
+        v1, v2 = (v - r).clamp(0, H), (v + r).clamp(0, H)
+        total = at(u2, v2) - at(u1, v2) - at(u2, v1) + at(u1, v1)
+        return total / ((u2 - u1) * (v2 - v1)).clamp(min=1e-3)
+
+    d = 0.5 * (box_mean(3.5) + box_mean(7.5))
     return (torch.relu(0.5 - d) ** 2).sum(1).mean()
 
 

@@ -53,3 +53,17 @@ pub unsafe extern "C" fn citra_runtime_path(buf: *mut c_char, capacity: usize, o
         copy_string(&p.display().to_string(), buf, capacity, out_len)
     })
 }
+
+/// Copies the runtime's model contract and condition rules, as one JSON
+/// object, into `buf` (see citra_last_error for the buffer rules): format
+/// and version of the `citra.spec` metadata, dt, the waypoint radius, the
+/// target-speed tolerance and what happens after a target is reached, the
+/// standard raster and every channel name, input and output names and
+/// shapes. Training pipelines read it instead of copying the constants.
+///
+/// # Safety
+/// `buf` points to `capacity` writable bytes; `out_len` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_contract_json(buf: *mut c_char, capacity: usize, out_len: *mut usize) -> citra_status {
+    boundary(|| copy_string(&crate::model::spec::contract_json(), buf, capacity, out_len))
+}

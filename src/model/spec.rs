@@ -174,6 +174,52 @@ impl ModelSpec {
     }
 }
 
+/// The runtime's contract and condition rules as one JSON object: the one
+/// source the training and evaluation pipelines read (through
+/// `citra_contract_json`) instead of keeping their own copies. Every value
+/// here is what the runtime applies; a model must match the raster it
+/// declares, dt and the waypoint radius.
+pub fn contract_json() -> String {
+    let r = RasterSpec::standard();
+    let names: Vec<&str> = crate::render::Channel::ALL.iter().map(|c| c.name()).collect();
+    let shapes = |names: &[&str]| -> Vec<serde_json::Value> {
+        names
+            .iter()
+            .map(|n| {
+                let shape = match *n {
+                    "birdview" => serde_json::json!(["N", "C", "H", "W"]),
+                    "recurrent_state" | "next_recurrent_state" => serde_json::json!(["N", "R"]),
+                    "latent_noise" => serde_json::json!(["N", "Z"]),
+                    "action" => serde_json::json!(["N", 2]),
+                    _ => serde_json::json!(["N", 1]),
+                };
+                serde_json::json!({"name": n, "shape": shape, "dtype": "float32"})
+            })
+            .collect()
+    };
+    serde_json::json!({
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "metadata_key": METADATA_KEY,
+        "dt": DT,
+        "waypoint_radius": WAYPOINT_RADIUS,
+        "target_speed_tolerance": crate::scene::TARGET_SPEED_TOLERANCE,
+        "condition_rules": {
+            "waypoints": "after each step every waypoint within waypoint_radius of the box centre is passed, several in one step if they lie close; the next one is drawn; none after the last",
+            "target_speed": "fed with mask 1 until the host clears it; reached within target_speed_tolerance (flags only, it keeps holding)"
+        },
+        "standard_raster": {
+            "width": r.width, "height": r.height, "meters_per_pixel": r.meters_per_pixel,
+            "ego_col": r.ego_col, "ego_row": r.ego_row, "channels": names,
+        },
+        "channels": names,
+        "max_coordinate": crate::scene::MAX_COORDINATE,
+        "inputs": shapes(&INPUTS),
+        "outputs": shapes(&OUTPUTS),
+    })
+    .to_string()
+}
+
 /// Reads the metadata and checks every input and output of a session.
 pub fn check_session(session: &Session, source: &str) -> Result<ModelSpec> {
     let meta = session

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Prepares .gpu/ (git-ignored through .git/info/exclude) for a training turn
+# on the device tool's GPU machine, which reaches nothing outside and takes
+# at most 64 MiB of carried files: a stripped libcitra.so and a subset of
+# the training shards (the full manifest.json, so the data hash in the run
+# history stays the same; the phase records how many segments it had).
+#
+#   onnx/scripts/gpu_prepare.sh [SUBSET_MB]      # default 36
+#   then, with the device tool:  run(command="bash onnx/scripts/gpu_train.sh 8", carry=[".gpu"], timeout_s=600)
+#   and copy the returned files into onnx/runs/control-itra/ (see gpu_train.sh).
+#
+# The subset rotates with the run's current step, so successive turns see
+# different shards.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+budget_mb="${1:-36}"
+data="${CITRA_DATA:-$root/onnx/datasets/v1}"
+run="$root/onnx/runs/control-itra"
+grep -qx '/.gpu/' "$root/.git/info/exclude" 2>/dev/null || echo '/.gpu/' >> "$root/.git/info/exclude"
+rm -rf "$root/.gpu" && mkdir -p "$root/.gpu/data"
+cp "$root/target/release/libcitra.so" "$root/.gpu/libcitra.so"
+strip --strip-debug "$root/.gpu/libcitra.so"
+cp "$data/manifest.json" "$root/.gpu/data/"
+cp -r "$data/maps" "$root/.gpu/data/maps"
+step=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" "$run/history.json" 2>/dev/null || echo 0)
+python3 - "$data" "$root/.gpu/data" "$budget_mb" "$step" <<'PY'
+import os, random, shutil, sys
+src, dst, budget, step = sys.argv[1], sys.argv[2], float(sys.argv[3]) * 2**20, int(sys.argv[4])
+used = sum(os.path.getsize(os.path.join(dp, f)) for dp, _, fs in os.walk(dst) for f in fs)
+val = sorted(os.path.join(dp, f) for dp, _, fs in os.walk(os.path.join(src, "val")) for f in fs)[:4]
+train = sorted(os.path.join(dp, f) for dp, _, fs in os.walk(os.path.join(src, "train")) for f in fs)
+random.Random(step).shuffle(train)
+picked = 0
+for f in val + train:
+    size = os.path.getsize(f)
+    if used + size > budget:
+        continue
+    out = os.path.join(dst, os.path.relpath(f, src))
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    shutil.copyfile(f, out)
+    used += size
+    picked += f in train
+print(f".gpu/data: {picked} of {len(train)} train shards, {used / 2**20:.1f} MiB in all")
+PY
+du -sh "$root/.gpu"
