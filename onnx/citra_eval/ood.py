@@ -1,9 +1,10 @@
 """Out-of-domain evaluation on TorchDriveEnv's five validation cases
-(the paper's Tables 3, 4 and 5), through libcitra on our CARLA nets.
+(the paper's Tables 3, 4 and 5), through libcitra on our CARLA nets or on
+torchdrivesim's Lanelet2 maps (below).
 
 Source of the cases: `torchdriveenv==0.1.1` from PyPI, downloaded at run time
-with `pip download --no-deps` into a cache folder outside the repository
-($CITRA_TDE_CACHE or /tmp/citra_eval_tde); `data/validation_cases.yml` and
+with `pip download --no-deps` into a cache folder ignored by git
+($CITRA_TDE_CACHE, default towns.cache_dir(): onnx/datasets/_cache); `data/validation_cases.yml` and
 `resources/background_traffic/*.json` are read from the wheel (zip), never
 copied into the repo.
 
@@ -38,6 +39,31 @@ off-road, red light, the library's own checks). TorchDriveEnv's waypoint
 bookkeeping (3 m, first target index 1) and reward (metrics.TDEReward); in
 the W condition the library is given the remaining waypoints each time one
 is reached (so the shown waypoint is TorchDriveEnv's current one).
+
+On torchdrivesim's own Lanelet2 maps (`maps="lanelet2"`, towns.py: the
+wheel's `carla_TownXX.osm`, loaded left-handed with origin 0,0, so CARLA
+coordinates are mirrored exactly as for our nets), the initialisation is
+TorchDriveEnv's without our deviations (`make_init_lanelet2`):
+- the ego starts at p0 + u (p1 - p0), NOT projected onto a lane (the start
+  check counts the starts that are off road); heading = the direction of
+  the lanelet centre line there + N(0, 0.1) (TorchDriveEnv takes the first
+  lanelet within 1 m that lanelet2 returns; we take, among centre lines
+  within 3 m, the one best aligned with p1 - p0, since lanelet2's order of
+  overlapping junction lanelets is arbitrary);
+- ego body: single-agent length U(4.8, 5.5), width U(1.8, 2.2), rear axle
+  offset U(0.82, 0.97) (TorchDriveEnv's ego_only); multi-agent the first
+  snapshot agent's attributes (TorchDriveEnv copies them to the ego);
+  scenario agents keep their own rear axle offsets;
+- traffic as TorchDriveEnv builds it: the snapshot's agents farther than
+  100 m from the ego stay; TorchDriveEnv then asks the commercial service to
+  initialise max(95 - kept, density) agents around the ego (within 120 m,
+  conditioned on the kept ones there). In its place we spawn that many cars
+  on lane centre lines within 120 m of the ego (towns.spawn_cars: >= 10 m
+  from every other car, speed U(0, 8) m/s). All traffic is driven by our
+  model, unconditioned;
+- lights: torchdrivesim's controller (towns.LightProgram, a random initial
+  phase per state machine as torchdrivesim's reset), set every step with
+  citra_scene_set_light_states.
 """
 from __future__ import annotations
 
@@ -46,7 +72,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
 import xml.etree.ElementTree as ET
 import zipfile
@@ -54,7 +79,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import capi
+from . import capi, towns
 from .frames import carla_to_net_state, carla_to_net_xy, wrap
 from .metrics import TDEReward, box_corners, boxes_overlap, mean_and_se
 
@@ -69,7 +94,7 @@ TARGET_SPEEDS_KMH = [0, 20, 35, 55, 70, 90, 110]
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("CITRA_TDE_CACHE", Path(tempfile.gettempdir()) / "citra_eval_tde"))
+    return Path(os.environ.get("CITRA_TDE_CACHE", towns.cache_dir()))
 
 
 def fetch_wheel() -> Path:
@@ -199,6 +224,83 @@ def make_init(cases, case: int, init: int, multi: bool, lanes: LaneIndex, traffi
             "waypoints": wps, "others": others}
 
 
+SNAPSHOT_KEEP_BEYOND = 100.0   # m: TorchDriveEnv keeps snapshot agents this far from the ego
+FILL_RADIUS = 120.0            # m: and initialises the rest within this radius (INITIALIZE_FOV)
+FILL_TOTAL = 95                # agents TorchDriveEnv asks for in all
+
+
+def _snapshot(cases, town, rng):
+    files = sorted(f for f, d in cases["background_traffic"].items()
+                   if f.split("_")[1] == town and len(d["agent_states"]) + d["agent_density"] < 100)
+    return cases["background_traffic"][files[int(rng.integers(len(files)))]]
+
+
+def make_init_lanelet2(cases, case: int, init: int, multi: bool, lanes: "towns.Lanes", seed=0):
+    """One TorchDriveEnv initialisation on torchdrivesim's Lanelet2 map (the
+    library's frame): see the module docs."""
+    rng = np.random.default_rng([seed, case, init, int(multi), 2])
+    town = towns.check_town(cases["locations"][case])
+    wps = carla_to_net_xy(np.asarray(cases["waypoint_suite"][case], dtype=np.float64))
+    p0, p1 = wps[0], wps[1]
+    start = p0 + rng.random() * (p1 - p0)
+    speed = rng.random() * 10.0
+    heading = float(wrap(lanes.nearest(start, hint=p1 - p0, radius=3.0)[3] + rng.normal(0, 0.1)))
+    L = rng.random() * (5.5 - 4.8) + 4.8
+    W = rng.random() * (2.2 - 1.8) + 1.8
+    body = (L, W, rng.random() * (0.97 - 0.82) + 0.82)
+    others = []
+    snap_name = None
+    if multi:
+        snap = _snapshot(cases, town, rng)
+        snap_name = f"{town}_{snap['agent_density']}_{snap['random_seed']}"
+        a0 = snap["agent_attributes"][0]
+        body = (float(a0["length"]), float(a0["width"]), float(a0["rear_axis_offset"]))
+        sc = cases["scenarios"][case]
+        seq = cases["car_sequence_suite"][case] or {}
+        if sc:
+            for k, (st, at) in enumerate(zip(sc["agent_states"], sc["agent_attributes"])):
+                b = (float(at[0]), float(at[1]), float(at[2]))
+                rep = seq.get(k + 1)             # agent index k+1 (the ego is 0)
+                if rep is not None:
+                    others.append({"body": b, "state": carla_to_net_state(rep[0]), "mode": capi.MODE_HOST,
+                                   "replay": carla_to_net_state(np.asarray(rep, dtype=np.float64)), "kind": "scenario"})
+                else:
+                    others.append({"body": b, "state": carla_to_net_state(st), "mode": capi.MODE_MODEL, "replay": None,
+                                   "kind": "scenario"})
+        ego_xy = start
+        for st, at in zip(snap["agent_states"], snap["agent_attributes"]):
+            s4 = carla_to_net_state([st["center"]["x"], st["center"]["y"], st["orientation"], st["speed"]])
+            if np.linalg.norm(s4[:2] - ego_xy) > SNAPSHOT_KEEP_BEYOND:
+                others.append({"body": (float(at["length"]), float(at["width"]), float(at["rear_axis_offset"])),
+                               "state": s4, "mode": capi.MODE_MODEL, "replay": None, "kind": "traffic"})
+        kept = 1 + len(others)
+        near = sum(1 for o in others if np.linalg.norm(o["state"][:2] - ego_xy) < FILL_RADIUS) + 1
+        fill = max(FILL_TOTAL - kept, int(snap["agent_density"])) - near
+        if fill > 0:
+            avoid = [ego_xy] + [o["state"][:2] for o in others]
+            for sp in towns.spawn_cars(lanes, fill, rng, centre=ego_xy, radius=FILL_RADIUS, avoid=avoid, route_len=5.0,
+                                       n_waypoints=0):
+                L2 = float(rng.uniform(4.2, 5.2))
+                others.append({"body": (L2, float(rng.uniform(1.8, 2.1)), 0.39 * L2), "state": sp.state,
+                               "mode": capi.MODE_MODEL, "replay": None, "kind": "traffic"})
+    ego = {"body": body, "state": np.array([start[0], start[1], heading, speed]), "snapshot": snap_name}
+    return {"case": case, "init": init, "multi": multi, "town": town, "ego": ego, "waypoints": wps, "others": others}
+
+
+def load_env(lib, job, town):
+    """(map, lanes, light program or None) for a job's town: our SUMO net
+    (maps="net", lights from the net's own programs) or torchdrivesim's
+    Lanelet2 file (maps="lanelet2", lights from its controller)."""
+    if job.get("maps", "net") == "lanelet2":
+        tf = towns.town_files(town)
+        m = lib.load_map(tf.osm, left_handed=True)
+        lanes = towns.Lanes(tf.osm)
+        return m, lanes, towns.LightProgram(lanes, tf.stoplines, tf.controller, m.light_ids)
+    towns.check_town(town)
+    net = Path(job["maps_root"]) / f"carla_{town}.net.xml"
+    return lib.load_map(net), LaneIndex(net), None
+
+
 def drop_bad_traffic(lib, m, init):
     """Removes traffic agents that are off road or overlap another agent at the
     start, checked by the library (a model-free scene, all host agents, one step)."""
@@ -230,9 +332,11 @@ def start_check(lib, m, init) -> dict:
 
 
 def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None, frame_every=2, view=None,
-                distance_cutoffs=(0.25, 0.5)):
+                distance_cutoffs=(0.25, 0.5), lights=None):
     """cond: "-", "W" or "TS" (target_speed m/s). Returns a result dict.
-    frames: a list to receive top-down RGBA frames (for GIFs)."""
+    frames: a list to receive top-down RGBA frames (for GIFs).
+    lights: uint32 [EPISODE_STEPS, map lights] set before each step (None:
+    the map's own light programs run)."""
     sc = capi.Scene(model, m, seed=seed)
     ego = sc.add_agent(init["ego"]["body"], init["ego"]["state"], capi.MODE_MODEL)
     host_ids, host_tracks = [], []
@@ -242,7 +346,8 @@ def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None,
             host_ids.append(i)
             host_tracks.append(o["replay"])
     host_ids = np.array(host_ids, dtype=np.uint64)
-    sc.run_light_programs(True)
+    if lights is None:
+        sc.run_light_programs(True)
     rewards = [TDEReward(init["waypoints"], distance_cutoff=c) for c in distance_cutoffs]
     if cond == "W":
         sc.set_waypoints(ego, rewards[0].remaining())
@@ -258,6 +363,8 @@ def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None,
             st = np.ascontiguousarray([tr[min(t, len(tr) - 1)] for tr in host_tracks], dtype=np.float64)
             st[:, 3] = np.clip(st[:, 3], 0, None)
             sc.set_states(host_ids, st)
+        if lights is not None:
+            sc.set_lights(lights[t])
         sc.step()
         steps += 1
         r = sc.report(ego)
@@ -288,33 +395,39 @@ def ts_reached(ep, target, eps=1.0) -> bool:
 
 
 def run_job(job):
-    """job: model_path, multi, case, inits (list), samples, conds [(cond, ts)], seed, traffic_radius."""
+    """job: model_path, multi, case, inits (list), samples, conds [(cond, ts)], seed, traffic_radius,
+    maps ("net": our SUMO nets under maps_root, the default; "lanelet2": torchdrivesim's files)."""
     lib = capi.Citra()
     model = lib.load_model(job["model_path"])
     cases = load_cases(Path(job["wheel"]))
     town = cases["locations"][job["case"]]
-    net = Path(job["maps_root"]) / f"carla_{town}.net.xml"
-    m = lib.load_map(net)
-    lanes = LaneIndex(net)
+    m, lanes, program = load_env(lib, job, town)
+    l2 = program is not None
     out, checks, errors = [], [], []
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     for i in job["inits"]:
-        init = make_init(cases, job["case"], i, job["multi"], lanes, job.get("traffic_radius", 35.0), job.get("seed", 0))
+        if l2:
+            init = make_init_lanelet2(cases, job["case"], i, job["multi"], lanes, job.get("seed", 0))
+        else:
+            init = make_init(cases, job["case"], i, job["multi"], lanes, job.get("traffic_radius", 35.0), job.get("seed", 0))
         init, dropped = drop_bad_traffic(lib, m, init)
         chk = start_check(lib, m, init)
         checks.append({"case": job["case"], "init": i, "ego_start_off_road": chk["off_road"], "traffic_dropped": dropped,
                        "agents": 1 + len(init["others"])})
+        # the same light phases for every condition and sample of an initialisation (common random numbers)
+        lights = program.states(EPISODE_STEPS, np.random.default_rng([job.get("seed", 0), job["case"], i, 3])) if l2 else None
         for cond, ts in job["conds"]:
             for k in range(job["samples"]):
                 seed = (job.get("seed", 0) * 1_000_003 + job["case"] * 10007 + i * 101 + k) & 0xFFFFFFFF
                 try:
-                    ep = run_episode(model, m, init, seed, cond, ts)
+                    ep = run_episode(model, m, init, seed, cond, ts, lights=lights)
                 except capi.CitraError as e:   # counted and reported, left out of the rates
                     errors.append(f"case {job['case']} init {i} {cond} {ts} sample {k}: {e}")
                     continue
                 ep["sample"] = k
                 out.append(ep)
-    return {"episodes": out, "checks": checks, "errors": errors, "seconds": time.time() - t0, "job": {k: v for k, v in job.items() if k != "wheel"}}
+    return {"episodes": out, "checks": checks, "errors": errors, "seconds": time.time() - t0,
+            "cpu_seconds": time.process_time() - c0, "job": {k: v for k, v in job.items() if k != "wheel"}}
 
 
 def summarise(episodes, target_speed=None) -> dict:

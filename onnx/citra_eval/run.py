@@ -216,11 +216,16 @@ def _expand(c):
     return e
 
 
+MAP_SUFFIX = {"net": "", "lanelet2": "_lanelet2"}     # raw and table file names per map source
+MAP_LABEL = {"net": "our SUMO nets of the CARLA towns", "lanelet2": "torchdrivesim's Lanelet2 maps"}
+
+
 def run_ood(kind, modes, out: Path, inits=20, samples=4, procs=1, seed=0, override=None, traffic_radius=50.0,
-            speeds_kmh=None, maps_root=None):
+            speeds_kmh=None, maps_root=None, maps="net"):
     """kind "waypoints": conditions "-" and "W" (Tables 3-4); kind "speeds":
     TS at every target speed (Table 5; its "No" rows reuse the "-" episodes
-    of the waypoint run)."""
+    of the waypoint run). maps: "net" (our SUMO nets) or "lanelet2"
+    (torchdrivesim's files, TorchDriveEnv's initialisation: ood.py)."""
     from citra_data.loader import DEFAULT_ROOT
     maps_root = Path(maps_root or Path(DEFAULT_ROOT) / "maps")
     models = resolve_models(["control_itra"], override)
@@ -242,7 +247,7 @@ def run_ood(kind, modes, out: Path, inits=20, samples=4, procs=1, seed=0, overri
             ids = list(range(inits))
             nparts = 2 if procs > 1 else 1
             for p in range(nparts):
-                jobs.append({"model_path": str(path), "wheel": str(whl), "maps_root": str(maps_root), "multi": multi,
+                jobs.append({"model_path": str(path), "wheel": str(whl), "maps_root": str(maps_root), "maps": maps, "multi": multi,
                              "case": c, "inits": ids[p::nparts], "samples": samples, "conds": conds, "seed": seed,
                              "traffic_radius": traffic_radius})
         eps, checks, errors = [], [], []
@@ -253,14 +258,14 @@ def run_ood(kind, modes, out: Path, inits=20, samples=4, procs=1, seed=0, overri
             log(f"ood {kind} {mode} case {r['job']['case']} inits {r['job']['inits'][:3]}..: {len(r['episodes'])} episodes in {r['seconds']:.0f} s")
         eps.sort(key=lambda e: (e["cond"], e["ts_kmh"] or 0, e["case"], e["init"], e["sample"]))
         checks.sort(key=lambda c: (c["case"], c["init"]))
-        obj = {"kind": kind, "mode": mode, "model_meta": model_meta(path), "torchdriveenv": ood.TDE_VERSION,
+        obj = {"kind": kind, "mode": mode, "maps": maps, "model_meta": model_meta(path), "torchdriveenv": ood.TDE_VERSION,
                "inits_per_case": inits, "samples": samples, "seed": seed, "traffic_radius_m": traffic_radius if multi else None,
                "seconds": time.time() - t0, "processes": procs, "errors": errors, "environment": environment(),
                "start_checks": {"ego_start_off_road": sum(c["ego_start_off_road"] for c in checks), "inits": len(checks),
                                 "traffic_dropped": sum(c["traffic_dropped"] for c in checks),
                                 "agents_mean": float(np.mean([c["agents"] for c in checks]))},
                "episode_columns": _columns(eps)}
-        _write_json(out / "raw" / f"ood_{kind}_{mode}.json", obj)
+        _write_json(out / "raw" / f"ood_{kind}_{mode}{MAP_SUFFIX[maps]}.json", obj)
         log(f"ood {kind} {mode}: {len(eps)} episodes in {time.time() - t0:.0f} s")
     write_ood_tables(out)
 
@@ -299,11 +304,19 @@ def compact_raw(out: Path):
 
 
 def write_ood_tables(out: Path):
+    for maps, suffix in MAP_SUFFIX.items():
+        _write_ood_tables(out, maps, suffix)
+    write_speed_table(out)
+    update_eval_md(out)
+
+
+def _write_ood_tables(out: Path, maps, suffix):
     for mode, pub, fname, title in [("single", published.TABLE3, "table3_ood_single", "Table 3 (single-agent)"),
                                     ("multi", published.TABLE4, "table4_ood_multi", "Table 4 (multi-agent)")]:
-        d = _load(out, f"ood_waypoints_{mode}.json")
+        d = _load(out, f"ood_waypoints_{mode}{suffix}.json")
         if d is None:
             continue
+        fname, title = fname + suffix, f"{title}, {MAP_LABEL[maps]}"
         eps = [_expand(e) for e in d["episodes"]]
         rows = []
         for cond, label in [("-", "-"), ("W", "Waypoints")]:
@@ -318,7 +331,7 @@ def write_ood_tables(out: Path):
               "|---|---|" + "---:|" * (len(T34_COLS) + 1)]
         for r in rows:
             md.append(f"| {r['model']} | {r['cond']} | " + " | ".join(_fmt(r[k]) for k, _ in T34_COLS) + f" | {_fmt(r['avg_return_cutoff_0.5'])} |")
-        md += ["", f"Start check: {chk['ego_start_off_road']} of {chk['inits']} ego starts off road in our net"
+        md += ["", f"Start check: {chk['ego_start_off_road']} of {chk['inits']} ego starts off road in the map"
                + (f"; {chk['traffic_dropped']} snapshot agents dropped (off road or overlapping at the start); "
                   f"{chk['agents_mean']:.1f} agents per scene on average (ego included)" if mode == "multi" else "") + ".", "",
                "Per case (condition: Waypoints):", "",
@@ -332,8 +345,6 @@ def write_ood_tables(out: Path):
         (out / f"{fname}.md").write_text("\n".join(md) + "\n")
         _write_json(out / f"{fname}.json", {"ours": rows, "published": pub, "setup": {k: v for k, v in d.items() if k != "episodes"}})
         log(f"wrote {out}/{fname}.md")
-    write_speed_table(out)
-    update_eval_md(out)
 
 
 def write_speed_table(out: Path):

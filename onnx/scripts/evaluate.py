@@ -10,6 +10,9 @@ onnx/citra_eval/capi.py) running onnx/models/*.onnx; torch is never imported.
     onnx/.venv-eval/bin/python onnx/scripts/evaluate.py figures     # onnx/eval/*.png, *.gif
     onnx/.venv-eval/bin/python onnx/scripts/evaluate.py tables      # rewrite the tables from onnx/eval/raw/*.json
     onnx/.venv-eval/bin/python onnx/scripts/evaluate.py all         # everything above
+    onnx/.venv-eval/bin/python onnx/scripts/evaluate.py gate --model onnx/models/default.onnx
+                # the driving-quality gate (issue 10): -> onnx/eval/gate/<model stem>/gate.json, gate.md;
+                # --quick for a smoke run, --jobs N worker processes (default 2), --parts indist,towns,tde
 
 Development against the fixture: `--model onnx/models/fixture.onnx --out /tmp/evaldev`
 (uses that file for every model name).
@@ -29,8 +32,9 @@ from citra_eval import run  # noqa: E402
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["indist", "ood", "speeds", "figures", "tables", "all"])
-    ap.add_argument("--out", type=Path, default=run.DEFAULT_OUT)
+    ap.add_argument("what", choices=["indist", "ood", "speeds", "figures", "tables", "all", "gate"])
+    ap.add_argument("--out", type=Path, default=None,
+                    help=f"output folder (default {run.DEFAULT_OUT}; gate: onnx/eval/gate/<model file stem>)")
     ap.add_argument("--model", default=None, help="use this ONNX file for every model name (development)")
     ap.add_argument("--models", default="itra,control_itra_last_timestep,control_itra",
                     help="in-distribution models (names of onnx/models/<name>.onnx)")
@@ -43,20 +47,39 @@ def main(argv=None):
     ap.add_argument("--speed-samples", type=int, default=2, help="samples per initialisation for Table 5's conditioned rows")
     ap.add_argument("--multi-inits", type=int, default=None, help="initialisations per case in multi-agent mode (default: --inits)")
     ap.add_argument("--traffic-radius", type=float, default=50.0)
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--ood-maps", default="net", help="ood/speeds: net (our SUMO nets of the CARLA towns), "
+                    "lanelet2 (torchdrivesim's maps, TorchDriveEnv's initialisation), or both: net,lanelet2")
+    ap.add_argument("--jobs", type=int, default=None, help="worker processes (default 1; gate: 2)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="gate: smoke sizes (a few episodes of every part)")
+    ap.add_argument("--parts", default="indist,towns,tde", help="gate: the parts to run")
+    ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v1)")
     a = ap.parse_args(argv)
-    a.out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    if a.what == "gate":
+        if not a.model:
+            ap.error("gate needs --model FILE")
+        from citra_eval import gate
+        rep = gate.run_gate(a.model, a.out, quick=a.quick, procs=a.jobs or 2, data_root=a.data,
+                            parts=[p for p in a.parts.split(",") if p])
+        print("\n".join(gate.gate_lines(rep)))
+        print(f"wall {rep['timing']['wall_s']:.0f} s, CPU {rep['timing']['cpu_s']:.0f} s; "
+              f"wrote {a.out or gate.default_out(a.model)}/gate.json, gate.md")
+        return 0 if rep["pass"] else 1
+    a.jobs = a.jobs or 1
+    a.out = a.out or run.DEFAULT_OUT
+    a.out.mkdir(parents=True, exist_ok=True)
     modes = [m for m in a.modes.split(",") if m]
     if a.what in ("indist", "all"):
         run.run_indist([m for m in a.models.split(",") if m], a.out, a.segments, a.samples, a.jobs, a.seed, a.model)
+    ood_maps = [m for m in a.ood_maps.split(",") if m]
     if a.what in ("ood", "all"):
-        for mode in modes:
-            n = a.multi_inits if (mode == "multi" and a.multi_inits) else a.inits
-            run.run_ood("waypoints", [mode], a.out, n, a.ood_samples, a.jobs, a.seed, a.model, a.traffic_radius)
+        for maps in ood_maps:
+            for mode in modes:
+                n = a.multi_inits if (mode == "multi" and a.multi_inits) else a.inits
+                run.run_ood("waypoints", [mode], a.out, n, a.ood_samples, a.jobs, a.seed, a.model, a.traffic_radius, maps=maps)
     if a.what in ("speeds", "all"):
-        for mode in modes:
+        for mode in modes:     # Table 5 stays on the nets (its "No" rows are the waypoint run's)
             run.run_ood("speeds", [mode], a.out, a.speed_inits, a.speed_samples, a.jobs, a.seed, a.model, a.traffic_radius)
     if a.what in ("figures", "all"):
         from citra_eval import figures
@@ -68,4 +91,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,7 +11,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from citra_eval import frames as F  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-MAPS = ROOT / "onnx/datasets/v1/maps"
+from citra_data.loader import DEFAULT_ROOT  # noqa: E402
+MAPS = DEFAULT_ROOT / "maps"
 
 
 def test_mirror():

@@ -13,7 +13,7 @@ from citra_eval import capi  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURE_MODEL = ROOT / "onnx/models/fixture.onnx"
 TINY = ROOT / "tests/fixtures/maps/tiny.net.xml"
-DATA = ROOT / "onnx/datasets/v1"
+from citra_data.loader import DEFAULT_ROOT as DATA  # noqa: E402  ($CITRA_DATA; make test: the quick dataset)
 
 pytestmark = pytest.mark.skipif(not capi.library_available() or not FIXTURE_MODEL.exists(),
                                 reason="libcitra.so (make lib) or the fixture model is absent")

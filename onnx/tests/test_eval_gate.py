@@ -1,0 +1,265 @@
+"""The gate command's pieces against the library: the lane frame computed in
+Python (towns.py) must agree with libcitra's Lanelet2 loader, pure pursuit
+must stay on the road, light programs must follow torchdrivesim's timing,
+and a --quick gate run must write the full report.
+
+Nothing here skips: without the library, the fixture model, network access
+to PyPI (torchdrivesim's and torchdriveenv's wheels) or the dataset
+(onnx/datasets/v1, `make_dataset.py`), the tests fail and say why.
+"""
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from citra_eval import capi, gate, ood, towns  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE_MODEL = ROOT / "onnx/models/fixture.onnx"
+
+
+@pytest.fixture(scope="module")
+def lib():
+    assert capi.library_available(), f"{capi.default_lib_path()} is missing: run `make lib`"
+    return capi.Citra()
+
+
+@pytest.fixture(scope="module", params=towns.TOWNS)
+def town(request, lib):
+    tf = towns.town_files(request.param)
+    m = lib.load_map(tf.osm, left_handed=True)
+    return request.param, tf, m, towns.Lanes(tf.osm)
+
+
+def test_reserved_towns_are_refused():
+    for name in ["Town02", "carla_Town04", "town06", "CARLA_TOWN02"]:
+        with pytest.raises(ValueError, match="reserved"):
+            towns.check_town(name)
+        with pytest.raises(ValueError, match="reserved"):
+            towns.town_files(name)
+    with pytest.raises(ValueError, match="reserved"):
+        gate._check_location("carla_Town06")
+    assert towns.check_town("carla_Town10HD") == "Town10HD"
+    with pytest.raises(ValueError, match="unknown"):
+        towns.check_town("Town05")
+
+
+def test_projection_matches_library_bounds(town):
+    """Every lanelet bound projected and mirrored in Python spans exactly the
+    library's map bounds (a wrong projection, origin or mirror moves them)."""
+    name, _, m, lanes = town
+    pts = np.concatenate([np.concatenate([l.left, l.right]) for l in lanes.lanes])
+    assert np.allclose([*pts.min(0), *pts.max(0)], m.bounds, atol=1e-3), (name, m.bounds)
+    assert lanes.light_ids == m.light_ids
+
+
+def test_lane_centres_on_road_by_the_library(town):
+    """A car box on our centre line, along our lane direction, is on road by
+    the library's own test (all but a handful of points on tight, narrow
+    junction lanes); the same points mirrored in y are mostly off road."""
+    name, _, m, lanes = town
+    sc = capi.Scene(None, m, seed=0)
+    ids, wrong = [], []
+    for l in lanes.lanes:
+        for s in np.arange(0.5, l.length, 3.0):
+            p = towns.point_at(l.centre, s)
+            h = towns.heading_of(l.centre, s, 0.5)
+            ids.append(sc.add_agent((4.6, 1.9, 1.8), (p[0], p[1], h, 0.0), capi.MODE_HOST))
+            wrong.append(sc.add_agent((4.6, 1.9, 1.8), (p[0], -p[1], -h, 0.0), capi.MODE_HOST))
+    sc.step()
+    rep = {r.id: r for r in sc.reports(len(ids) + len(wrong))}
+    off = sum(rep[i].off_road for i in ids)
+    off_wrong = sum(rep[i].off_road for i in wrong)
+    assert len(ids) > 1000
+    assert off <= 0.002 * len(ids), f"{name}: {off} of {len(ids)} centre points off road"
+    assert off_wrong >= 0.3 * len(wrong), f"{name}: mirrored points should fall off the road ({off_wrong})"
+
+
+def _crosses_red(m, q, heading, d):
+    """Red-light violations of a host car moved straight through q."""
+    red = np.full(len(m.light_ids), capi.LIGHT_RED, dtype=np.uint32)
+    sc = capi.Scene(None, m, seed=0)
+    i = sc.add_agent((4.0, 1.8, 1.5), (*(q - 8.0 * d), heading, 0.0), capi.MODE_HOST)
+    for u in np.arange(-8.0, 8.01, 0.5):
+        p = q + u * d
+        sc.set_lights(red)
+        sc.set_states(np.array([i], dtype=np.uint64), np.array([[p[0], p[1], heading, 5.0]]))
+        sc.step()
+    return sc.report(i).red_light_violations
+
+
+def _stop_line_checks(m, lanes, with_users):
+    out = []
+    for sl in lanes.stop_lines:
+        if bool(lanes.light_users.get(sl.light_id)) != with_users:
+            continue
+        _, _, q, h = lanes.nearest(0.5 * (sl.a + sl.b))
+        d = np.array([math.cos(h), math.sin(h)])
+        out.append((sl.light_id, _crosses_red(m, q, h, d), _crosses_red(m, q, h + math.pi, -d)))
+    return out
+
+
+def test_lane_direction_matches_library_stop_lines(town):
+    """Driving along our lane direction through a red stop line is a
+    violation by the library's check (which uses the direction the library
+    derived from the lanelet listing the light); against it is not."""
+    name, _, m, lanes = town
+    res = _stop_line_checks(m, lanes, with_users=True)
+    assert len(res) >= 10
+    bad = [r for r in res if not (r[1] >= 1 and r[2] == 0)]
+    assert not bad, f"{name}: (light, along, against) disagree: {bad}"
+
+
+@pytest.mark.xfail(strict=True, reason="libcitra: a Lanelet2 light that no lanelet lists gets its stop-line "
+                   "direction from the ref_line's left normal in the source frame, which the left-handed mirror "
+                   "reverses (Town03 131/136/137/141, Town07 198): red lights there are not detected")
+def test_stop_lines_without_lanelet_users_point_along_the_lane(lib):
+    bad = []
+    for name in ["Town03", "Town07"]:
+        tf = towns.town_files(name)
+        m = lib.load_map(tf.osm, left_handed=True)
+        res = _stop_line_checks(m, towns.Lanes(tf.osm), with_users=False)
+        assert res
+        bad += [(name, *r) for r in res if not (r[1] >= 1 and r[2] == 0)]
+    assert not bad, bad
+
+
+def test_successors_continue_the_centre_line(town):
+    name, _, _, lanes = town
+    gaps = [np.linalg.norm(lanes.lanes[k].centre[0] - l.centre[-1]) for l in lanes.lanes for k in l.successors]
+    assert len(gaps) >= len(lanes.lanes)           # every lane goes on somewhere
+    assert max(gaps) < 0.5, name
+    rng = np.random.default_rng(0)
+    r = lanes.route(0, 0.0, 200.0, rng)
+    assert r is not None and towns._polyline_length(r) >= 200.0
+    assert np.linalg.norm(np.diff(r, axis=0), axis=1).max() < 10.0     # no jumps
+
+
+def test_light_program_follows_torchdrivesim_timing(town):
+    """Lights are matched to torchdrivesim's stop lines within 3 m (one
+    Town03 light has none and stays off), and each state machine's phases
+    last their durations and repeat with the cycle."""
+    name, tf, m, lanes = town
+    prog = towns.LightProgram(lanes, tf.stoplines, tf.controller, m.light_ids)
+    unmatched = prog.actor.count(None)
+    assert unmatched <= (1 if name == "Town03" else 0), (name, prog.match_distance)
+    fsm = prog.machines[0]
+    cycle = int(round(10 * sum(float(p["duration"]) for p in fsm)))
+    st = prog.states(3 * cycle, np.random.default_rng(1))
+    cols = [j for j, a in enumerate(prog.actor) if a in fsm[0]["actor_states"]]
+    assert cols, name
+    assert np.array_equal(st[:cycle, cols], st[cycle:2 * cycle, cols])
+    assert set(np.unique(st[:, cols])) <= {capi.LIGHT_RED, capi.LIGHT_YELLOW, capi.LIGHT_GREEN}
+    # the share of steps each (actor, state) is shown equals the phase durations
+    actor = fsm[0]["actor_states"]
+    a = next(iter(actor))
+    j = prog.actor.index(a)
+    want = {}
+    for p in fsm:
+        s = towns.TDS_STATE[p["actor_states"][a]]
+        want[s] = want.get(s, 0) + int(round(10 * float(p["duration"])))
+    got = {int(s): int((st[:cycle, j] == s).sum()) for s in np.unique(st[:cycle, j])}
+    assert got == want
+
+
+def test_pure_pursuit_stays_on_road_town03(lib):
+    """The floor on a short Town03 run: 6 spawns, 12 s each, never off road
+    by the library's test, and it gets to its waypoints."""
+    _, m, lanes, _ = gate.town_env("Town03")
+    rng = np.random.default_rng(5)
+    spawns = towns.spawn_cars(lanes, 6, rng, route_len=150.0)
+    assert len(spawns) == 6
+    reached = []
+    for s in spawns:
+        sc = capi.Scene(None, m, seed=0)
+        i = sc.add_agent(gate.BODY, s.state, capi.MODE_HOST)
+        sc.set_waypoints(i, s.waypoints)
+        pp = towns.PurePursuit(s.route, gate.BODY, 8.0)
+        st = s.state.copy()
+        for _ in range(120):
+            st = pp.step(st)
+            sc.set_states(np.array([i], dtype=np.uint64), st[None].copy())
+            sc.step()
+        r = sc.report(i)
+        assert r.off_road_steps == 0, (s.state, r.state.x, r.state.y)
+        reached.append(r.waypoints_reached)
+        assert math.dist((r.state.x, r.state.y), s.state[:2]) > 40.0     # it drove
+    assert np.mean(reached) >= 3.5
+
+
+def test_spawns_are_model_independent_and_spaced():
+    """Common random numbers: the same (town, kind, index) gives the same
+    spawns and lights; cars are >= 10 m apart and off the stop lines."""
+    a = gate.town_episode_setup("Town01", "multi", 0, 50)
+    b = gate.town_episode_setup("Town01", "multi", 0, 50)
+    assert len(a[0]) == 50
+    assert all(np.array_equal(x.state, y.state) and np.array_equal(x.waypoints, y.waypoints) for x, y in zip(a[0], b[0]))
+    assert np.array_equal(a[1], b[1]) and a[2] == b[2]
+    xy = np.array([s.state[:2] for s in a[0]])
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(len(xy)) * 1e9
+    assert d.min() >= 10.0
+    _, _, lanes, _ = gate.town_env("Town01")
+    assert min(lanes.stop_line_distance(p) for p in xy) >= 8.0
+    for s in a[0]:
+        assert s.waypoints.shape == (4, 2)
+        gaps = np.linalg.norm(np.diff(np.vstack([s.state[:2], s.waypoints]), axis=0), axis=1)
+        assert np.all(gaps <= 20.0 + 1e-6) and np.all(gaps > 10.0)     # 20 m along the lane, chords of curves shorter
+
+
+def test_tde_lanelet2_initialisation(lib):
+    """TorchDriveEnv's waypoints, mirrored into the library's frame, lie on
+    torchdrivesim's Lanelet2 road; the multi-agent scene is about as dense
+    as TorchDriveEnv's (95 agents asked for)."""
+    cases = ood.load_cases()
+    for case in range(5):
+        town = cases["locations"][case]
+        tf = towns.town_files(town)
+        m = lib.load_map(tf.osm, left_handed=True)
+        lanes = towns.Lanes(tf.osm)
+        init = ood.make_init_lanelet2(cases, case, 0, True, lanes, seed=0)
+        sc = capi.Scene(None, m, seed=0)
+        ids = [sc.add_agent((1.0, 1.0, 0.4), (p[0], p[1], 0.0, 0.0), capi.MODE_HOST) for p in init["waypoints"]]
+        sc.step()
+        assert not any(sc.report(i).off_road for i in ids), (case, town)
+        assert 60 <= 1 + len(init["others"]) <= 100, (case, len(init["others"]))
+        near = sum(np.linalg.norm(o["state"][:2] - init["ego"]["state"][:2]) < ood.FILL_RADIUS for o in init["others"])
+        assert near >= 10
+        again = ood.make_init_lanelet2(cases, case, 0, True, lanes, seed=0)
+        assert np.array_equal(init["ego"]["state"], again["ego"]["state"])
+
+
+def test_gate_quick_writes_every_gate(tmp_path):
+    """A --quick run with the fixture model: every gate has a value, a
+    standard error, a threshold and a verdict; the report, lists and table
+    are written. Needs the dataset (make_dataset.py) for the in-distribution part."""
+    from citra_data.loader import DEFAULT_ROOT
+    assert (Path(DEFAULT_ROOT) / "manifest.json").exists(), \
+        f"{DEFAULT_ROOT}/manifest.json missing: build the dataset (onnx/scripts/make_dataset.py --quick)"
+    rep = gate.run_gate(FIXTURE_MODEL, tmp_path, quick=True, procs=1)
+    on_disk = json.loads((tmp_path / "gate.json").read_text())
+    assert on_disk["model"]["variant"] == "fixture" and on_disk["quick"] is True
+    ids = [g["id"] for g in on_disk["gates"]]
+    assert ids == [g[0] for g in gate.GATES]
+    for g in on_disk["gates"]:
+        assert g["n"] > 0 and g["status"] in ("PASS", "FAIL"), g
+        assert isinstance(g["value"], float) and math.isfinite(g["value"]) and g["se"] >= 0.0, g
+        assert g["pass"] == (g["value"] <= g["threshold"] if g["op"] == "<=" else g["value"] >= g["threshold"])
+    assert on_disk["pass"] == all(g["pass"] for g in on_disk["gates"]) == rep["pass"]
+    for t in towns.TOWNS:
+        for kind in ("single", "multi"):
+            row = on_disk["towns"][kind]["towns"][t]
+            assert row["episodes"] >= 1 and set(gate.CAR_METRICS) <= set(row["model"]) and "pure_pursuit" in row
+    assert on_disk["timing"]["wall_s"] > 0 and on_disk["timing"]["cpu_s"] > 0
+    lists = json.loads((tmp_path / "lists.json").read_text())
+    assert len(lists["indist_segments"]["8s"]) == on_disk["dataset"]["segments_8s"] > 0
+    md = (tmp_path / "gate.md").read_text()
+    assert "QUICK" in md and md.count("| PASS |") + md.count("| FAIL |") == len(gate.GATES)
+    # the same run again gives the same numbers (fixed seeds, common random numbers)
+    rep2 = gate.run_gate(FIXTURE_MODEL, tmp_path / "again", quick=True, procs=1, parts=("towns",))
+    assert [g["value"] for g in rep2["gates"] if g["id"].startswith("towns")] == \
+        [g["value"] for g in on_disk["gates"] if g["id"].startswith("towns")]
