@@ -115,9 +115,6 @@ def test_lane_direction_matches_library_stop_lines(town):
     assert not bad, f"{name}: (light, along, against) disagree: {bad}"
 
 
-@pytest.mark.xfail(strict=True, reason="libcitra: a Lanelet2 light that no lanelet lists gets its stop-line "
-                   "direction from the ref_line's left normal in the source frame, which the left-handed mirror "
-                   "reverses (Town03 131/136/137/141, Town07 198): red lights there are not detected")
 def test_stop_lines_without_lanelet_users_point_along_the_lane(lib):
     bad = []
     for name in ["Town03", "Town07"]:

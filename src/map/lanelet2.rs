@@ -203,7 +203,7 @@ impl Osm {
                     if (b - a).norm() == 0.0 {
                         return Err(format_error(source, format!("traffic light {}: stop line way {} has no length", rel.id, m.id)));
                     }
-                    let direction = stop_direction(a, b, &users);
+                    let direction = stop_direction(a, b, &users, opts.left_handed);
                     parts.stop_lines.push(StopLine { a, b, direction, light });
                 }
             }
@@ -448,7 +448,7 @@ fn end_direction(line: &[Vec2], at_end: bool) -> Vec2 {
 
 /// Travel direction through a stop line from a to b: that of the lanelet end
 /// nearest the line's middle, or the line's left normal without lanelets.
-fn stop_direction(a: Vec2, b: Vec2, users: &[&Lanelet]) -> Vec2 {
+fn stop_direction(a: Vec2, b: Vec2, users: &[&Lanelet], left_handed: bool) -> Vec2 {
     let mid = (a + b) * 0.5;
     let mut best: Option<(f64, Vec2)> = None;
     for ll in users {
@@ -462,7 +462,12 @@ fn stop_direction(a: Vec2, b: Vec2, users: &[&Lanelet]) -> Vec2 {
             }
         }
     }
-    best.map(|(_, d)| d).unwrap_or_else(|| (b - a).perp().normalized())
+    // No lanelet lists the light: the ref line's left normal in the map's own
+    // frame. Everything here is still in the source frame and Map::new
+    // mirrors y for left-handed maps, which turns a left normal into a right
+    // one (M perp(v) = -perp(M v)): take the source's right normal then.
+    let left_normal = (b - a).perp().normalized();
+    best.map(|(_, d)| d).unwrap_or(if left_handed { left_normal * -1.0 } else { left_normal })
 }
 
 #[cfg(test)]
