@@ -44,7 +44,7 @@ using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 struct Options {
-  std::string net, routes, sumocfg, png;
+  std::string net, routes, sumocfg, png, model;  // model: ONNX file ("" = the embedded default)
   std::vector<std::string> sumo_args;
   double share = 0.5;
   long steps = 1200;
@@ -59,7 +59,7 @@ struct Options {
   std::fprintf(stderr,
                "sumo_cosim: %s\nusage: sumo_cosim --net N.net.xml (--routes R.rou.xml | --sumocfg C.sumocfg)\n"
                "  [--share F] [--steps N] [--seed S] [--spacing M] [--png P] [--png-every K]\n"
-               "  [--max-citra N] [--sumo-arg ARG]... [--verbose]\n",
+               "  [--max-citra N] [--model FILE.onnx] [--sumo-arg ARG]... [--verbose]\n",
                msg);
   std::exit(4);
 }
@@ -83,6 +83,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--png-every") o.png_every = std::atol(val().c_str());
     else if (a == "--max-citra") o.max_citra = std::atol(val().c_str());
     else if (a == "--sumo-arg") o.sumo_args.push_back(val());
+    else if (a == "--model") o.model = val();
     else if (a == "--verbose") o.verbose = true;
     else usage(("unknown argument " + a).c_str());
   }
@@ -238,7 +239,7 @@ double mean(const std::vector<double>& v) {
 class CoSim {
  public:
   explicit CoSim(const Options& o)
-      : opt_(o), model_(citra::Model::load_default()), map_(citra::Map::load_sumo(o.net)), scene_(model_, map_, o.seed) {
+      : opt_(o), model_(o.model.empty() ? citra::Model::load_default() : citra::Model::load_file(o.model)), map_(citra::Map::load_sumo(o.net)), scene_(model_, map_, o.seed) {
     // Light ids are "TLID:LINKINDEX"; split at the last ':'.
     for (const auto& id : map_.light_ids()) {
       const size_t c = id.rfind(':');

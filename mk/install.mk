@@ -103,12 +103,20 @@ $(BUILD)/sumo/grid.rou.xml: tests/sumo/make_grid.sh $(PYENV)/.installed
 	tests/sumo/make_grid.sh $(PYENV)/bin/python $(BUILD)/sumo
 
 # Fails on crashes and citra/SUMO errors (non-zero exit), not on collisions.
+# SUMO_MODEL=FILE.onnx runs another model (default: the embedded one); SUMO's
+# own statistics (collisions, emergency braking, teleports) go to stats.xml
+# and are printed after the report (the gate reads both: evaluate.py gate --parts sumo).
+SUMO_MODEL ?=
+SUMO_SHARE ?= 0.5
 test-sumo: $(INTEG)/test_frames $(INTEG)/sumo_cosim $(BUILD)/sumo/grid.rou.xml
 	$(INTEG)/test_frames
 	$(SUMO_ENV) $(INTEG)/sumo_cosim --net $(BUILD)/sumo/grid.net.xml --routes $(BUILD)/sumo/grid.rou.xml \
-	  --share 0.5 --steps 1200 --seed 1 --png $(BUILD)/sumo/cosim.png > $(BUILD)/sumo/report.txt \
+	  --share $(SUMO_SHARE) --steps 1200 --seed 1 --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo/stats.xml \
+	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo/report.txt \
 	  || { cat $(BUILD)/sumo/report.txt; exit 1; }
 	@cat $(BUILD)/sumo/report.txt
+	@grep -o '<safety [^>]*>\|<teleports [^>]*>' $(BUILD)/sumo/stats.xml
 
 # The long run: SUMO's Braunschweig city net (tools/game/bs3d, OSM-derived,
 # 1.6 x 2.1 km) with 375 validated random passenger trips over 300 s.

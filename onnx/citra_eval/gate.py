@@ -77,7 +77,45 @@ GATES = [
     ("tde_single_off_road", "TorchDriveEnv Table 3, single agent, W: off-road", 0.20, "<="),
     ("tde_single_waypoints", "TorchDriveEnv Table 3, single agent, W: waypoints reached", 4.54, ">="),
     ("tde_multi_collision", "TorchDriveEnv Table 4, multi-agent, W: collision", 0.11, "<="),
+    ("sumo_collisions", "make test-sumo grid, share 0.5: collisions SUMO reports", 2, "<="),
+    ("sumo_red_lights", "make test-sumo grid, share 0.5: red lights run by control-itra cars", 3, "<="),
+    ("sumo_route_end", "make test-sumo grid, share 0.5: control-itra cars reaching their route's end (fraction)", 0.90, ">="),
 ]
+REPO = ONNX.parent
+
+
+def run_sumo(model_path, out: Path) -> dict:
+    """The SUMO co-simulation gate: `make test-sumo`'s scenario (3x3
+    signalised grid, 60 trips, 120 s, share 0.5, seed 1) with this model,
+    SUMO's own statistics (--statistic-output, junction collisions on)
+    beside the co-simulation report. Builds the example through make."""
+    import re
+    import subprocess
+    r = subprocess.run(["make", "-s", "test-sumo", f"SUMO_MODEL={Path(model_path).resolve()}"], cwd=REPO,
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"make test-sumo failed ({r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")
+    report = (REPO / "build/sumo/report.txt").read_text()
+    stats = (REPO / "build/sumo/stats.xml").read_text()
+    (out / "sumo_report.txt").write_text(report)
+
+    def num(pattern, text):
+        m = re.search(pattern, text)
+        if not m:
+            raise RuntimeError(f"co-simulation output has no match for {pattern!r}")
+        return float(m.group(1))
+    citra = num(r"vehicles\s+control-itra (\d+)", report)
+    res = {"citra_vehicles": citra, "sumo_vehicles": num(r"vehicles\s+control-itra \d+, SUMO (\d+)", report),
+           "red_lights": num(r"red lights run\s+control-itra (\d+)", report),
+           "reached_end": num(r"reached route end\s+control-itra (\d+)", report),
+           "abandoned": num(r"citra cars abandoned\s+(\d+)", report),
+           "citra_collision_events": num(r"collisions\s+control-itra (\d+)", report),
+           "sumo_collisions": num(r'<safety collisions="(\d+)"', stats),
+           "sumo_emergency_braking": num(r'emergencyBraking="(\d+)"', stats),
+           "sumo_emergency_stops": num(r'emergencyStops="(\d+)"', stats),
+           "sumo_teleports": num(r'<teleports total="(\d+)"', stats)}
+    res["route_end_fraction"] = res["reached_end"] / citra if citra else float("nan")
+    return res
 
 
 def log(*a):
@@ -368,9 +406,16 @@ def _sha256(path):
     return h.hexdigest()
 
 
-def gate_values(indist_s, towns_s, tde_s):
+def gate_values(indist_s, towns_s, tde_s, sumo_s=None):
     """Gate id -> (value, se, n)."""
     v = {}
+    if sumo_s:
+        n = int(sumo_s["citra_vehicles"])
+        f = sumo_s["route_end_fraction"]
+        # counts of one seeded run: Poisson standard errors (sqrt of the count)
+        v["sumo_collisions"] = (sumo_s["sumo_collisions"], math.sqrt(sumo_s["sumo_collisions"]), n)
+        v["sumo_red_lights"] = (sumo_s["red_lights"], math.sqrt(sumo_s["red_lights"]), n)
+        v["sumo_route_end"] = (f, math.sqrt(f * (1 - f) / n) if n else float("nan"), n)
     if indist_s:
         r8, r4 = indist_s["model|-|8s"], indist_s["model|W/TS|4s"]
         for gid, row, k in [("indist_off_road_8s", r8, "off_road_rate"), ("indist_collision_8s", r8, "collision_rate"),
@@ -403,7 +448,7 @@ def judge(values):
     return rows
 
 
-def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "towns", "tde")):
+def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "towns", "tde", "sumo")):
     t_start = time.time()
     model_path = Path(model_path).resolve()
     out = Path(out) if out else default_out(model_path)
@@ -450,7 +495,13 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
     indist_s = _summarise_indist(results["indist"], lists) if results["indist"] else None
     towns_s = _summarise_towns(results["towns"]) if results["towns"] else None
     tde_s = _summarise_tde(results["tde"]) if results["tde"] else None
-    gates = judge(gate_values(indist_s, towns_s, tde_s))
+    sumo_s = None
+    if "sumo" in parts:
+        t0 = time.time()
+        sumo_s = run_sumo(model_path, out)
+        sumo_s["wall_s"] = round(time.time() - t0, 1)
+        log(f"  sumo: {sumo_s}")
+    gates = judge(gate_values(indist_s, towns_s, tde_s, sumo_s))
     ru_self, ru_kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = ru_self.ru_utime + ru_self.ru_stime + ru_kids.ru_utime + ru_kids.ru_stime
     report = {
@@ -460,7 +511,7 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
                    "cpu_s_by_part": {k: round(v, 1) for k, v in part_cpu.items()}},
         "environment": {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
                         "date": time.strftime("%Y-%m-%d %H:%M:%S")},
-        "dataset": dataset, "indist": indist_s, "towns": towns_s, "tde": tde_s,
+        "dataset": dataset, "indist": indist_s, "towns": towns_s, "tde": tde_s, "sumo": sumo_s,
         "setup": {"episode_steps": STEPS, "target_speed": TARGET_SPEED, "body": BODY, "standing_path_m": STANDING_PATH_M,
                   "torchdrivesim": towns.TDS_VERSION, "torchdriveenv": ood.TDE_VERSION, "towns": list(towns.TOWNS),
                   "reserved_never_used": sorted(towns.RESERVED)},
@@ -570,6 +621,16 @@ def markdown(report):
                       f"{_f(r['agents_mean'], 1)} | " + " | ".join(_f(s.get(k), 3) for k in
                       ["collision_rate", "off_road_rate", "traffic_light_violation_rate", "avg_waypoints", "avg_episode_length"])
                       + f" | {_f(a.get('off_road_rate'))} / {_f(a.get('avg_waypoints'))} / {_f(a.get('collision_rate'))} |")
+    su = report.get("sumo")
+    if su:
+        md += ["", "SUMO co-simulation (`make test-sumo`: 3x3 signalised grid, 60 trips, 120 s, share 0.5, seed 1; "
+               "SUMO's own statistics with junction collisions on):", "",
+               "| control-itra cars | SUMO cars | reached route end | abandoned | red lights run | citra collision events "
+               "| SUMO collisions | SUMO emergency braking | SUMO teleports |",
+               "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+               f"| {su['citra_vehicles']:.0f} | {su['sumo_vehicles']:.0f} | {su['reached_end']:.0f} ({_f(su['route_end_fraction'], 2)}) "
+               f"| {su['abandoned']:.0f} | {su['red_lights']:.0f} | {su['citra_collision_events']:.0f} | {su['sumo_collisions']:.0f} "
+               f"| {su['sumo_emergency_braking']:.0f} | {su['sumo_teleports']:.0f} |"]
     md += ["", "Command: `onnx/scripts/evaluate.py gate --model " + m["path"] + ("" if not report["quick"] else " --quick")
            + f" --jobs {report['processes']}`; definitions in onnx/citra_eval/gate.py."]
     return "\n".join(md) + "\n"

@@ -58,6 +58,7 @@ def test_same_seed_same_rollout_different_seed_differs(lib):
         return np.array(xs)
 
     assert np.array_equal(run(1), run(1))
+    assert not np.array_equal(run(1), run(2))     # the latent noise depends on the seed
 
 
 @pytest.mark.skipif(not (DATA / "manifest.json").exists(), reason="dataset not built")
