@@ -4,7 +4,7 @@ with Python onnxruntime against torch, time them, copy the proposed model to
 onnx/models/default.onnx and draw the training curves.
 
     onnx/.venv-train/bin/python onnx/scripts/export.py --all --default --plots
-    onnx/.venv-train/bin/python onnx/scripts/export.py --variant itra --checkpoint runs/itra/ckpt.pt
+    onnx/.venv-train/bin/python onnx/scripts/export.py --variant control-itra --checkpoint onnx/runs/control-itra/ckpt.pt --out /tmp/m.onnx
 
 train.py already exports at the end of a run; this re-exports from a
 checkpoint (e.g. after an interrupted run) and makes the default copy.
@@ -34,7 +34,9 @@ def export_variant(variant, ckpt, out=None, training_data=None):
     core.eval()
     out = Path(out) if out else ROOT / "onnx" / "models" / VARIANTS[variant][1]
     data = training_data or dataset_version((ck.get("args") or {}).get("data"))
-    export_onnx(core, out, make_spec(core, variant, data))
+    from citra_train.train import training_record
+    training = training_record(ck["state"], ck.get("recipe", {}), ck.get("data_hash", "unknown")) if "recipe" in ck else None
+    export_onnx(core, out, make_spec(core, variant, data, training=training))
     err = check_export(core, out)
     b = bench(out)
     size = out.stat().st_size
@@ -52,7 +54,7 @@ def main():
     ap.add_argument("--all", action="store_true", help="every variant with a checkpoint in runs/<variant>/")
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--out", default=None)
-    ap.add_argument("--runs", default=str(ROOT / "runs"))
+    ap.add_argument("--runs", default=str(ROOT / "onnx" / "runs"))
     ap.add_argument("--default", action="store_true", help="copy onnx/models/control_itra.onnx to onnx/models/default.onnx")
     ap.add_argument("--plots", action="store_true", help="training curves into onnx/training_plots/")
     args = ap.parse_args()
