@@ -1,0 +1,176 @@
+"""The C declarations of include/citra.h, mirrored for ctypes.
+
+Struct classes carry the C names so that python/tests/test_header.py can
+match them against the header one to one (field order, types, sizes and
+offsets compiled by the C compiler), and FUNCTIONS lists every exported
+function with its return and argument types. Nothing here calls the library.
+"""
+from __future__ import annotations
+
+import ctypes as C
+
+# The header this mirror was written against (CITRA_VERSION_*). The library
+# must report the same major.minor (checked when it is loaded).
+HEADER_VERSION = (0, 1, 0)
+
+# Enums are passed as uint32_t arguments and returned as citra_status, a C
+# enum (4 bytes, values 0-15): both are read as unsigned 32-bit integers.
+status_t = C.c_uint32
+
+# Opaque handles (citra_model *, citra_map *, citra_scene *).
+handle_t = C.c_void_p
+
+
+class citra_map_options(C.Structure):
+    _fields_ = [("left_handed", C.c_bool), ("origin_lat", C.c_double), ("origin_lon", C.c_double)]
+
+
+class citra_point(C.Structure):
+    _fields_ = [("x", C.c_double), ("y", C.c_double)]
+
+
+class citra_polygon(C.Structure):
+    _fields_ = [("points", C.POINTER(citra_point)), ("len", C.c_size_t)]
+
+
+class citra_polyline(C.Structure):
+    _fields_ = [("points", C.POINTER(citra_point)), ("len", C.c_size_t), ("kind", C.c_uint32)]
+
+
+class citra_stop_line(C.Structure):
+    _fields_ = [("a", citra_point), ("b", citra_point), ("direction", citra_point), ("light_id", C.c_char_p)]
+
+
+class citra_map_geometry(C.Structure):
+    _fields_ = [("polygons", C.POINTER(citra_polygon)), ("polygon_count", C.c_size_t),
+                ("triangles", C.POINTER(citra_point)), ("triangle_count", C.c_size_t),
+                ("boundaries", C.POINTER(citra_polyline)), ("boundary_count", C.c_size_t),
+                ("stop_lines", C.POINTER(citra_stop_line)), ("stop_line_count", C.c_size_t)]
+
+
+class citra_bounds(C.Structure):
+    _fields_ = [("min_x", C.c_double), ("min_y", C.c_double), ("max_x", C.c_double), ("max_y", C.c_double)]
+
+
+class citra_model_info(C.Structure):
+    _fields_ = [("raster_width", C.c_uint32), ("raster_height", C.c_uint32), ("raster_channels", C.c_uint32),
+                ("meters_per_pixel", C.c_double), ("ego_col", C.c_double), ("ego_row", C.c_double),
+                ("recurrent_size", C.c_size_t), ("latent_size", C.c_size_t),
+                ("max_acceleration", C.c_double), ("max_deceleration", C.c_double),
+                ("max_steering", C.c_double), ("max_speed", C.c_double)]
+
+
+class citra_view(C.Structure):
+    _fields_ = [("center_x", C.c_double), ("center_y", C.c_double), ("meters_per_pixel", C.c_double),
+                ("width", C.c_uint32), ("height", C.c_uint32)]
+
+
+class citra_scene_config(C.Structure):
+    _fields_ = [("seed", C.c_uint64)]
+
+
+class citra_agent_config(C.Structure):
+    _fields_ = [("length", C.c_double), ("width", C.c_double), ("rear_axle_offset", C.c_double)]
+
+
+class citra_raster_spec(C.Structure):
+    _fields_ = [("width", C.c_uint32), ("height", C.c_uint32), ("meters_per_pixel", C.c_double),
+                ("ego_col", C.c_double), ("ego_row", C.c_double), ("channels", C.c_char_p)]
+
+
+class citra_agent_state(C.Structure):
+    _fields_ = [("x", C.c_double), ("y", C.c_double), ("heading", C.c_double), ("speed", C.c_double)]
+
+
+class citra_step_timings(C.Structure):
+    _fields_ = [("render", C.c_double), ("model", C.c_double), ("kinematics_and_checks", C.c_double)]
+
+
+class citra_agent_report(C.Structure):
+    _fields_ = [("id", C.c_uint64), ("state", citra_agent_state), ("mode", C.c_uint32),
+                ("waypoints_total", C.c_uint64), ("waypoints_reached", C.c_uint64),
+                ("has_target_speed", C.c_bool), ("target_speed", C.c_double),
+                ("target_speed_reached", C.c_bool), ("target_speed_ever_reached", C.c_bool),
+                ("collision", C.c_bool), ("collided_with", C.c_uint64), ("off_road", C.c_bool),
+                ("red_light", C.c_bool), ("collision_steps", C.c_uint64), ("off_road_steps", C.c_uint64),
+                ("red_light_violations", C.c_uint64)]
+
+
+STRUCTS = {cls.__name__: cls for cls in (
+    citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
+    citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
+    citra_agent_state, citra_step_timings, citra_agent_report)}
+
+
+def _p(t):
+    return C.POINTER(t)
+
+
+_str = C.c_char_p                  # const char * (NUL-terminated, in)
+_buf = _p(C.c_char)                # char * (a caller buffer, out)
+_sz, _u32, _u64 = C.c_size_t, C.c_uint32, C.c_uint64
+_H = handle_t
+_out_H = _p(handle_t)
+_S = status_t
+
+# name: (return type, argument types), in the header's order.
+FUNCTIONS: dict[str, tuple[object, list]] = {
+    "citra_map_load_lanelet2": (_S, [_str, _p(citra_map_options), _out_H]),
+    "citra_map_load_sumo": (_S, [_str, _p(citra_map_options), _out_H]),
+    "citra_map_load_json": (_S, [_str, _p(citra_map_options), _out_H]),
+    "citra_map_from_geometry": (_S, [_p(citra_map_geometry), _p(citra_map_options), _out_H]),
+    "citra_map_free": (_S, [_H]),
+    "citra_map_bounds": (_S, [_H, _p(citra_bounds)]),
+    "citra_map_light_count": (_S, [_H, _p(_sz)]),
+    "citra_map_light_id": (_S, [_H, _sz, _buf, _sz, _p(_sz)]),
+    "citra_map_save_json": (_S, [_H, _str]),
+    "citra_model_load_default": (_S, [_out_H]),
+    "citra_model_load_file": (_S, [_str, _out_H]),
+    "citra_model_load_bytes": (_S, [_p(C.c_uint8), _sz, _out_H]),
+    "citra_model_free": (_S, [_H]),
+    "citra_model_get_info": (_S, [_H, _p(citra_model_info)]),
+    "citra_model_variant": (_S, [_H, _buf, _sz, _p(_sz)]),
+    "citra_model_channel_name": (_S, [_H, _sz, _buf, _sz, _p(_sz)]),
+    "citra_scene_birdview_len": (_S, [_H, _p(_sz)]),
+    "citra_scene_render_birdview": (_S, [_H, _u64, _p(C.c_float), _sz]),
+    "citra_scene_render_birdviews": (_S, [_H, _p(_u64), _sz, _p(C.c_float), _sz]),
+    "citra_scene_render_topdown": (_S, [_H, _p(citra_view), _p(C.c_uint8), _sz]),
+    "citra_scene_write_png": (_S, [_H, _p(citra_view), _str]),
+    "citra_version": (_str, []),
+    "citra_runtime_init": (_S, [_str]),
+    "citra_runtime_path": (_S, [_buf, _sz, _p(_sz)]),
+    "citra_contract_json": (_S, [_buf, _sz, _p(_sz)]),
+    "citra_scene_config_default": (_S, [_p(citra_scene_config)]),
+    "citra_agent_config_default": (_S, [_p(citra_agent_config)]),
+    "citra_scene_new": (_S, [_H, _H, _p(citra_scene_config), _out_H]),
+    "citra_scene_new_render_only": (_S, [_H, _p(citra_raster_spec), _p(citra_scene_config), _out_H]),
+    "citra_scene_free": (_S, [_H]),
+    "citra_scene_add_agent": (_S, [_H, _p(citra_agent_config), _p(citra_agent_state), _u32, _p(_u64)]),
+    "citra_scene_remove_agent": (_S, [_H, _u64]),
+    "citra_scene_set_agent_state": (_S, [_H, _u64, _p(citra_agent_state)]),
+    "citra_scene_set_agent_states": (_S, [_H, _p(_u64), _p(citra_agent_state), _sz]),
+    "citra_scene_set_light_states": (_S, [_H, _p(_u32), _sz]),
+    "citra_scene_set_control_mode": (_S, [_H, _u64, _u32]),
+    "citra_scene_set_waypoints": (_S, [_H, _u64, _p(citra_point), _sz]),
+    "citra_scene_set_target_speed": (_S, [_H, _u64, C.c_double]),
+    "citra_scene_clear_target_speed": (_S, [_H, _u64]),
+    "citra_scene_set_light_state": (_S, [_H, _str, _u32]),
+    "citra_scene_run_light_programs": (_S, [_H, C.c_bool]),
+    "citra_scene_step": (_S, [_H, _p(citra_step_timings)]),
+    "citra_scene_counts": (_S, [_H, _p(_u64), _p(_sz)]),
+    "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),
+    "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _p(_sz)]),
+    "citra_scene_get_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
+    "citra_scene_set_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
+    "citra_status_str": (_str, [_u32]),
+    "citra_last_error_message": (_str, []),
+    "citra_last_error": (_S, [_buf, _sz, _p(_sz)]),
+}
+
+
+def declare(lib: C.CDLL) -> None:
+    """Sets restype and argtypes of every function on a loaded library."""
+    for name, (restype, argtypes) in FUNCTIONS.items():
+        f = getattr(lib, name)
+        f.restype = restype
+        f.argtypes = argtypes

@@ -1,0 +1,127 @@
+"""Maps: SUMO, Lanelet2 and JSON files, or geometry handed over by a host."""
+from __future__ import annotations
+
+import ctypes as C
+import os
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from . import _cdefs, _library
+from ._handle import Handle
+from .errors import CitraError, Status
+from .types import BoundaryKind, Bounds, StopLine
+
+# File name endings and their loaders.
+_FORMATS = {"sumo": ".net.xml", "lanelet2": ".osm", "json": ".json"}
+
+
+def _format_of(path: Path) -> str:
+    for fmt, ending in _FORMATS.items():
+        if path.name.endswith(ending):
+            return fmt
+    raise CitraError(Status.INVALID_ARGUMENT, f"{path}: unknown map format (expected .net.xml, .osm or .json, "
+                     "or pass format=)", "loading a map")
+
+
+def _points(points, what: str) -> np.ndarray:
+    """[n, 2] float64, C-contiguous: the memory layout of citra_point[n]."""
+    arr = np.ascontiguousarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise CitraError(Status.INVALID_ARGUMENT, f"{what}: expected [n, 2] points, got shape {arr.shape}", what)
+    return arr
+
+
+def _point_ptr(arr: np.ndarray):
+    return arr.ctypes.data_as(C.POINTER(_cdefs.citra_point))
+
+
+class Map(Handle):
+    """A loaded map: immutable, shareable between scenes and threads.
+
+        m = Map.load("city.net.xml")          # or .osm (Lanelet2), .json
+        m.bounds, m.light_ids
+
+    Scenes keep the map alive in the library, so closing it while scenes
+    use it is fine.
+    """
+
+    _free_function = "citra_map_free"
+
+    def __init__(self, ptr: C.c_void_p, source: str):
+        super().__init__(ptr, f"map {source}")
+        self.path = source
+        lib = _library.library()
+        n = C.c_size_t()
+        _library.check(lib.citra_map_light_count(ptr, C.byref(n)), f"{source}: light count")
+        self.light_ids: list[str] = [
+            _library.read_string(lib.citra_map_light_id, ptr, i, context=f"{source}: light id {i}")
+            for i in range(n.value)]
+        b = _cdefs.citra_bounds()
+        _library.check(lib.citra_map_bounds(ptr, C.byref(b)), f"{source}: bounds")
+        self.bounds = Bounds(b.min_x, b.min_y, b.max_x, b.max_y)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, *, format: str | None = None, left_handed: bool = False,
+             origin_lat: float = 0.0, origin_lon: float = 0.0) -> "Map":
+        """Loads a map file. `format` ("sumo", "lanelet2" or "json") defaults to
+        the file name's ending. `left_handed`: the source has y south (CARLA);
+        y is mirrored. `origin_lat`/`origin_lon`: Lanelet2's projection origin
+        for nodes without local coordinates."""
+        path = Path(path)
+        fmt = format or _format_of(path)
+        if fmt not in _FORMATS:
+            raise CitraError(Status.INVALID_ARGUMENT, f"unknown map format {fmt!r} (one of {sorted(_FORMATS)})",
+                             f"loading map {path}")
+        lib = _library.library()
+        loader = getattr(lib, f"citra_map_load_{fmt}")
+        opts = _cdefs.citra_map_options(bool(left_handed), float(origin_lat), float(origin_lon))
+        out = C.c_void_p()
+        _library.check(loader(os.fsencode(path), C.byref(opts), C.byref(out)), f"loading map {path}")
+        return cls(out, str(path))
+
+    @classmethod
+    def from_geometry(cls, polygons: Iterable[Sequence] = (), *, triangles=None,
+                      boundaries: Iterable[tuple[Sequence, BoundaryKind]] = (),
+                      stop_lines: Iterable[StopLine] = (), left_handed: bool = False) -> "Map":
+        """Builds a map from host geometry (a game engine's, say).
+
+        polygons: drivable polygons, each [n >= 3, 2] points.
+        triangles: drivable triangles, [3 t, 2] or [t, 3, 2] points (a render mesh).
+        boundaries: (points [n >= 2, 2], BoundaryKind) lane boundaries.
+        stop_lines: StopLine(a, b, direction, light_id); lines may share a light.
+        """
+        polys = [_points(p, "polygon") for p in polygons]
+        lines = [(_points(p, "boundary"), BoundaryKind(k)) for p, k in boundaries]
+        stops = [StopLine(*s) for s in stop_lines]
+        tri = _points(np.reshape(triangles, (-1, 2)), "triangles") if triangles is not None else np.zeros((0, 2))
+        if len(tri) % 3:
+            raise CitraError(Status.INVALID_ARGUMENT, f"{len(tri)} triangle points is not a multiple of 3", "triangles")
+        c_polys = (_cdefs.citra_polygon * len(polys))(*[_cdefs.citra_polygon(_point_ptr(p), len(p)) for p in polys])
+        c_lines = (_cdefs.citra_polyline * len(lines))(
+            *[_cdefs.citra_polyline(_point_ptr(p), len(p), int(k)) for p, k in lines])
+        c_stops = (_cdefs.citra_stop_line * len(stops))(
+            *[_cdefs.citra_stop_line(_cdefs.citra_point(*s.a), _cdefs.citra_point(*s.b),
+                                     _cdefs.citra_point(*s.direction), s.light_id.encode()) for s in stops])
+        geometry = _cdefs.citra_map_geometry(c_polys, len(polys), _point_ptr(tri) if len(tri) else None, len(tri) // 3,
+                                             c_lines, len(lines), c_stops, len(stops))
+        opts = _cdefs.citra_map_options(bool(left_handed), 0.0, 0.0)
+        out = C.c_void_p()
+        _library.check(_library.library().citra_map_from_geometry(C.byref(geometry), C.byref(opts), C.byref(out)),
+                       "map from geometry")
+        return cls(out, "from geometry")
+
+    def save_json(self, path: str | os.PathLike) -> None:
+        """Writes the map in control-itra's JSON format (docs/map-json.md)."""
+        _library.check(_library.library().citra_map_save_json(self._handle, os.fsencode(path)), f"saving {path}")
+
+    def light_mapping(self, other_ids: Sequence) -> np.ndarray:
+        """For each of this map's lights (in map order), the position of the
+        same id in `other_ids` (a dataset's or a host's light list), or -1.
+        Ids compare as strings."""
+        pos = {str(k): j for j, k in enumerate(other_ids)}
+        return np.array([pos.get(k, -1) for k in self.light_ids], dtype=np.int64)
+
+    def __repr__(self) -> str:
+        return f"Map({self.path!r}, lights={len(self.light_ids)}, bounds={tuple(self.bounds)})"

@@ -1,0 +1,174 @@
+"""Values passed to and returned by the library, as plain Python types."""
+from __future__ import annotations
+
+import ctypes as C
+import dataclasses
+import enum
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from . import _cdefs, _library
+from .contract import contract
+
+
+class ControlMode(enum.IntEnum):
+    """Who drives an agent (citra_control_mode)."""
+
+    MODEL = 0
+    HOST = 1
+
+
+class LightState(enum.IntEnum):
+    """A traffic light's state (citra_light_state)."""
+
+    OFF = 0
+    RED = 1
+    YELLOW = 2
+    GREEN = 3
+
+
+class BoundaryKind(enum.IntEnum):
+    """A lane boundary's paint (citra_boundary_kind)."""
+
+    SOLID = 0
+    DASHED = 1
+    ROAD_EDGE = 2
+    VIRTUAL = 3
+
+
+class AgentState(NamedTuple):
+    """Box centre (m, map frame), heading (rad, counter-clockwise from +x), speed (m/s, >= 0)."""
+
+    x: float
+    y: float
+    heading: float
+    speed: float
+
+
+class AgentBody(NamedTuple):
+    """Box length and width and the rear axle's distance behind the box centre (m)."""
+
+    length: float
+    width: float
+    rear_axle_offset: float
+
+    @classmethod
+    def default(cls) -> "AgentBody":
+        """The library's default car (what add_agent uses without a body)."""
+        out = _cdefs.citra_agent_config()
+        _library.check(_library.library().citra_agent_config_default(C.byref(out)), "default agent body")
+        return cls(out.length, out.width, out.rear_axle_offset)
+
+
+class Bounds(NamedTuple):
+    """A map's bounding box (m)."""
+
+    min_x: float
+    min_y: float
+    max_x: float
+    max_y: float
+
+
+class StepTimings(NamedTuple):
+    """Seconds the last step spent rendering, in the model, and in kinematics and checks."""
+
+    render: float
+    model: float
+    kinematics_and_checks: float
+
+
+class StopLine(NamedTuple):
+    """A stop line from `a` to `b`, crossed along `direction`, governed by light `light_id`."""
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    direction: tuple[float, float]
+    light_id: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Raster:
+    """A birdview raster: size, resolution, the ego's pixel, channels in plane order."""
+
+    width: int
+    height: int
+    meters_per_pixel: float
+    ego_col: float
+    ego_row: float
+    channels: tuple[str, ...]
+
+    @classmethod
+    def standard(cls) -> "Raster":
+        """The runtime's standard raster (from the library's contract)."""
+        r = contract()["standard_raster"]
+        return cls(r["width"], r["height"], r["meters_per_pixel"], r["ego_col"], r["ego_row"], tuple(r["channels"]))
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(channels, height, width) of one birdview."""
+        return (len(self.channels), self.height, self.width)
+
+    def to_c(self) -> _cdefs.citra_raster_spec:
+        return _cdefs.citra_raster_spec(self.width, self.height, self.meters_per_pixel, self.ego_col, self.ego_row,
+                                        ",".join(self.channels).encode())
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelInfo:
+    """What a model expects and produces (citra_model_info plus channel names)."""
+
+    raster: Raster
+    recurrent_size: int
+    latent_size: int
+    max_acceleration: float
+    max_deceleration: float
+    max_steering: float
+    max_speed: float
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentReport:
+    """Everything about one agent after the last step (citra_agent_report)."""
+
+    id: int
+    state: AgentState
+    mode: ControlMode
+    waypoints_total: int
+    waypoints_reached: int
+    has_target_speed: bool
+    target_speed: float
+    target_speed_reached: bool
+    target_speed_ever_reached: bool
+    collision: bool
+    collided_with: int
+    off_road: bool
+    red_light: bool
+    collision_steps: int
+    off_road_steps: int
+    red_light_violations: int
+
+    @classmethod
+    def from_c(cls, r: _cdefs.citra_agent_report) -> "AgentReport":
+        s = r.state
+        return cls(r.id, AgentState(s.x, s.y, s.heading, s.speed), ControlMode(r.mode), r.waypoints_total,
+                   r.waypoints_reached, r.has_target_speed, r.target_speed, r.target_speed_reached,
+                   r.target_speed_ever_reached, r.collision, r.collided_with, r.off_road, r.red_light,
+                   r.collision_steps, r.off_road_steps, r.red_light_violations)
+
+
+# citra_agent_report as a numpy structured dtype (same offsets and size), for
+# reading all agents into one array: Scene.agent_reports().
+REPORT_DTYPE = np.dtype(_cdefs.citra_agent_report)
+
+
+def agent_state_c(state: Sequence[float]) -> _cdefs.citra_agent_state:
+    x, y, heading, speed = state
+    return _cdefs.citra_agent_state(float(x), float(y), float(heading), float(speed))
+
+
+def agent_config_c(body: Sequence[float] | None) -> _cdefs.citra_agent_config | None:
+    if body is None:
+        return None
+    length, width, rear_axle_offset = body
+    return _cdefs.citra_agent_config(float(length), float(width), float(rear_axle_offset))

@@ -1,0 +1,94 @@
+"""Maps: every loader, host geometry, JSON round trip, light lists; errors
+name the file and the fault."""
+import numpy as np
+import pytest
+from conftest import MAPS
+
+import citra
+from citra import CitraError, Status
+
+
+@pytest.mark.parametrize("name, lights", [("tiny.net.xml", 14), ("tiny.osm", None), ("tiny.json", 2)])
+def test_each_format_loads_by_its_file_name(lib_available, name, lights):
+    m = citra.Map.load(MAPS / name)
+    assert m.bounds.min_x < m.bounds.max_x and m.bounds.min_y < m.bounds.max_y
+    assert len(m.light_ids) == len(set(m.light_ids))
+    if lights is not None:
+        assert len(m.light_ids) == lights
+
+
+def test_json_map_lists_its_lights(lib_available):
+    assert citra.Map.load(MAPS / "tiny.json").light_ids == ["west", "north"]
+
+
+def test_format_can_be_named(lib_available, tmp_path):
+    copy = tmp_path / "junction.xml"
+    copy.write_bytes((MAPS / "tiny.net.xml").read_bytes())
+    with pytest.raises(CitraError) as e:
+        citra.Map.load(copy)
+    assert e.value.status == Status.INVALID_ARGUMENT and "unknown map format" in e.value.message
+    assert citra.Map.load(copy, format="sumo").light_ids == citra.Map.load(MAPS / "tiny.net.xml").light_ids
+
+
+@pytest.mark.parametrize("name", ["bad_truncated.net.xml", "bad_truncated.osm", "bad_truncated.json",
+                                  "bad_unknown_field.json"])
+def test_malformed_maps_are_map_format_errors(lib_available, name):
+    with pytest.raises(CitraError) as e:
+        citra.Map.load(MAPS / name)
+    assert e.value.status == Status.MAP_FORMAT and name in e.value.message
+
+
+def test_missing_file_is_an_io_error(lib_available, tmp_path):
+    with pytest.raises(CitraError) as e:
+        citra.Map.load(tmp_path / "nowhere.net.xml")
+    assert e.value.status == Status.IO and "No such file" in e.value.message
+
+
+def test_left_handed_maps_are_mirrored(lib_available):
+    right = citra.Map.load(MAPS / "tiny.json")
+    left = citra.Map.load(MAPS / "tiny.json", left_handed=True)
+    assert left.bounds.min_y == pytest.approx(-right.bounds.max_y)
+    assert left.bounds.max_y == pytest.approx(-right.bounds.min_y)
+
+
+def crossing():
+    """Two crossing 14 m roads with stop lines under lights "west" and "east"
+    (examples_c/minimal.c's junction)."""
+    return citra.Map.from_geometry(
+        polygons=[[(-100, -7), (100, -7), (100, 7), (-100, 7)], [(-7, -100), (7, -100), (7, 100), (-7, 100)]],
+        boundaries=[([(-100, 0), (-7, 0)], citra.BoundaryKind.SOLID), ([(7, 0), (100, 0)], citra.BoundaryKind.DASHED)],
+        stop_lines=[citra.StopLine((-8, -7), (-8, 0), (1, 0), "west"), citra.StopLine((8, 0), (8, 7), (-1, 0), "east")])
+
+
+def test_geometry_maps_and_the_json_round_trip(lib_available, tmp_path):
+    m = crossing()
+    assert m.light_ids == ["west", "east"]
+    assert tuple(m.bounds) == pytest.approx((-100, -100, 100, 100))
+    m.save_json(tmp_path / "crossing.json")
+    again = citra.Map.load(tmp_path / "crossing.json")
+    assert again.light_ids == m.light_ids and tuple(again.bounds) == pytest.approx(tuple(m.bounds))
+
+
+def test_triangles_make_drivable_area(lib_available):
+    tri = citra.Map.from_geometry(triangles=[[(0, 0), (50, 0), (50, 50)], [(0, 0), (50, 50), (0, 50)]])
+    with citra.Scene(tri) as sc:
+        inside = sc.add_agent((25.0, 25.0, 0.0, 0.0), mode=citra.ControlMode.HOST)
+        outside = sc.add_agent((90.0, 25.0, 0.0, 0.0), mode=citra.ControlMode.HOST)
+        sc.step()
+        assert not sc.agent(inside).off_road and sc.agent(outside).off_road
+
+
+def test_bad_geometry_is_refused_naming_the_element(lib_available):
+    with pytest.raises(CitraError) as e:
+        citra.Map.from_geometry(polygons=[[(0, 0), (1, 0)]])        # two points are no polygon
+    assert e.value.status in (Status.INVALID_ARGUMENT, Status.MAP_FORMAT) and "polygon" in e.value.message
+    with pytest.raises(CitraError) as e:
+        citra.Map.from_geometry(polygons=[[(0, 0, 0), (1, 0, 0), (1, 1, 0)]])
+    assert e.value.status == Status.INVALID_ARGUMENT and "[n, 2]" in e.value.message
+
+
+def test_light_mapping_finds_each_map_light_in_another_list(lib_available):
+    m = crossing()
+    assert m.light_mapping(["east", "north", "west"]).tolist() == [2, 0]
+    assert m.light_mapping([]).tolist() == [-1, -1]
+    assert m.light_mapping(np.array(["west"])).dtype == np.int64
