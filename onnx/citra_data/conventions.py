@@ -13,6 +13,11 @@ import numpy as np
 
 DT = 0.1  # seconds per frame (10 Hz)
 
+# Where replayed agents absent at a frame are parked (training and
+# evaluation scenes): far from every map, inside the library's coordinate
+# range (|x| <= 1e7), never in any birdview.
+PARK_X, PARK_Y = 5.0e6, 5.0e6
+
 # Agent classes (int8)
 CAR, VAN, TRUCK, BUS, MOTORCYCLE = 0, 1, 2, 3, 4
 CLASS_NAMES = ("car", "van", "truck", "bus", "motorcycle")

@@ -1,4 +1,4 @@
-"""Metric functions (pure numpy, no library needed).
+"""Metric functions (pure numpy; the reach rules' constants are the library's contract).
 
 In-distribution (the paper's Tables 1-2), per segment with K samples:
 - ADE: mean displacement to the recording over steps 1..T-1 (step 0 is the
@@ -20,9 +20,11 @@ import math
 
 import numpy as np
 
+from citra import contract
+
 MISS_THRESHOLD = 2.0
-WAYPOINT_RADIUS = 2.0
-SPEED_EPS = 1.0
+WAYPOINT_RADIUS = contract()["waypoint_radius"]
+SPEED_EPS = contract()["target_speed_tolerance"]
 
 
 def displacement(pred_xy: np.ndarray, gt_xy: np.ndarray) -> np.ndarray:

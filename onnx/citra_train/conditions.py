@@ -35,8 +35,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-WAYPOINT_RADIUS = 2.0
-SPEED_EPS = 1.0
+from citra import contract
+
+# The runtime's reach rules (citra_contract_json).
+WAYPOINT_RADIUS = contract()["waypoint_radius"]
+SPEED_EPS = contract()["target_speed_tolerance"]
 
 
 @dataclass

@@ -15,11 +15,17 @@ import numpy as np
 import onnx
 import torch
 
+from citra import contract
+
 from .model import Core, StepModel
 from .render import CHANNELS, EGO_COL, EGO_ROW, HEIGHT, METERS_PER_PIXEL, WIDTH, ROOT
 
-INPUTS = ["birdview", "recurrent_state", "latent_noise", "speed", "target_speed", "target_speed_mask"]
-OUTPUTS = ["action", "next_recurrent_state"]
+# The runtime's contract (citra_contract_json): input and output names in
+# order, the metadata's format, version and key, dt and the waypoint radius.
+CONTRACT = contract()
+INPUTS = [i["name"] for i in CONTRACT["inputs"]]
+OUTPUTS = [o["name"] for o in CONTRACT["outputs"]]
+METADATA_KEY = CONTRACT["metadata_key"]
 
 
 def source_commit() -> str:
@@ -33,10 +39,10 @@ def source_commit() -> str:
 def make_spec(core: Core, variant: str, training_data: str, commit: str | None = None, training: dict | None = None) -> dict:
     c = core.cfg
     return {
-        "format": "citra-model", "version": 1,
+        "format": CONTRACT["format"], "version": CONTRACT["version"],
         "raster": {"width": WIDTH, "height": HEIGHT, "meters_per_pixel": METERS_PER_PIXEL,
                    "ego_col": EGO_COL, "ego_row": EGO_ROW, "channels": list(CHANNELS)},
-        "dt": 0.1, "waypoint_radius": 2.0,
+        "dt": CONTRACT["dt"], "waypoint_radius": CONTRACT["waypoint_radius"],
         "kinematics": {"max_acceleration": c.max_acceleration, "max_deceleration": c.max_deceleration,
                        "max_steering": c.max_steering, "max_speed": c.max_speed},
         "recurrent_size": c.recurrent, "latent_size": c.latent, "variant": variant,
@@ -73,7 +79,7 @@ def export_onnx(core: Core, path, spec: dict):
     # only the exported (prior) path is in the graph; drop any stray metadata
     del m.metadata_props[:]
     p = m.metadata_props.add()
-    p.key, p.value = "citra.spec", json.dumps(spec)
+    p.key, p.value = METADATA_KEY, json.dumps(spec)
     m.producer_name = "control-itra onnx/citra_train"
     onnx.checker.check_model(m)
     onnx.save(m, str(path))
@@ -102,7 +108,7 @@ def check_export(core: Core, path, n=7, seed=1, tol=1e-4) -> float:
         assert i.type == "tensor(float)", (i.name, i.type)
         assert not isinstance(i.shape[0], int), (i.name, i.shape)
     meta = sess.get_modelmeta().custom_metadata_map
-    spec = json.loads(meta["citra.spec"])
+    spec = json.loads(meta[METADATA_KEY])
     assert spec["recurrent_size"] == core.cfg.recurrent and spec["latent_size"] == core.cfg.latent
     args = example_inputs(core, n, seed)
     with torch.no_grad():
@@ -118,7 +124,7 @@ def check_export(core: Core, path, n=7, seed=1, tol=1e-4) -> float:
 def bench(path, batch=100, reps=30, threads=1, seed=0) -> dict:
     """Median time of one step for `batch` agents (onnxruntime, `threads` intra-op threads)."""
     sess = ort_session(path, threads)
-    spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map[METADATA_KEY])
     rng = np.random.default_rng(seed)
     R, Z = spec["recurrent_size"], spec["latent_size"]
     feed = {

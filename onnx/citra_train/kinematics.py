@@ -18,7 +18,9 @@ import math
 
 import torch
 
-DT = 0.1
+from citra import contract
+
+DT = contract()["dt"]    # the runtime's step (s)
 
 
 def wrap_angle(a: torch.Tensor) -> torch.Tensor:

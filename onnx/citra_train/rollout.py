@@ -19,6 +19,7 @@ import torch
 from . import kinematics as K
 from .conditions import ConditionTracker, EgoConditions
 from .data import SceneBatch
+from .render import EGO_COL, EGO_ROW, METERS_PER_PIXEL
 
 
 @dataclass
@@ -64,7 +65,7 @@ def relative(s, target, scale):
                         (target[:, 3] - s[:, 3]) / 3.0], 1).clamp(-5, 5)
 
 
-def box_corners_px(s_prev, s_next, length, width, mpp=0.6, ego_col=32.0, ego_row=44.0):
+def box_corners_px(s_prev, s_next, length, width, mpp=METERS_PER_PIXEL, ego_col=EGO_COL, ego_row=EGO_ROW):
     """Corners [B, 4, 2] of the box at s_next as continuous (col, row) image
     coordinates of the birdview rendered at s_prev (the renderer's frame:
     col = ego_col - left / mpp, row = ego_row - forward / mpp, see

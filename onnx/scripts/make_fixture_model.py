@@ -1,6 +1,6 @@
 """Builds the fixture models the runtime's tests use, with the `onnx` package
-alone (no torch): small graphs that honour the model contract of
-src/model/spec.rs exactly, plus deliberately broken variants.
+(no torch): small graphs that honour the model contract exactly (read from
+the library, citra.contract()), plus deliberately broken variants.
 
 The fixture is a hand-made controller, not a learned model: it keeps a speed
 (the target speed when given, 8 m/s otherwise) and steers towards the
@@ -15,27 +15,33 @@ nan_output,fixed_batch}.onnx
 """
 import json
 import os
+import sys
 
 import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-CHANNELS = ["drivable_area", "lane_boundaries", "other_agents", "agent_fronts", "ego",
-            "waypoint", "light_red", "light_yellow", "light_green"]
-W = H = 64
-EGO_COL, EGO_ROW = 32.0, 44.0
+sys.path.insert(0, os.path.join(ROOT, "python"))
+from citra import contract  # noqa: E402
+
+CONTRACT = contract()
+RASTER = CONTRACT["standard_raster"]
+CHANNELS = RASTER["channels"]
+W, H = RASTER["width"], RASTER["height"]
+EGO_COL, EGO_ROW = RASTER["ego_col"], RASTER["ego_row"]
+DT = CONTRACT["dt"]
 R = 32  # recurrent size
 Z = 4   # latent size
 CRUISE = 8.0  # m/s without a target speed
 
 
-def spec(dt=0.1, variant="fixture"):
+def spec(dt=DT, variant="fixture"):
     return {
-        "format": "citra-model", "version": 1,
-        "raster": {"width": W, "height": H, "meters_per_pixel": 0.6, "ego_col": EGO_COL,
+        "format": CONTRACT["format"], "version": CONTRACT["version"],
+        "raster": {"width": W, "height": H, "meters_per_pixel": RASTER["meters_per_pixel"], "ego_col": EGO_COL,
                    "ego_row": EGO_ROW, "channels": CHANNELS},
-        "dt": dt, "waypoint_radius": 2.0,
+        "dt": dt, "waypoint_radius": CONTRACT["waypoint_radius"],
         "kinematics": {"max_acceleration": 4.0, "max_deceleration": 8.0,
                        "max_steering": 0.5, "max_speed": 40.0},
         "recurrent_size": R, "latent_size": Z, "variant": variant,
@@ -43,22 +49,18 @@ def spec(dt=0.1, variant="fixture"):
     }
 
 
-def build(dt=0.1, drop_input=None, nan_output=False, fixed_batch=False):
+def build(dt=DT, drop_input=None, nan_output=False, fixed_batch=False):
     rng = np.random.default_rng(7)
     batch = 1 if fixed_batch else "N"
     f32 = TensorProto.FLOAT
-    inputs = [
-        helper.make_tensor_value_info("birdview", f32, [batch, len(CHANNELS), H, W]),
-        helper.make_tensor_value_info("recurrent_state", f32, [batch, R]),
-        helper.make_tensor_value_info("latent_noise", f32, [batch, Z]),
-        helper.make_tensor_value_info("speed", f32, [batch, 1]),
-        helper.make_tensor_value_info("target_speed", f32, [batch, 1]),
-        helper.make_tensor_value_info("target_speed_mask", f32, [batch, 1]),
-    ]
-    outputs = [
-        helper.make_tensor_value_info("action", f32, [batch, 2]),
-        helper.make_tensor_value_info("next_recurrent_state", f32, [batch, R]),
-    ]
+    # The contract's input and output table, its symbolic sizes filled in.
+    dims = {"N": batch, "C": len(CHANNELS), "H": H, "W": W, "R": R, "Z": Z}
+
+    def value_infos(table):
+        return [helper.make_tensor_value_info(t["name"], f32, [dims.get(d, d) for d in t["shape"]]) for t in table]
+
+    inputs = value_infos(CONTRACT["inputs"])
+    outputs = value_infos(CONTRACT["outputs"])
     init = []
 
     def const(name, arr):
@@ -140,7 +142,7 @@ def build(dt=0.1, drop_input=None, nan_output=False, fixed_batch=False):
     graph = helper.make_graph(n, "citra_fixture", inputs, outputs, init)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="citra-fixture")
     model.ir_version = 8
-    helper.set_model_props(model, {"citra.spec": json.dumps(spec(dt=dt))})
+    helper.set_model_props(model, {CONTRACT["metadata_key"]: json.dumps(spec(dt=dt))})
     onnx.checker.check_model(model)
     return model
 
@@ -151,7 +153,7 @@ def main():
     os.makedirs(out_models, exist_ok=True)
     os.makedirs(out_bad, exist_ok=True)
     onnx.save(build(), os.path.join(out_models, "fixture.onnx"))
-    onnx.save(build(dt=0.2), os.path.join(out_bad, "bad_dt.onnx"))
+    onnx.save(build(dt=2 * DT), os.path.join(out_bad, "bad_dt.onnx"))
     onnx.save(build(drop_input="target_speed_mask"), os.path.join(out_bad, "missing_input.onnx"))
     onnx.save(build(nan_output=True), os.path.join(out_bad, "nan_output.onnx"))
     onnx.save(build(fixed_batch=True), os.path.join(out_bad, "fixed_batch.onnx"))

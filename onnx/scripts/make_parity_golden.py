@@ -29,10 +29,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "onnx"))
 
-OUTPUTS = ["action", "next_recurrent_state"]
 
-
-def birdview(k, n, C=9, H=64, W=64):
+def birdview(k, n, C, H, W):
     c, i, j = np.meshgrid(np.arange(C), np.arange(H), np.arange(W), indexing="ij")
     out = np.zeros((n, C, H, W), dtype=np.float32)
     for r in range(n):
@@ -52,9 +50,10 @@ def main():
     ap.add_argument("--checkpoint", default=str(ROOT / "runs/control-itra/ckpt.pt"))
     ap.add_argument("--out", default=str(ROOT / "tests/golden/parity_control_itra.json"))
     args = ap.parse_args()
-    from citra_train.export import ort_session
+    from citra_train.export import INPUTS, METADATA_KEY, OUTPUTS, ort_session
+    from citra_train.render import CHANNELS, HEIGHT, WIDTH
     sess = ort_session(args.model)
-    spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map[METADATA_KEY])
     R, Z = spec["recurrent_size"], spec["latent_size"]
     core = None
     if args.checkpoint and Path(args.checkpoint).exists():
@@ -73,7 +72,7 @@ def main():
         n = 3
         h = (rng.normal(0, 0.5, (n, R)) if k < 2 else h_prev).astype(np.float32)
         feed = {
-            "birdview": birdview(k, n),
+            "birdview": birdview(k, n, len(CHANNELS), HEIGHT, WIDTH),
             "recurrent_state": h,
             "latent_noise": rng.normal(size=(n, Z)).astype(np.float32),
             "speed": np.array([[0.0], [7.5], [13.25]], np.float32) + k,
@@ -84,8 +83,7 @@ def main():
         if core is not None:
             import torch
             with torch.no_grad():
-                ta, th = step(*[torch.from_numpy(feed[x]) for x in ["birdview", "recurrent_state", "latent_noise",
-                                                                     "speed", "target_speed", "target_speed_mask"]])
+                ta, th = step(*[torch.from_numpy(feed[x]) for x in INPUTS])
             ta, th = ta.numpy(), th.numpy()
         else:
             ta, th = oa, oh

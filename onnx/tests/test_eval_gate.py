@@ -72,7 +72,7 @@ def test_lane_centres_on_road_by_the_library(town):
             ids.append(sc.add_agent((4.6, 1.9, 1.8), (p[0], p[1], h, 0.0), capi.MODE_HOST))
             wrong.append(sc.add_agent((4.6, 1.9, 1.8), (p[0], -p[1], -h, 0.0), capi.MODE_HOST))
     sc.step()
-    rep = {r.id: r for r in sc.reports(len(ids) + len(wrong))}
+    rep = {r.id: r for r in sc.reports()}
     off = sum(rep[i].off_road for i in ids)
     off_wrong = sum(rep[i].off_road for i in wrong)
     assert len(ids) > 1000

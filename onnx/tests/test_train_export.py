@@ -9,8 +9,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 ROOT = Path(__file__).resolve().parents[2]
-CHANNELS = ["drivable_area", "lane_boundaries", "other_agents", "agent_fronts", "ego",
-            "waypoint", "light_red", "light_yellow", "light_green"]
+sys.path.insert(0, str(ROOT / "python"))
+from citra import contract  # noqa: E402
+
+CONTRACT = contract()
 SPEC_KEYS = {"format", "version", "raster", "dt", "waypoint_radius", "kinematics", "recurrent_size",
              "latent_size", "variant", "training_data", "source_commit"}
 OPTIONAL_KEYS = {"training"}      # how it was trained (steps, segments, recipe, data hash, phases)
@@ -29,15 +31,16 @@ def test_export_roundtrip(tmp_path):
     p = export_onnx(core, tmp_path / "m.onnx", make_spec(core, "test", "unit", "abc"))
     assert check_export(core, p) < 1e-5
     sess = ort_session(p)
-    spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map[CONTRACT["metadata_key"]])
     assert set(spec) == SPEC_KEYS | OPTIONAL_KEYS
-    assert spec["raster"] == {"width": 64, "height": 64, "meters_per_pixel": 0.6, "ego_col": 32.0,
-                              "ego_row": 44.0, "channels": CHANNELS}
-    assert spec["dt"] == 0.1 and spec["waypoint_radius"] == 2.0
+    assert spec["raster"] == CONTRACT["standard_raster"]           # what the runtime renders
+    assert spec["dt"] == CONTRACT["dt"] and spec["waypoint_radius"] == CONTRACT["waypoint_radius"]
+    assert spec["format"] == CONTRACT["format"] and spec["version"] == CONTRACT["version"]
     assert spec["recurrent_size"] == 12 and spec["latent_size"] == 3
     rng = np.random.default_rng(0)
     n = 5
-    feed = {"birdview": rng.random((n, 9, 64, 64), dtype=np.float32),
+    r = CONTRACT["standard_raster"]
+    feed = {"birdview": rng.random((n, len(r["channels"]), r["height"], r["width"]), dtype=np.float32),
             "recurrent_state": rng.normal(size=(n, 12)).astype(np.float32),
             "latent_noise": rng.normal(size=(n, 3)).astype(np.float32),
             "speed": np.full((n, 1), 5.0, np.float32), "target_speed": np.full((n, 1), 3.0, np.float32),
@@ -69,12 +72,11 @@ def test_shipped_models(name, variant):
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
-    spec = json.loads(sess.get_modelmeta().custom_metadata_map["citra.spec"])
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map[CONTRACT["metadata_key"]])
     assert SPEC_KEYS <= set(spec) <= SPEC_KEYS | OPTIONAL_KEYS and spec["variant"] == variant
-    assert spec["raster"]["channels"] == CHANNELS
-    assert [i.name for i in sess.get_inputs()] == ["birdview", "recurrent_state", "latent_noise", "speed",
-                                                   "target_speed", "target_speed_mask"]
-    assert [o.name for o in sess.get_outputs()] == ["action", "next_recurrent_state"]
+    assert spec["raster"]["channels"] == CONTRACT["channels"]
+    assert [i.name for i in sess.get_inputs()] == [i["name"] for i in CONTRACT["inputs"]]
+    assert [o.name for o in sess.get_outputs()] == [o["name"] for o in CONTRACT["outputs"]]
 
 
 def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):

@@ -32,7 +32,7 @@ def _map(citra):
 
 
 def test_missing_map_is_a_clear_error(citra):
-    with pytest.raises(R.CitraError, match="does not exist"):
+    with pytest.raises(R.CitraError, match="No such file"):
         citra.load_map("/nonexistent/x.net.xml")
     with pytest.raises(R.CitraError, match="unknown map format"):
         citra.load_map(__file__)
