@@ -49,10 +49,13 @@ test-c: lib | $(BUILD)
 	$(CC) -O2 -Wall -Wextra -Werror -Iinclude tests/c/test_api.c $(RELEASE)/libcitra.a -o $(BUILD)/test_api_static -lpthread -ldl -lm -lgcc_s
 	CITRA_ONNXRUNTIME=$(CURDIR)/$(ORT_DIR)/libonnxruntime.so ./$(BUILD)/test_api_static $(CURDIR)
 
-# Python tests (data pipeline, export checks) in a venv of their own.
-$(PYENV)/.installed: onnx/requirements-test.txt | $(BUILD)
+# Python tests (the citra package, data pipeline, training, evaluation) in a
+# venv of their own; the package is installed editable, so it uses the
+# checkout's target/release/libcitra.so as rebuilt.
+$(PYENV)/.installed: onnx/requirements-test.txt python/pyproject.toml python/setup.py | $(BUILD)
 	python3 -m venv $(PYENV)
 	$(PYENV)/bin/pip install -q -r onnx/requirements-test.txt
+	$(PYENV)/bin/pip install -q -e ./python
 	touch $@
 
 # The quick dataset (a few SUMO-only locations plus CARLA Town01's net, ~1-2 min)
@@ -64,9 +67,11 @@ $(QUICK_DATA)/manifest.json: $(PYENV)/.installed onnx/citra_data/*.py
 	PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/python onnx/scripts/make_dataset.py --quick --procs 2 \
 	  --out $(CURDIR)/$(QUICK_DATA) --only $(QUICK_LOCATIONS)
 
-# Every Python test must run here: a skip fails (onnx/tests/conftest.py).
+# Every Python test must run here: a skip fails (onnx/tests/conftest.py,
+# python/tests/conftest.py).
 test-python: $(PYENV)/.installed $(QUICK_DATA)/manifest.json lib
 	CITRA_DATA=$(CURDIR)/$(QUICK_DATA) CITRA_TESTS_REQUIRE_ALL=1 $(PYENV)/bin/python -m pytest -q onnx/tests
+	CITRA_TESTS_REQUIRE_ALL=1 $(PYENV)/bin/python -m pytest -q python/tests
 
 # Host integration (mk/install.mk) and hardening (mk/hardening.mk) targets.
 -include mk/*.mk
