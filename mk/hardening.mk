@@ -6,7 +6,7 @@
 #   make soak            - the full 100,000-step soak (~20 min of CPU)
 # `make test` runs $(HARDENING_TESTS) once the lead adds it there.
 
-.PHONY: test-valgrind fuzz-build fuzz-smoke soak-quick soak
+.PHONY: test-valgrind fuzz-build fuzz-smoke soak-quick soak bench-instructions
 
 HARDENING_TESTS := test-valgrind
 
@@ -52,3 +52,10 @@ soak-quick: ort
 
 soak: ort | $(BUILD)
 	CITRA_SOAK_LOG=$(CURDIR)/$(BUILD)/soak.log $(CARGO) test --release --bench soak -- --ignored soak_full --nocapture
+
+# Instruction counts per view, model call and agent-step (issue 15; callgrind,
+# load-proof): the README's Speed figures come from this.
+BENCH_MAP ?= $(firstword $(wildcard onnx/datasets/v1/maps/carla_Town03.net.xml))
+bench-instructions: ort
+	$(CARGO) build --release --bench instructions
+	scripts/bench_instructions.sh $(BENCH_MAP) 100

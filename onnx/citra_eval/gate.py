@@ -139,13 +139,15 @@ def _check_location(loc: str):
             raise ValueError(f"segment location {loc}: {r} is reserved for an acceptance test and must not be used")
 
 
-def indist_lists(root, max_segments=None):
-    """The fixed segment lists: every validation segment (sorted by shard and
-    index) whose ego's recorded path over the horizon exceeds 5 m; for 8 s
-    and for 4 s. With max_segments, a seeded subset of each (sorted)."""
+def indist_lists(root, max_segments=None, split="val"):
+    """The fixed segment lists: every segment of the split (sorted by shard
+    and index) whose ego's recorded path over the horizon exceeds 5 m; for
+    8 s and for 4 s. With max_segments, a seeded subset of each (sorted).
+    split "val": the gated in-distribution part; "ood": the held-out
+    locations (reported, not gated)."""
     from citra_data.loader import Shard, list_shards
     lists = {80: [], 40: []}
-    for p in list_shards("val", root):
+    for p in list_shards(split, root):
         sh = Shard(p, root)
         _check_location(sh.meta["location"])
         for i in range(len(sh)):
@@ -157,18 +159,18 @@ def indist_lists(root, max_segments=None):
                         lists[H].append((str(p.relative_to(root)), i))
     if max_segments is not None:
         for H, refs in lists.items():
-            rng = np.random.default_rng(_seed("indist", H))
+            rng = np.random.default_rng(_seed("indist", H) if split == "val" else _seed(split, H))
             pick = sorted(rng.choice(len(refs), size=min(max_segments, len(refs)), replace=False))
             lists[H] = [refs[k] for k in pick]
     return lists
 
 
-def _indist_jobs(model_path, root, lists, samples, chunk=60):
+def _indist_jobs(model_path, root, lists, samples, chunk=60, part="indist"):
     jobs = []
     for name, cond, H in [("model", "-", 80), ("model", "W/TS", 40), ("data", "-", 80)]:
         refs = lists[H]
         for c in range(0, len(refs), chunk):
-            jobs.append({"part": "indist", "who": name, "cond": cond, "T": H,
+            jobs.append({"part": part, "who": name, "cond": cond, "T": H,
                          "job": {"model_path": str(model_path), "model_name": "data" if name == "data" else "gate",
                                  "cond": cond, "T": H, "horizons": [H], "refs": refs[c:c + chunk],
                                  "samples": samples, "root": str(root)},
@@ -178,7 +180,7 @@ def _indist_jobs(model_path, root, lists, samples, chunk=60):
 
 def _run_indist(spec):
     r = indist.run_job(spec["job"])
-    return {"part": "indist", "who": spec["who"], "cond": spec["cond"], "T": spec["T"],
+    return {"part": spec["part"], "who": spec["who"], "cond": spec["cond"], "T": spec["T"],
             "per_seg": r["per_seg"][spec["T"]], "errors": r["errors"]}
 
 
@@ -383,7 +385,7 @@ def _summarise_tde(results):
 
 def _run(spec):
     t0, c0 = time.time(), time.process_time()
-    fn = {"indist": _run_indist, "towns": _run_towns, "tde": _run_tde}[spec["part"]]
+    fn = {"indist": _run_indist, "ood": _run_indist, "towns": _run_towns, "tde": _run_tde}[spec["part"]]
     r = fn(spec)
     r["wall_s"], r["cpu_s"] = time.time() - t0, time.process_time() - c0
     return r
@@ -448,7 +450,7 @@ def judge(values):
     return rows
 
 
-def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "towns", "tde", "sumo")):
+def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "ood", "towns", "tde", "sumo")):
     t_start = time.time()
     model_path = Path(model_path).resolve()
     out = Path(out) if out else default_out(model_path)
@@ -461,9 +463,14 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
             "library_version": lib.version()}
     del model
     specs, lists, dataset = [], None, None
-    if "indist" in parts:
+    ood_lists = None
+    if "indist" in parts or "ood" in parts:
         from citra_data.loader import DEFAULT_ROOT
         root = Path(data_root or DEFAULT_ROOT).resolve()
+    if "ood" in parts:
+        ood_lists = indist_lists(root, sizes["indist_max_segments"], split="ood")
+        specs += _indist_jobs(model_path, root, ood_lists, sizes["indist_samples"], part="ood")
+    if "indist" in parts:
         mf = root / "manifest.json"
         if not mf.exists():
             raise FileNotFoundError(f"{mf} not found: the in-distribution gate needs the dataset "
@@ -483,8 +490,8 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
         specs += _tde_jobs(model_path, sizes, whl)
     specs.sort(key=lambda s: -s["cost"])         # longest first (cost: estimated seconds): the pool ends together
     log(f"gate: {len(specs)} jobs on {procs} process(es), {'quick' if quick else 'full'} sizes, model {meta['path']}")
-    results = {"indist": [], "towns": [], "tde": []}
-    part_cpu = {"indist": 0.0, "towns": 0.0, "tde": 0.0}
+    results = {"indist": [], "ood": [], "towns": [], "tde": []}
+    part_cpu = {"indist": 0.0, "ood": 0.0, "towns": 0.0, "tde": 0.0}
     done = 0
     for r in _pool(specs, procs):
         results[r["part"]].append(r)
@@ -493,6 +500,7 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
         if done % 10 == 0 or done == len(specs):
             log(f"  {done}/{len(specs)} jobs done")
     indist_s = _summarise_indist(results["indist"], lists) if results["indist"] else None
+    ood_s = _summarise_indist(results["ood"], ood_lists) if results["ood"] else None
     towns_s = _summarise_towns(results["towns"]) if results["towns"] else None
     tde_s = _summarise_tde(results["tde"]) if results["tde"] else None
     sumo_s = None
@@ -511,13 +519,14 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
                    "cpu_s_by_part": {k: round(v, 1) for k, v in part_cpu.items()}},
         "environment": {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
                         "date": time.strftime("%Y-%m-%d %H:%M:%S")},
-        "dataset": dataset, "indist": indist_s, "towns": towns_s, "tde": tde_s, "sumo": sumo_s,
+        "dataset": dataset, "indist": indist_s, "ood_split": ood_s, "towns": towns_s, "tde": tde_s, "sumo": sumo_s,
         "setup": {"episode_steps": STEPS, "target_speed": TARGET_SPEED, "body": BODY, "standing_path_m": STANDING_PATH_M,
                   "torchdrivesim": towns.TDS_VERSION, "torchdriveenv": ood.TDE_VERSION, "towns": list(towns.TOWNS),
                   "reserved_never_used": sorted(towns.RESERVED)},
     }
     _write_json(out / "gate.json", report)
     lists_obj = {"indist_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (lists or {}).items()},
+                 "ood_split_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (ood_lists or {}).items()},
                  "town_starts": {f"{r['town']}|{r['kind']}|{e['index']}": e["starts"] for r in results["towns"]
                                  for e in r["episodes"]}}
     _write_json(out / "lists.json", lists_obj)
@@ -597,10 +606,13 @@ def markdown(report):
             for town, r in rows.items():
                 cell = lambda k: f"{_f(r['model'][k], 2)} ± {_f(r['model'][k + '_se'], 2)} / {_f(r['pure_pursuit'][k], 2)}"
                 md.append(f"| {town} | {label} | {r['episodes']} | {r['cars']} | " + " | ".join(cell(k) for k in CAR_METRICS) + " |")
-    ind = report.get("indist")
-    if ind:
-        md += ["", f"In distribution (validation split, moving egos; dataset manifest sha256 "
-               f"{report['dataset']['manifest_sha256'][:16]}…):", "",
+    for key_, title in [("indist", "In distribution (validation split, moving egos"),
+                        ("ood_split", "Held-out locations (the dataset's ood split: CARLA Town01/03/07/10HD nets and two "
+                                      "real sites; moving egos; reported, not gated")]:
+        ind = report.get(key_)
+        if not ind:
+            continue
+        md += ["", f"{title}; dataset manifest sha256 {report['dataset']['manifest_sha256'][:16]}…):", "",
                "| Rollout | Segments | Off-road | Collision | Coll. (sync) | WP reach | TS reach | ADE |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for key, label in [("model|-|8s", "model, 8 s, no condition"), ("model|W/TS|4s", "model, 4 s, W/TS"),
                            ("data|-|8s", "recordings replayed, 8 s")]:

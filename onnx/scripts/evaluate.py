@@ -12,7 +12,7 @@ onnx/citra_eval/capi.py) running onnx/models/*.onnx; torch is never imported.
     onnx/.venv-eval/bin/python onnx/scripts/evaluate.py all         # everything above
     onnx/.venv-eval/bin/python onnx/scripts/evaluate.py gate --model onnx/models/default.onnx
                 # the driving-quality gate (issue 10): -> onnx/eval/gate/<model stem>/gate.json, gate.md;
-                # --quick for a smoke run, --jobs N worker processes (default 2), --parts indist,towns,tde,sumo
+                # --quick for a smoke run, --jobs N worker processes (default 2), --parts indist,ood,towns,tde,sumo
 
 Development against the fixture: `--model onnx/models/fixture.onnx --out /tmp/evaldev`
 (uses that file for every model name).
@@ -52,7 +52,7 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default 1; gate: 2)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="gate: smoke sizes (a few episodes of every part)")
-    ap.add_argument("--parts", default="indist,towns,tde,sumo", help="gate: the parts to run")
+    ap.add_argument("--parts", default="indist,ood,towns,tde,sumo", help="gate: the parts to run (ood: the held-out split, reported only)")
     ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v1)")
     a = ap.parse_args(argv)
     t0 = time.time()
