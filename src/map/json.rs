@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::load_util::{format_error, read_map_file};
-use super::{BoundaryKind, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine};
+use super::{BoundaryKind, Lane, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine};
 use crate::error::Result;
 use crate::geometry::Vec2;
 
@@ -35,6 +35,25 @@ struct File {
     stop_lines: Vec<Stop>,
     #[serde(default)]
     programs: Vec<Program>,
+    /// Left out when empty, so that a map without lanes is written as before.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    lanes: Vec<JsonLane>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JsonLane {
+    id: String,
+    centre_line: Vec<Point>,
+    width: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    speed_limit: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    successors: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    left: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    right: Option<String>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -113,6 +132,22 @@ pub fn to_string(map: &Map) -> String {
                 phases: p.phases.iter().map(|ph| Phase { duration: ph.duration, states: ph.states.clone() }).collect(),
             })
             .collect(),
+        lanes: map
+            .lanes
+            .iter()
+            .map(|l| {
+                let id = |i: usize| map.lanes.get(i).map(|o| o.id.clone()).unwrap_or_default();
+                JsonLane {
+                    id: l.id.clone(),
+                    centre_line: l.centre.iter().map(pt).collect(),
+                    width: l.width,
+                    speed_limit: l.speed_limit,
+                    successors: l.successors.iter().map(|&s| id(s)).collect(),
+                    left: l.left.map(id),
+                    right: l.right.map(id),
+                }
+            })
+            .collect(),
     };
     // Serialising plain structs of numbers and strings cannot fail.
     serde_json::to_string(&file).unwrap_or_default()
@@ -148,7 +183,11 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         if !(direction.is_finite() && direction.norm() > 0.0) {
             return Err(format_error(source, format!("stop line {i}: direction must be finite and non-zero, not {:?}", s.direction)));
         }
-        stop_lines.push(StopLine { a: v(s.a), b: v(s.b), direction: direction.normalized(), light });
+        // A direction that is a unit vector already (every saved map's) is
+        // kept bit for bit: normalising it again may move it by an ulp, and
+        // a saved map must load back exactly.
+        let direction = if (direction.norm() - 1.0).abs() <= 4.0 * f64::EPSILON { direction } else { direction.normalized() };
+        stop_lines.push(StopLine { a: v(s.a), b: v(s.b), direction, light });
     }
     let mut programs = Vec::with_capacity(file.programs.len());
     for p in &file.programs {
@@ -157,7 +196,9 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         let phases = p.phases.iter().map(|ph| LightPhase { duration: ph.duration, states: ph.states.clone() }).collect();
         programs.push(LightProgram { name: p.name.clone(), lights, phases, offset: p.offset });
     }
+    let lanes = lanes_to_parts(&file.lanes, source)?;
     Ok(MapParts {
+        lanes,
         drivable: file.drivable.into_iter().map(|poly| poly.into_iter().map(v).collect()).collect(),
         boundaries: file
             .boundaries
@@ -168,6 +209,32 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         stop_lines,
         programs,
     })
+}
+
+/// Lanes refer to each other by id; the map by index.
+fn lanes_to_parts(lanes: &[JsonLane], source: &str) -> Result<Vec<Lane>> {
+    let mut index: HashMap<&str, usize> = HashMap::with_capacity(lanes.len());
+    for (i, l) in lanes.iter().enumerate() {
+        if index.insert(l.id.as_str(), i).is_some() {
+            return Err(format_error(source, format!("lane id '{}' appears twice", l.id)));
+        }
+    }
+    let find = |from: &str, role: &str, id: &str| -> Result<usize> {
+        index.get(id).copied().ok_or_else(|| format_error(source, format!("lane '{from}': {role} '{id}' is not in \"lanes\"")))
+    };
+    let mut out = Vec::with_capacity(lanes.len());
+    for l in lanes {
+        out.push(Lane {
+            id: l.id.clone(),
+            centre: l.centre_line.iter().map(|p| Vec2::new(p[0], p[1])).collect(),
+            width: l.width,
+            speed_limit: l.speed_limit,
+            successors: l.successors.iter().map(|s| find(&l.id, "successor", s)).collect::<Result<_>>()?,
+            left: l.left.as_deref().map(|s| find(&l.id, "left", s)).transpose()?,
+            right: l.right.as_deref().map(|s| find(&l.id, "right", s)).transpose()?,
+        });
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

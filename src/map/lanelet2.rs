@@ -16,6 +16,11 @@
 //!   crosswalk, walkway, shared_walkway, stairs, bicycle_lane, rail. A
 //!   lanelet without subtype counts as road. Crosswalk lanelets overlap road
 //!   lanelets, so leaving them out removes no road surface.
+//! - Lanes to drive along (see `lanelet2_lanes`): one per drivable lanelet,
+//!   with the lanelet id; the `centerline` way or the mean of the bounds;
+//!   successors and same-direction neighbours by shared bound end points;
+//!   the speed limit from a `speed_limit` tag (km/h unless it names mph or
+//!   m/s; a value that is no speed is an error).
 //! - Boundaries: the left and right ways of drivable lanelets, each way once.
 //!   Kind from the way's tags: subtype dashed -> Dashed; solid, solid_solid,
 //!   dashed_solid, solid_dashed and any other painted line -> Solid (one side
@@ -40,6 +45,7 @@ use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use super::load_util::{format_error, parse_f64, parse_xml, read_map_file, required_attr};
+use super::lanelet2_lanes::{self, LaneletShape};
 use super::projection::{Origin, UtmProjector};
 use super::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
 use crate::error::Result;
@@ -101,12 +107,17 @@ struct Osm {
 
 /// A lanelet with its bounds aligned to the travel direction.
 struct Lanelet {
+    id: i64,
     left_id: i64,
     right_id: i64,
     left: Vec<Vec2>,
     right: Vec<Vec2>,
     drivable: bool,
     intersection: bool,
+    /// The `centerline` way's points, as stored.
+    centerline: Option<Vec<Vec2>>,
+    /// From the `speed_limit` tag, m/s.
+    speed_limit: Option<f64>,
 }
 
 fn element_id(el: roxmltree::Node, source: &str, what: &str) -> Result<i64> {
@@ -192,6 +203,12 @@ impl Osm {
             parts.drivable.push(poly);
         }
         parts.boundaries = self.boundaries(&lanelets);
+        let shapes: Vec<LaneletShape> = lanelets
+            .iter()
+            .filter(|l| l.drivable)
+            .map(|l| LaneletShape { id: l.id, left: &l.left, right: &l.right, centerline: l.centerline.as_deref(), speed_limit: l.speed_limit })
+            .collect();
+        parts.lanes = lanelet2_lanes::lanes(&shapes, opts.left_handed);
         for rel in self.relations.iter() {
             if rel.tag("type") == Some("regulatory_element") && rel.tag("subtype") == Some("traffic_light") {
                 let light = parts.light_ids.len();
@@ -233,7 +250,20 @@ impl Osm {
         let (right_id, right) = bound("right")?;
         let (left, right) = align(left, right, if left_handed { -1.0 } else { 1.0 });
         let subtype = rel.tag("subtype").unwrap_or("road");
+        let centerline = match rel.members.iter().find(|m| m.role == "centerline" && m.kind == MemberKind::Way) {
+            Some(m) => Some(self.way(m.id, source, format_args!("lanelet {}: centerline", rel.id))?.points.clone()),
+            None => None,
+        };
+        let speed_limit = match rel.tag("speed_limit") {
+            Some(v) => Some(lanelet2_lanes::parse_speed(v).ok_or_else(|| {
+                format_error(source, format!("lanelet {}: speed_limit '{v}' is not a positive speed (a number in km/h, or with km/h, mph or m/s)", rel.id))
+            })?),
+            None => None,
+        };
         Ok(Lanelet {
+            id: rel.id,
+            centerline,
+            speed_limit,
             left_id,
             right_id,
             left,

@@ -128,11 +128,13 @@ mod tests {
     fn loaders_never_panic_on_damaged_fixtures() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/maps");
         type Parse = fn(&str, &str, &LoadOptions) -> crate::error::Result<super::super::Map>;
-        let cases: [(&str, Parse); 4] = [
+        let cases: [(&str, Parse); 6] = [
             ("tiny.osm", lanelet2::parse_str),
             ("tiny_latlon.osm", lanelet2::parse_str),
             ("tiny.net.xml", sumo::parse_str),
             ("tiny.json", json::parse_str),
+            ("lanes.osm", lanelet2::parse_str),
+            ("lanes.json", json::parse_str),
         ];
         let replacements = ["", "9e307", "-", "\"", "<", ">", "0", ",", " ", "nan", "1e999", "-1"];
         let mut seed: u64 = 0x9E37_79B9_7F4A_7C15;

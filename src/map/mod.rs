@@ -1,22 +1,30 @@
-//! The canonical map: what the renderer draws and the infraction checks read.
-//! Every loader (Lanelet2, SUMO, our JSON, geometry from C) produces
-//! [`MapParts`]; [`Map::new`] validates them and builds the spatial index.
+//! The canonical map: what the renderer draws and the infraction checks read,
+//! and the lanes hosts place and route traffic on. Every loader (Lanelet2,
+//! SUMO, our JSON, geometry from C) produces [`MapParts`]; [`Map::new`]
+//! validates them and builds the spatial indices. Geometry from C has no
+//! lanes: the lane queries then find none.
 //!
 //! Frame: metres, x east, y north (right-handed). Loaders of left-handed
 //! sources mirror y when asked (see [`LoadOptions::left_handed`]).
 
 pub mod json;
 pub mod lanelet2;
+pub mod lanes;
 pub mod projection;
 pub mod sumo;
 
 mod index;
+mod lane_index;
+mod lanelet2_lanes;
 mod load_util;
+mod sumo_lanes;
 
 use crate::error::{Error, Result};
 use crate::geometry::{distance_to_polygon_boundary, point_in_polygon, Aabb, OrientedBox, Vec2};
 use crate::render::tiles::TileCache;
 pub use index::GridIndex;
+pub use lanes::{Lane, LanePosition};
+use lanes::LaneGraph;
 
 /// How a lane boundary is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -108,6 +116,8 @@ pub struct MapParts {
     pub light_ids: Vec<String>,
     pub stop_lines: Vec<StopLine>,
     pub programs: Vec<LightProgram>,
+    /// Lanes to drive along (may be empty: geometry from a host has none).
+    pub lanes: Vec<Lane>,
 }
 
 /// Options every loader takes.
@@ -134,7 +144,12 @@ pub struct Map {
     pub light_ids: Vec<String>,
     pub stop_lines: Vec<StopLine>,
     pub programs: Vec<LightProgram>,
+    /// Lanes; successor and neighbour indices point into this list.
+    pub lanes: Vec<Lane>,
     pub bounds: Aabb,
+    lane_graph: LaneGraph,
+    /// Per light, the indices of its stop lines.
+    light_stop_lines: Vec<Vec<usize>>,
     drivable_index: GridIndex,
     boundary_index: GridIndex,
     stop_line_index: GridIndex,
@@ -209,6 +224,7 @@ impl Map {
         if parts.drivable.is_empty() {
             return Err(err("no drivable area (no lane or junction polygon with 3 or more points)".into()));
         }
+        let lane_graph = LaneGraph::build(&mut parts.lanes).map_err(err)?;
         let mut bounds = Aabb::EMPTY;
         for p in parts.drivable.iter().flatten() {
             bounds.include(*p);
@@ -221,6 +237,9 @@ impl Map {
             bounds.include(s.a);
             bounds.include(s.b);
         }
+        for p in parts.lanes.iter().flat_map(|l| l.centre.iter()) {
+            bounds.include(*p);
+        }
         let extent = (bounds.max.x - bounds.min.x).max(bounds.max.y - bounds.min.y);
         if extent > MAX_EXTENT {
             return Err(err(format!("map spans {extent:.0} m, more than the {MAX_EXTENT:.0} m supported")));
@@ -228,6 +247,10 @@ impl Map {
         let drivable_index = GridIndex::build(INDEX_CELL, parts.drivable.iter().map(|p| Aabb::of_points(p)));
         let boundary_index = GridIndex::build(INDEX_CELL, parts.boundaries.iter().map(|b| Aabb::of_points(&b.points)));
         let stop_line_index = GridIndex::build(INDEX_CELL, parts.stop_lines.iter().map(|s| Aabb::of_points(&[s.a, s.b])));
+        let mut light_stop_lines = vec![Vec::new(); parts.light_ids.len()];
+        for (i, s) in parts.stop_lines.iter().enumerate() {
+            light_stop_lines[s.light].push(i);
+        }
         Ok(Map {
             source: source.to_string(),
             drivable: parts.drivable,
@@ -235,7 +258,10 @@ impl Map {
             light_ids: parts.light_ids,
             stop_lines: parts.stop_lines,
             programs: parts.programs,
+            lanes: parts.lanes,
             bounds,
+            lane_graph,
+            light_stop_lines,
             drivable_index,
             boundary_index,
             stop_line_index,
@@ -281,7 +307,58 @@ impl Map {
     pub fn is_off_road(&self, b: &OrientedBox, tolerance: f64) -> bool {
         let c = b.corners();
         let samples = [c[0], c[1], c[2], c[3], (c[0] + c[1]) * 0.5, (c[1] + c[2]) * 0.5, (c[2] + c[3]) * 0.5, (c[3] + c[0]) * 0.5];
-        samples.iter().any(|p| self.distance_to_drivable(*p, tolerance + 1.0) > tolerance)
+        samples.iter().any(|p| self.is_point_off_road(*p, tolerance))
+    }
+
+    /// Whether a point lies farther than `tolerance` metres from drivable
+    /// ground: the test [`Map::is_off_road`] makes of each box sample.
+    pub fn is_point_off_road(&self, p: Vec2, tolerance: f64) -> bool {
+        self.distance_to_drivable(p, tolerance + 1.0) > tolerance
+    }
+
+    /// The lane whose centre line is nearest to `p`, among the lanes whose
+    /// direction there differs from `heading` by at most
+    /// `max_heading_difference` radians (pi or more: any direction). Lanes
+    /// within 1 cm of equally near count as equally near; the smaller heading
+    /// difference wins then (where a junction's lanes start together). None
+    /// when the map has no such lane.
+    pub fn nearest_lane(&self, p: Vec2, heading: f64, max_heading_difference: f64) -> Option<LanePosition> {
+        self.lane_graph.grid.nearest(p, heading, max_heading_difference)
+    }
+
+    /// A lane's centre-line length, metres (0 for an index out of range).
+    pub fn lane_length(&self, lane: usize) -> f64 {
+        self.lane_graph.length(lane)
+    }
+
+    /// The lanes whose successors include `lane`.
+    pub fn lane_predecessors(&self, lane: usize) -> &[usize] {
+        self.lane_graph.predecessors(lane)
+    }
+
+    /// The index of the lane with this source id.
+    pub fn lane_index(&self, id: &str) -> Option<usize> {
+        self.lane_graph.index_of(id)
+    }
+
+    /// The centre-line point at arc length `s` (clamped to the lane) and the
+    /// lane's direction there, radians. None for an index out of range.
+    pub fn lane_pose_at(&self, lane: usize, s: f64) -> Option<(Vec2, f64)> {
+        let l = self.lanes.get(lane)?;
+        Some(self.lane_graph.pose_at(l, lane, s))
+    }
+
+    /// The stop lines of light `light` (an index into [`Map::light_ids`]).
+    pub fn light_stop_lines(&self, light: usize) -> impl Iterator<Item = &StopLine> + '_ {
+        self.light_stop_lines.get(light).into_iter().flatten().map(move |&i| &self.stop_lines[i])
+    }
+
+    /// A light's position: the mean of its stop lines' middle points. None
+    /// for a light without stop lines (or an index out of range).
+    pub fn light_position(&self, light: usize) -> Option<Vec2> {
+        let mids: Vec<Vec2> = self.light_stop_lines(light).map(|s| (s.a + s.b) * 0.5).collect();
+        let n = mids.len();
+        (n > 0).then(|| mids.into_iter().fold(Vec2::default(), |acc, p| acc + p) * (1.0 / n as f64))
     }
 
     /// Polygons of the drivable area that may touch `area`.
@@ -313,6 +390,12 @@ fn mirror_y(parts: &mut MapParts) {
         m(&mut s.a);
         m(&mut s.b);
         m(&mut s.direction);
+    }
+    // A mirror turns left of travel into right (loaders judge sides in the
+    // source's frame).
+    for lane in &mut parts.lanes {
+        lane.centre.iter_mut().for_each(m);
+        std::mem::swap(&mut lane.left, &mut lane.right);
     }
 }
 

@@ -14,6 +14,13 @@
 //!   trailer, emergency, authority, army, vip, hov, evehicle, motorcycle. So
 //!   sidewalks (`allow="pedestrian"`), bike lanes and rail are left out, and
 //!   bus lanes kept (they are road surface).
+//! - Lanes to drive along (see `sumo_lanes`): every kept lane, internal
+//!   ones included, with its shape as centre line, its width and `speed`
+//!   (m/s) and the SUMO lane id; successors from the `<connection>`s (from
+//!   lane to `via` lane, or to the to-lane without via), so a normal lane
+//!   leads through the junction's internal lanes to the next normal lane;
+//!   zero-length internal lanes are bridged; neighbours by index on the same
+//!   normal edge.
 //! - Junctions: the `shape` of every `<junction>` except `type="internal"`
 //!   and `type="district"`, when it encloses an area.
 //! - Boundaries, normal edges only, over the edge's kept lanes by index: the
@@ -38,6 +45,7 @@ use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use super::load_util::{format_error, parse_f64, parse_shape, parse_xml, read_map_file, required_attr};
+use super::sumo_lanes::{EdgeLane, SumoLanes};
 use super::{BoundaryKind, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine};
 use crate::error::Result;
 use crate::geometry::Vec2;
@@ -55,7 +63,7 @@ pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
     if !root.has_tag_name("net") {
         return Err(format_error(source, format!("root element is <{}>, expected <net>", root.tag_name().name())));
     }
-    let mut net = Net { source, parts: MapParts::default(), lanes: HashMap::new(), side: 1.0 };
+    let mut net = Net { source, parts: MapParts::default(), lanes: HashMap::new(), graph: SumoLanes::default(), side: 1.0 };
     if root.attribute("lefthand") == Some("true") {
         net.side = -1.0;
     }
@@ -69,6 +77,7 @@ pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
     let mut lights = Lights::default();
     for el in children().filter(|c| c.has_tag_name("connection")) {
         net.connection(el, &mut lights)?;
+        net.link(el);
     }
     let mut seen_programs = HashSet::new();
     for el in children().filter(|c| c.has_tag_name("tlLogic")) {
@@ -78,6 +87,7 @@ pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
         }
     }
     net.parts.light_ids = lights.ids;
+    net.parts.lanes = net.graph.finish();
     Map::new(net.parts, source, opts)
 }
 
@@ -127,6 +137,8 @@ struct Net<'s> {
     parts: MapParts,
     /// Every lane by id, kept or not, so that connections can be checked.
     lanes: HashMap<String, LaneEnd>,
+    /// The lanes to drive along and how they connect.
+    graph: SumoLanes,
     /// +1 for right-hand traffic (lane index grows leftwards), -1 for left-hand.
     side: f64,
 }
@@ -139,12 +151,17 @@ struct Lights {
     stops: HashSet<(String, usize)>,
 }
 
-/// One parsed lane: its index within the edge, centre line (consecutive
-/// duplicates removed) and width.
+/// One parsed lane: its id, index within the edge, centre line (consecutive
+/// duplicates removed), width and speed.
 struct Lane {
+    id: String,
     index: i64,
     shape: Vec<Vec2>,
     width: f64,
+    speed: Option<f64>,
+    /// For road vehicles on a road edge.
+    road: bool,
+    /// Road, and with an area (not zero-length).
     kept: bool,
 }
 
@@ -165,6 +182,11 @@ impl Net<'_> {
             poly.extend(offset_polyline(&lane.shape, -half).into_iter().rev());
             self.parts.drivable.push(poly);
         }
+        let edge_lanes: Vec<EdgeLane> = lanes
+            .iter()
+            .map(|l| EdgeLane { id: &l.id, index: l.index, shape: &l.shape, width: l.width, speed: l.speed, road: l.road, kept: l.kept })
+            .collect();
+        self.graph.add_edge(&edge_lanes, self.side, function == "internal");
         if function == "normal" {
             self.edge_boundaries(lanes);
         }
@@ -186,7 +208,12 @@ impl Net<'_> {
         // netconvert writes -1 for "default width" in some plain outputs.
         let width = if width > 0.0 { width } else { DEFAULT_LANE_WIDTH };
         let shape = dedup(parse_shape(src, &what, required_attr(l, "shape", src, &what)?)?);
-        let kept = road_function && allows_road_vehicles(l.attribute("allow"), l.attribute("disallow"));
+        let speed = match l.attribute("speed") {
+            Some(v) => Some(parse_f64(src, format_args!("{what}: speed"), v)?).filter(|&v| v > 0.0),
+            None => None,
+        };
+        let road = road_function && allows_road_vehicles(l.attribute("allow"), l.attribute("disallow"));
+        let kept = road;
         // netconvert writes zero-length internal lanes (all points equal) at
         // some junctions: they cover no ground, so keep them out of the
         // drivable area instead of refusing the whole net.
@@ -196,7 +223,7 @@ impl Net<'_> {
             _ => return Err(format_error(src, format!("{what}: empty shape"))),
         };
         self.lanes.insert(id.to_string(), LaneEnd { end, direction, width, kept });
-        Ok(Lane { index, shape, width, kept })
+        Ok(Lane { id: id.to_string(), index, shape, width, speed, road, kept })
     }
 
     /// The outer borders of a normal edge's kept lanes (RoadEdge) and the
@@ -235,6 +262,18 @@ impl Net<'_> {
             self.parts.drivable.push(poly);
         }
         Ok(())
+    }
+
+    /// A connection in the lane graph: from its from-lane to its `via`
+    /// (internal) lane, or to its to-lane when it has no via.
+    fn link(&mut self, el: roxmltree::Node) {
+        let (Some(from), Some(from_lane)) = (el.attribute("from"), el.attribute("fromLane")) else { return };
+        let target = match (el.attribute("via"), el.attribute("to"), el.attribute("toLane")) {
+            (Some(via), _, _) => via.trim().to_string(),
+            (None, Some(to), Some(to_lane)) => format!("{to}_{}", to_lane.trim()),
+            _ => return,
+        };
+        self.graph.connect(&format!("{from}_{}", from_lane.trim()), &target);
     }
 
     fn connection(&mut self, el: roxmltree::Node, lights: &mut Lights) -> Result<()> {

@@ -29,6 +29,7 @@ pub fn junction_parts() -> MapParts {
         light_ids: vec!["west".into()],
         stop_lines: vec![StopLine { a: Vec2::new(-8.0, -7.0), b: Vec2::new(-8.0, 0.0), direction: Vec2::new(1.0, 0.0), light: 0 }],
         programs: vec![],
+        lanes: vec![],
     }
 }
 
