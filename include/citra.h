@@ -202,6 +202,156 @@ typedef struct citra_model citra_model;
 typedef struct citra_scene citra_scene;
 
 /**
+ * Facts about one lane, filled by citra_map_lane_info. This struct may
+ * grow in later versions: set `size` to `sizeof(citra_lane_info)` before
+ * the call; the library fills only the fields that fit in `size` bytes.
+ */
+typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_lane_info).
+   */
+  size_t size;
+  /**
+   * Width, metres (a lanelet's mean width).
+   */
+  double width;
+  /**
+   * Centre-line length, metres.
+   */
+  double length;
+  /**
+   * Speed limit, m/s; NaN where the source has none.
+   */
+  double speed_limit;
+  /**
+   * Points of the centre line (citra_map_lane_points), 2 or more.
+   */
+  size_t point_count;
+  /**
+   * Lanes one may drive into from this lane's end (citra_map_lane_successors).
+   */
+  size_t successor_count;
+  /**
+   * Lanes that lead into this one (citra_map_lane_predecessors).
+   */
+  size_t predecessor_count;
+  /**
+   * Whether `left` holds a lane.
+   */
+  bool has_left;
+  /**
+   * The neighbour on the left with the same direction (when has_left).
+   */
+  size_t left;
+  /**
+   * Whether `right` holds a lane.
+   */
+  bool has_right;
+  /**
+   * The neighbour on the right with the same direction (when has_right).
+   */
+  size_t right;
+} citra_lane_info;
+
+/**
+ * A point in the map frame (metres, x east, y north).
+ */
+typedef struct {
+  /**
+   * Metres east.
+   */
+  double x;
+  /**
+   * Metres north.
+   */
+  double y;
+} citra_point;
+
+/**
+ * A position and heading in the map frame.
+ */
+typedef struct {
+  /**
+   * Metres east.
+   */
+  double x;
+  /**
+   * Metres north.
+   */
+  double y;
+  /**
+   * Radians counter-clockwise from +x (east).
+   */
+  double heading;
+} citra_pose;
+
+/**
+ * Where a pose lies relative to a lane (citra_map_nearest_lane).
+ */
+typedef struct {
+  /**
+   * The lane's index (0 .. citra_map_lane_count - 1).
+   */
+  size_t lane;
+  /**
+   * Arc length along the centre line to the nearest point, metres.
+   */
+  double s;
+  /**
+   * Distance from the centre line, metres; positive left of the lane's direction.
+   */
+  double lateral_offset;
+  /**
+   * The pose's heading minus the lane's direction there, radians in (-pi, pi].
+   */
+  double heading_difference;
+} citra_lane_position;
+
+/**
+ * An oriented box (an agent's footprint): centre, heading, size.
+ */
+typedef struct {
+  /**
+   * Centre, metres east.
+   */
+  double x;
+  /**
+   * Centre, metres north.
+   */
+  double y;
+  /**
+   * Radians counter-clockwise from +x (east).
+   */
+  double heading;
+  /**
+   * Along the heading, metres (> 0).
+   */
+  double length;
+  /**
+   * Across the heading, metres (> 0).
+   */
+  double width;
+} citra_box;
+
+/**
+ * One stop line of a traffic light.
+ */
+typedef struct {
+  /**
+   * One end.
+   */
+  citra_point a;
+  /**
+   * The other end.
+   */
+  citra_point b;
+  /**
+   * Unit travel direction through the line.
+   */
+  citra_point direction;
+} citra_light_stop_line;
+
+/**
  * Options for every map loader.
  */
 typedef struct {
@@ -219,20 +369,6 @@ typedef struct {
    */
   double origin_lon;
 } citra_map_options;
-
-/**
- * A point in the map frame (metres, x east, y north).
- */
-typedef struct {
-  /**
-   * Metres east.
-   */
-  double x;
-  /**
-   * Metres north.
-   */
-  double y;
-} citra_point;
 
 /**
  * A polygon (the drivable area is the union of such polygons).
@@ -600,6 +736,161 @@ typedef struct {
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
+
+/**
+ * The number of lanes (0 for maps from host geometry, which has none).
+ *
+ * # Safety
+ * `map` is live; `out` is writable.
+ */
+citra_status citra_map_lane_count(const citra_map *map, size_t *out);
+
+/**
+ * Facts about lane `lane`: width, length, speed limit, the lengths of its
+ * lists, its neighbours. Set `out->size = sizeof(citra_lane_info)` first;
+ * a smaller size is CITRA_STATUS_INVALID_ARGUMENT. An index out of range
+ * is CITRA_STATUS_INVALID_ARGUMENT; on error `*out` is unchanged.
+ *
+ * # Safety
+ * `map` is live; `out` points to a citra_lane_info (at least `out->size`
+ * bytes) whose `size` is set.
+ */
+citra_status citra_map_lane_info(const citra_map *map, size_t lane, citra_lane_info *out);
+
+/**
+ * Copies lane `lane`'s centre line (in the travel direction) into `buf`,
+ * `capacity` points. `*out_len` (may be NULL) gets the number of points,
+ * also when `buf` is too small (CITRA_STATUS_BUFFER_TOO_SMALL; `buf` NULL
+ * with capacity 0 asks for the number).
+ *
+ * # Safety
+ * `map` is live; `buf` has `capacity` writable points; `out_len` NULL or writable.
+ */
+citra_status citra_map_lane_points(const citra_map *map,
+                                   size_t lane,
+                                   citra_point *buf,
+                                   size_t capacity,
+                                   size_t *out_len);
+
+/**
+ * Copies the indices of the lanes one may drive into from lane `lane`'s
+ * end into `buf`. Buffer rules as citra_map_lane_points.
+ *
+ * # Safety
+ * `map` is live; `buf` has `capacity` writable elements; `out_len` NULL or writable.
+ */
+citra_status citra_map_lane_successors(const citra_map *map,
+                                       size_t lane,
+                                       size_t *buf,
+                                       size_t capacity,
+                                       size_t *out_len);
+
+/**
+ * Copies the indices of the lanes that lead into lane `lane` into `buf`.
+ * Buffer rules as citra_map_lane_points.
+ *
+ * # Safety
+ * As citra_map_lane_successors.
+ */
+citra_status citra_map_lane_predecessors(const citra_map *map,
+                                         size_t lane,
+                                         size_t *buf,
+                                         size_t capacity,
+                                         size_t *out_len);
+
+/**
+ * Copies lane `lane`'s id in its source (SUMO lane id, lanelet id, JSON
+ * id) into `buf`, NUL-terminated; `*out_len` (may be NULL) gets its
+ * length without the NUL, also when `buf` is too small.
+ *
+ * # Safety
+ * `map` is live; `buf` has `capacity` writable bytes; `out_len` NULL or writable.
+ */
+citra_status citra_map_lane_id(const citra_map *map,
+                               size_t lane,
+                               char *buf,
+                               size_t capacity,
+                               size_t *out_len);
+
+/**
+ * The index of the lane whose source id is `id`; CITRA_STATUS_NOT_FOUND
+ * when the map has none.
+ *
+ * # Safety
+ * `map` is live; `id` is NUL-terminated; `out` is writable.
+ */
+citra_status citra_map_lane_find(const citra_map *map, const char *id, size_t *out);
+
+/**
+ * The centre-line point of lane `lane` at arc length `s` metres (clamped
+ * to 0 ..= the lane's length), with the lane's direction there as heading.
+ *
+ * # Safety
+ * `map` is live; `out` is writable.
+ */
+citra_status citra_map_lane_pose_at(const citra_map *map, size_t lane, double s, citra_pose *out);
+
+/**
+ * The lane whose centre line is nearest to `pose`, among the lanes whose
+ * direction at the nearest point differs from `pose->heading` by at most
+ * `max_heading_difference` radians (>= 0; pi or more: any direction).
+ * Lanes within 1 cm of equally near count as equally near, and the one
+ * with the smaller heading difference wins (a junction's lanes start at
+ * the same point). CITRA_STATUS_NOT_FOUND when no lane qualifies (or the
+ * map has no lanes); `*out` is unchanged then. Fast enough to call for
+ * every agent every step (about a microsecond on a CARLA town).
+ *
+ * # Safety
+ * `map` is live; `pose` is readable; `out` is writable.
+ */
+citra_status citra_map_nearest_lane(const citra_map *map,
+                                    const citra_pose *pose,
+                                    double max_heading_difference,
+                                    citra_lane_position *out);
+
+/**
+ * Whether the point (x, y) is on the drivable area by the test the step
+ * makes of each point of an agent's box: no farther than 0.5 m from
+ * drivable ground (TorchDriveEnv's threshold).
+ *
+ * # Safety
+ * `map` is live; `out` is writable.
+ */
+citra_status citra_map_point_on_road(const citra_map *map, double x, double y, bool *out);
+
+/**
+ * Whether an agent with this box would be on road by exactly the step's
+ * off-road test: false when a corner or edge midpoint lies more than
+ * 0.5 m outside the drivable area.
+ *
+ * # Safety
+ * `map` is live; `shape` is readable; `out` is writable.
+ */
+citra_status citra_map_box_on_road(const citra_map *map, const citra_box *shape, bool *out);
+
+/**
+ * Copies the stop lines of light `light` (0-based, as citra_map_light_id)
+ * into `buf`. Buffer rules as citra_map_lane_points. A light may have
+ * several stop lines (one per incoming lane, SUMO), or none (a Lanelet2
+ * light without `ref_line`).
+ *
+ * # Safety
+ * `map` is live; `buf` has `capacity` writable elements; `out_len` NULL or writable.
+ */
+citra_status citra_map_light_stop_lines(const citra_map *map,
+                                        size_t light,
+                                        citra_light_stop_line *buf,
+                                        size_t capacity,
+                                        size_t *out_len);
+
+/**
+ * Light `light`'s position: the mean of its stop lines' middle points.
+ * CITRA_STATUS_NOT_FOUND for a light without stop lines.
+ *
+ * # Safety
+ * `map` is live; `out` is writable.
+ */
+citra_status citra_map_light_position(const citra_map *map, size_t light, citra_point *out);
 
 /**
  * Loads a Lanelet2 `.osm` map: lanelets become lane polygons (drivable area

@@ -8,6 +8,7 @@
 #![deny(missing_docs)]
 
 pub mod ffi;
+pub mod lanes;
 pub mod map;
 pub mod model;
 pub mod render;

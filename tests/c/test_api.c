@@ -12,6 +12,8 @@
 
 #include "citra.h"
 
+#define PI 3.14159265358979323846
+
 static int failures = 0;
 static int checks = 0;
 
@@ -37,6 +39,89 @@ static citra_map *road(void) {
   citra_map *map = NULL;
   EXPECT_STATUS(citra_map_from_geometry(&g, NULL, &map), CITRA_STATUS_OK);
   return map;
+}
+
+/* Lanes and location queries on the JSON fixture with lanes
+ * (tests/fixtures/maps/lanes.json: two eastbound lanes, each in two parts). */
+static void lanes(const char *root, citra_map *no_lanes) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/tests/fixtures/maps/lanes.json", root);
+  citra_map *map = NULL;
+  EXPECT_STATUS(citra_map_load_json(path, NULL, &map), CITRA_STATUS_OK);
+  size_t n = 0;
+  EXPECT_STATUS(citra_map_lane_count(map, &n), CITRA_STATUS_OK);
+  EXPECT(n == 4);
+
+  size_t left_a = 0;
+  EXPECT_STATUS(citra_map_lane_find(map, "left_a", &left_a), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_map_lane_find(map, "nope", &left_a), CITRA_STATUS_NOT_FOUND);
+  citra_lane_info info = {.size = sizeof info};
+  EXPECT_STATUS(citra_map_lane_info(map, left_a, &info), CITRA_STATUS_OK);
+  EXPECT(info.size == sizeof info && info.point_count == 3 && info.successor_count == 1);
+  EXPECT(info.has_right && !info.has_left && fabs(info.length - 50.0) < 1e-9);
+  EXPECT(isnan(info.speed_limit));
+  citra_lane_info unsized = {.size = 0};
+  EXPECT_STATUS(citra_map_lane_info(map, 0, &unsized), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT_STATUS(citra_map_lane_info(map, 4, &info), CITRA_STATUS_INVALID_ARGUMENT);
+
+  /* Ask for the size, then fill. */
+  size_t len = 0;
+  EXPECT_STATUS(citra_map_lane_points(map, left_a, NULL, 0, &len), CITRA_STATUS_BUFFER_TOO_SMALL);
+  EXPECT(len == info.point_count);
+  citra_point *pts = malloc(len * sizeof *pts);
+  EXPECT_STATUS(citra_map_lane_points(map, left_a, pts, len, &len), CITRA_STATUS_OK);
+  EXPECT(pts[1].x == 25.0 && pts[1].y == 5.25);
+  free(pts);
+  size_t next[4];
+  EXPECT_STATUS(citra_map_lane_successors(map, left_a, next, 4, &len), CITRA_STATUS_OK);
+  EXPECT(len == 1);
+  EXPECT_STATUS(citra_map_lane_predecessors(map, next[0], next, 4, &len), CITRA_STATUS_OK);
+  EXPECT(len == 1 && next[0] == left_a);
+  char id[4];
+  EXPECT_STATUS(citra_map_lane_id(map, left_a, id, sizeof id, &len), CITRA_STATUS_BUFFER_TOO_SMALL);
+  EXPECT(len == 6);
+
+  citra_pose pose = {30, 4.75, 0.1};
+  citra_lane_position at = {0};
+  EXPECT_STATUS(citra_map_nearest_lane(map, &pose, PI / 2, &at), CITRA_STATUS_OK);
+  EXPECT(at.lane == left_a && fabs(at.s - 30) < 1e-9 && fabs(at.lateral_offset + 0.5) < 1e-9);
+  citra_pose west = {30, 4.75, PI};
+  EXPECT_STATUS(citra_map_nearest_lane(map, &west, PI / 2, &at), CITRA_STATUS_NOT_FOUND);
+  citra_pose bad = {NAN, 0, 0};
+  EXPECT_STATUS(citra_map_nearest_lane(map, &bad, PI, &at), CITRA_STATUS_INVALID_ARGUMENT);
+  citra_pose on_lane;
+  EXPECT_STATUS(citra_map_lane_pose_at(map, left_a, 10, &on_lane), CITRA_STATUS_OK);
+  EXPECT(on_lane.x == 10 && on_lane.y == 5.25 && on_lane.heading == 0);
+
+  bool on = false;
+  EXPECT_STATUS(citra_map_point_on_road(map, 50, 7.3, &on), CITRA_STATUS_OK);
+  EXPECT(on); /* within the step's 0.5 m */
+  EXPECT_STATUS(citra_map_point_on_road(map, 50, 8, &on), CITRA_STATUS_OK);
+  EXPECT(!on);
+  citra_box car = {50, 5.25, 0, 4.5, 1.9};
+  EXPECT_STATUS(citra_map_box_on_road(map, &car, &on), CITRA_STATUS_OK);
+  EXPECT(on);
+  citra_box across = {50, 5.25, PI / 2, 9, 1.9};
+  EXPECT_STATUS(citra_map_box_on_road(map, &across, &on), CITRA_STATUS_OK);
+  EXPECT(!on);
+
+  citra_light_stop_line stops[2];
+  EXPECT_STATUS(citra_map_light_stop_lines(map, 0, stops, 1, &len), CITRA_STATUS_BUFFER_TOO_SMALL);
+  EXPECT(len == 2);
+  EXPECT_STATUS(citra_map_light_stop_lines(map, 0, stops, 2, &len), CITRA_STATUS_OK);
+  EXPECT(stops[0].direction.x == 1 && stops[1].a.y == 3.5);
+  citra_point where;
+  EXPECT_STATUS(citra_map_light_position(map, 0, &where), CITRA_STATUS_OK);
+  EXPECT(where.x == 48 && where.y == 3.5);
+  EXPECT_STATUS(citra_map_light_position(map, 1, &where), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT_STATUS(citra_map_free(map), CITRA_STATUS_OK);
+
+  /* Geometry from a host has no lanes: the lane queries say so. */
+  EXPECT_STATUS(citra_map_lane_count(no_lanes, &n), CITRA_STATUS_OK);
+  EXPECT(n == 0);
+  EXPECT_STATUS(citra_map_nearest_lane(no_lanes, &pose, PI, &at), CITRA_STATUS_NOT_FOUND);
+  EXPECT_STATUS(citra_map_point_on_road(no_lanes, 0, 0, &on), CITRA_STATUS_OK);
+  EXPECT(on);
 }
 
 int main(int argc, char **argv) {
@@ -76,6 +161,7 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_map_light_id(map, 0, id_buf, sizeof id_buf, NULL), CITRA_STATUS_OK);
   EXPECT(strcmp(id_buf, "L") == 0);
   EXPECT_STATUS(citra_map_light_id(map, 1, id_buf, sizeof id_buf, NULL), CITRA_STATUS_INVALID_ARGUMENT);
+  lanes(argv[1], map);
 
   citra_scene_config cfg = {.seed = 5};
   citra_scene *scene = NULL;
