@@ -486,6 +486,42 @@ fn box_on_road_is_the_steps_test() {
     assert_eq!(unsafe { citra_map_free(c) }, citra_status::Ok);
 }
 
+/// The fast on-road paths (interior cells, early exits) answer exactly as
+/// the plain test over every polygon: inside one, or within the tolerance
+/// of one's boundary.
+#[test]
+fn on_road_test_matches_brute_force() {
+    use citra::geometry::{distance_to_polygon_boundary, point_in_polygon};
+    for name in ["carla_Town01.net.xml", "tiny.net.xml", "lanes.osm", "tiny.json"] {
+        let map = load(name, false);
+        let b = map.bounds;
+        let mut seed = 4242u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut off = 0;
+        for k in 0..20_000 {
+            // Half the points near lane borders (where the fast paths give way), half anywhere.
+            let p = if k % 2 == 0 && !map.lanes.is_empty() {
+                let lane = k / 2 % map.lanes.len();
+                let (c, h) = map.lane_pose_at(lane, rnd() * map.lane_length(lane)).unwrap();
+                c + Vec2::from_angle(h).perp() * ((rnd() * 2.0 - 1.0) * 3.0)
+            } else {
+                Vec2::new(b.min.x + rnd() * (b.max.x - b.min.x), b.min.y + rnd() * (b.max.y - b.min.y))
+            };
+            let inside = map.drivable.iter().any(|poly| point_in_polygon(p, poly));
+            assert_eq!(map.is_drivable(p), inside, "{name}: {p:?}");
+            let distance = map.drivable.iter().map(|poly| distance_to_polygon_boundary(p, poly)).fold(f64::INFINITY, f64::min);
+            let want_off = !inside && distance > OFF_ROAD_TOLERANCE;
+            assert_eq!(map.is_point_off_road(p, OFF_ROAD_TOLERANCE), want_off, "{name}: {p:?} at {distance}");
+            assert_eq!(map.distance_to_drivable(p, OFF_ROAD_TOLERANCE + 1.0) > OFF_ROAD_TOLERANCE, want_off);
+            off += want_off as usize;
+        }
+        assert!(off > 1000 && off < 19_000, "{name}: {off} of 20000 off road");
+    }
+}
+
 #[test]
 fn fixtures_exist() {
     // A test that cannot find its input fails (see load); this names them all.

@@ -55,6 +55,32 @@ impl GridIndex {
         self.cells.get(&key).into_iter().flatten().copied().chain(self.large.iter().copied())
     }
 
+    /// Calls f with every item whose box may touch `area`, without
+    /// allocating: an item may come more than once. For small areas (a few
+    /// cells); a huge one visits every cell's items.
+    pub fn for_each_near(&self, area: &Aabb, mut f: impl FnMut(usize) -> bool) -> bool {
+        for &i in &self.large {
+            if f(i) {
+                return true;
+            }
+        }
+        if area.is_empty() || !area.min.is_finite() || !area.max.is_finite() {
+            return false;
+        }
+        let (x0, y0, x1, y1) = self.cell_range(area);
+        if span(x0, x1).saturating_mul(span(y0, y1)) > self.cells.len() as i128 * 4 + 64 {
+            return self.cells.values().flatten().any(|&i| f(i));
+        }
+        for cx in x0..=x1 {
+            for cy in y0..=y1 {
+                if self.cells.get(&(cx, cy)).is_some_and(|v| v.iter().any(|&i| f(i))) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// Items whose box may touch `area`, each once, in ascending order.
     pub fn query(&self, area: &Aabb) -> impl Iterator<Item = usize> {
         let mut out: Vec<usize> = self.large.clone();

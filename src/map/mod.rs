@@ -14,16 +14,18 @@ pub mod projection;
 pub mod sumo;
 
 mod index;
+mod interior;
 mod lane_index;
 mod lanelet2_lanes;
 mod load_util;
 mod sumo_lanes;
 
 use crate::error::{Error, Result};
-use crate::geometry::{distance_to_polygon_boundary, point_in_polygon, Aabb, OrientedBox, Vec2};
+use crate::geometry::{distance_to_polygon_boundary, distance_to_segment, point_in_polygon, Aabb, OrientedBox, Vec2};
 use crate::render::tiles::TileCache;
 pub use index::GridIndex;
 pub use lanes::{Lane, LanePosition};
+use interior::InteriorGrid;
 use lanes::LaneGraph;
 
 /// How a lane boundary is drawn.
@@ -151,6 +153,10 @@ pub struct Map {
     /// Per light, the indices of its stop lines.
     light_stop_lines: Vec<Vec<usize>>,
     drivable_index: GridIndex,
+    /// Cells wholly inside a drivable polygon: the fast path of is_drivable.
+    interior: InteriorGrid,
+    /// Each drivable polygon's bounding box, widened by [`BOX_SLACK`].
+    drivable_boxes: Vec<Aabb>,
     boundary_index: GridIndex,
     stop_line_index: GridIndex,
     /// Rasterised static layers, made lazily per resolution (see render::tiles).
@@ -159,6 +165,10 @@ pub struct Map {
 
 /// Index cell size in metres: a few lanes wide, so a query touches few cells.
 const INDEX_CELL: f64 = 16.0;
+/// Bounding boxes are widened by this (metres) before they are used to skip
+/// exact tests, so that rounding in those tests can never matter: far more
+/// than an ulp of any coordinate within [`MAX_EXTENT`].
+const BOX_SLACK: f64 = 1e-6;
 /// The largest map extent accepted, metres (guards against garbage coordinates
 /// that would make the index or the tiles explode).
 pub const MAX_EXTENT: f64 = 200_000.0;
@@ -245,6 +255,8 @@ impl Map {
             return Err(err(format!("map spans {extent:.0} m, more than the {MAX_EXTENT:.0} m supported")));
         }
         let drivable_index = GridIndex::build(INDEX_CELL, parts.drivable.iter().map(|p| Aabb::of_points(p)));
+        let interior = InteriorGrid::build(&parts.drivable, &bounds);
+        let drivable_boxes = parts.drivable.iter().map(|p| Aabb::of_points(p).expanded(BOX_SLACK)).collect();
         let boundary_index = GridIndex::build(INDEX_CELL, parts.boundaries.iter().map(|b| Aabb::of_points(&b.points)));
         let stop_line_index = GridIndex::build(INDEX_CELL, parts.stop_lines.iter().map(|s| Aabb::of_points(&[s.a, s.b])));
         let mut light_stop_lines = vec![Vec::new(); parts.light_ids.len()];
@@ -263,6 +275,8 @@ impl Map {
             lane_graph,
             light_stop_lines,
             drivable_index,
+            interior,
+            drivable_boxes,
             boundary_index,
             stop_line_index,
             tiles: TileCache::default(),
@@ -281,9 +295,12 @@ impl Map {
 
     /// Whether a point lies inside the drivable area.
     pub fn is_drivable(&self, p: Vec2) -> bool {
+        if self.interior.covers(p) {
+            return true;
+        }
         self.drivable_index
             .query_point(p)
-            .any(|i| point_in_polygon(p, &self.drivable[i]))
+            .any(|i| self.drivable_boxes[i].contains(p) && point_in_polygon(p, &self.drivable[i]))
     }
 
     /// Distance from p to the drivable area (0 inside), searched up to
@@ -312,8 +329,30 @@ impl Map {
 
     /// Whether a point lies farther than `tolerance` metres from drivable
     /// ground: the test [`Map::is_off_road`] makes of each box sample.
+    ///
+    /// The same answer as `distance_to_drivable(p, tolerance + 1.0) >
+    /// tolerance` (tests/lanes.rs checks it), found faster: it stops at the
+    /// first polygon edge within `tolerance` and skips polygons and edges
+    /// whose (widened) boxes are farther away.
     pub fn is_point_off_road(&self, p: Vec2, tolerance: f64) -> bool {
-        self.distance_to_drivable(p, tolerance + 1.0) > tolerance
+        if self.is_drivable(p) {
+            return false;
+        }
+        let reach = tolerance + BOX_SLACK;
+        let area = Aabb { min: p, max: p }.expanded(reach);
+        let near_edge = self.drivable_index.for_each_near(&area, |i| {
+            let poly = &self.drivable[i];
+            if !self.drivable_boxes[i].intersects(&area) {
+                return false;
+            }
+            let n = poly.len();
+            (0..n).any(|k| {
+                let (a, b) = (poly[k], poly[(k + 1) % n]);
+                let edge_box = Aabb { min: Vec2::new(a.x.min(b.x), a.y.min(b.y)), max: Vec2::new(a.x.max(b.x), a.y.max(b.y)) };
+                edge_box.intersects(&area) && distance_to_segment(p, a, b) <= tolerance
+            })
+        });
+        !near_edge
     }
 
     /// The lane whose centre line is nearest to `p`, among the lanes whose
