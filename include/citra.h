@@ -733,6 +733,56 @@ typedef struct {
   uint64_t red_light_violations;
 } citra_agent_report;
 
+/**
+ * What citra_map_sample_spawns places. This struct may grow in later
+ * versions: set `size = sizeof(citra_spawn_options)`, then fill it with
+ * citra_spawn_options_default and change what you need.
+ */
+typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_spawn_options).
+   */
+  size_t size;
+  /**
+   * How many agents (default 1).
+   */
+  size_t count;
+  /**
+   * The same seed, map and options give the same states (default 0).
+   */
+  uint64_t seed;
+  /**
+   * The room each agent keeps clear ahead of and behind its box, metres
+   * (default 2): cars in a lane are at least this far apart, bumper to
+   * bumper; side by side (neighbouring lanes) boxes keep 0.3 m.
+   */
+  double min_gap;
+  /**
+   * Only centres inside `region` (default false: anywhere).
+   */
+  bool use_region;
+  /**
+   * The region, when use_region.
+   */
+  citra_bounds region;
+  /**
+   * One speed for every agent, m/s; NaN (the default): each lane's speed limit.
+   */
+  double speed;
+  /**
+   * The speed on lanes without a limit when `speed` is NaN, m/s (default 0).
+   */
+  double speed_without_limit;
+  /**
+   * Every agent's box length, metres (default 4.5, the default car's).
+   */
+  double length;
+  /**
+   * Every agent's box width, metres (default 1.9).
+   */
+  double width;
+} citra_spawn_options;
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -1426,6 +1476,96 @@ const char *citra_last_error_message(void);
  * `buf` must point to `capacity` writable bytes (or be NULL with capacity 0).
  */
 citra_status citra_last_error(char *buf, size_t capacity, size_t *out_len);
+
+/**
+ * Fills `*out` with the defaults. Set `out->size = sizeof *out` first.
+ *
+ * # Safety
+ * `out` points to a citra_spawn_options whose `size` is set.
+ */
+citra_status citra_spawn_options_default(citra_spawn_options *out);
+
+/**
+ * Samples up to `opts->count` agent states on the map's lanes (NULL opts:
+ * the defaults): a random lane position by length, heading along the
+ * lane, each box on road by the step's test, `min_gap` clear ahead and
+ * behind and 0.3 m beside, none overlapping, seeded. Writes them to `states` and, when `lanes` is not
+ * NULL, each one's lane index to `lanes`; `*out_len` gets how many. Fewer
+ * than asked come back when the lanes (or the region) have no more room,
+ * none on a map without lanes. `capacity` (of both arrays) below
+ * `opts->count` is CITRA_STATUS_BUFFER_TOO_SMALL with `*out_len` set to
+ * the count. States are in the map's frame (mirrored for left-handed
+ * sources, like everything else).
+ *
+ * # Safety
+ * `map` is live; `opts` NULL or a readable citra_spawn_options with `size`
+ * set; `states` (and `lanes` unless NULL) hold `capacity` writable
+ * elements; `out_len` is writable.
+ */
+citra_status citra_map_sample_spawns(const citra_map *map,
+                                     const citra_spawn_options *opts,
+                                     citra_agent_state *states,
+                                     size_t *lanes,
+                                     size_t capacity,
+                                     size_t *out_len);
+
+/**
+ * The shortest route over the lanes from arc position `from_s` of lane
+ * `from_lane` to `to_s` of lane `to_lane` (positions clamped to their
+ * lanes), driving on through successors and changing to a same-direction
+ * neighbour where that saves more than 25 m (a change is spread over the
+ * lanes' shared stretch). Copies waypoints every `spacing` metres (> 0;
+ * the scene counts a waypoint reached within 2 m, so a few metres or more)
+ * from the start, then the end, into `buf`. CITRA_STATUS_NOT_FOUND when
+ * the lane graph has no way there. Buffer rules as citra_map_lane_points:
+ * call with `buf` NULL and capacity 0 to learn the number.
+ *
+ * # Safety
+ * `map` is live; `buf` has `capacity` writable points; `out_len` NULL or writable.
+ */
+citra_status citra_map_route_lanes(const citra_map *map,
+                                   size_t from_lane,
+                                   double from_s,
+                                   size_t to_lane,
+                                   double to_s,
+                                   double spacing,
+                                   citra_point *buf,
+                                   size_t capacity,
+                                   size_t *out_len);
+
+/**
+ * As citra_map_route_lanes between two poses, each placed on the nearest
+ * lane whose direction is within 90 degrees of its heading
+ * (CITRA_STATUS_NOT_FOUND when there is none, or no route).
+ *
+ * # Safety
+ * `map` is live; `from` and `to` are readable; buffers as citra_map_route_lanes.
+ */
+citra_status citra_map_route_poses(const citra_map *map,
+                                   const citra_pose *from,
+                                   const citra_pose *to,
+                                   double spacing,
+                                   citra_point *buf,
+                                   size_t capacity,
+                                   size_t *out_len);
+
+/**
+ * A random drive of `length` metres (> 0) from a pose (placed as in
+ * citra_map_route_poses): along its lane, then into a successor picked at
+ * random (the same `seed` gives the same drive), and so on; shorter where
+ * it meets a dead end. Waypoints and buffer rules as citra_map_route_lanes.
+ *
+ * # Safety
+ * `map` is live; `from` is readable; buffers as citra_map_route_lanes.
+ */
+citra_status citra_map_route_random(const citra_map *map,
+                                    const citra_pose *from,
+                                    double length,
+                                    uint64_t seed,
+                                    double spacing,
+                                    citra_point *buf,
+                                    size_t capacity,
+                                    size_t *out_len);
 
 #ifdef __cplusplus
 }  // extern "C"

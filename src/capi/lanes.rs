@@ -4,7 +4,8 @@
 
 use std::ffi::c_char;
 
-use super::ffi::{boundary, copy_string, finite, handle, non_null, read_in, slice_mut, string, write_out, CResult};
+use super::ffi::{boundary, copy_string, finite, handle, non_null, read_in, string, write_out, CResult};
+use super::sized::{copy_items, write_sized};
 use super::map::{citra_map, citra_point};
 use super::status::{citra_status, CError};
 use crate::geometry::{OrientedBox, Vec2};
@@ -101,43 +102,6 @@ fn point(v: Vec2) -> citra_point {
 
 fn lane_of(map: &Map, lane: usize) -> CResult<&crate::map::Lane> {
     map.lanes.get(lane).ok_or_else(|| CError::new(citra_status::InvalidArgument, format!("lane index {lane} >= {} (the lane count)", map.lanes.len())))
-}
-
-/// Copies `items` into a caller array of `capacity` elements. `*out_len`
-/// (may be NULL) gets the number of items, also when the array is too
-/// small (CITRA_STATUS_BUFFER_TOO_SMALL, array unchanged).
-fn copy_items<T: Copy>(items: &[T], buf: *mut T, capacity: usize, out_len: *mut usize) -> CResult<()> {
-    if !out_len.is_null() {
-        // SAFETY: non-NULL out-param.
-        unsafe { *out_len = items.len() };
-    }
-    if capacity < items.len() {
-        return Err(CError::new(citra_status::BufferTooSmall, format!("room for {capacity}, {} needed", items.len())));
-    }
-    slice_mut(buf, capacity, "buf")?[..items.len()].copy_from_slice(items);
-    Ok(())
-}
-
-/// Writes a struct whose first field is a `size_t size` the caller set:
-/// only the first `size` bytes (at most the whole struct), so that a host
-/// compiled against an older, shorter layout keeps working. `size` below
-/// `min_size` (the first published layout) is refused.
-fn write_sized<T: Copy>(out: *mut T, mut value: T, min_size: usize, what: &str) -> CResult<()> {
-    non_null(out, what)?;
-    // SAFETY: non-NULL, and per the API contract a readable T whose first field is the size.
-    let size = unsafe { (out as *const usize).read() };
-    if size < min_size {
-        return Err(CError::new(
-            citra_status::InvalidArgument,
-            format!("{what}->size is {size}; set it to sizeof the struct ({} bytes in this version)", std::mem::size_of::<T>()),
-        ));
-    }
-    let n = size.min(std::mem::size_of::<T>());
-    // SAFETY: T starts with a usize (checked by the callers' layouts).
-    unsafe { (&mut value as *mut T as *mut usize).write(n) };
-    // SAFETY: both hold at least n bytes; they do not overlap.
-    unsafe { std::ptr::copy_nonoverlapping(&value as *const T as *const u8, out as *mut u8, n) };
-    Ok(())
 }
 
 /// The number of lanes (0 for maps from host geometry, which has none).

@@ -14,4 +14,6 @@ pub mod model;
 pub mod render;
 pub mod runtime;
 pub mod scene;
+pub mod sized;
 pub mod status;
+pub mod traffic;

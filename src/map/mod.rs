@@ -11,6 +11,8 @@ pub mod json;
 pub mod lanelet2;
 pub mod lanes;
 pub mod projection;
+pub mod route;
+pub mod spawn;
 pub mod sumo;
 
 mod index;

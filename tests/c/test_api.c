@@ -114,6 +114,38 @@ static void lanes(const char *root, citra_map *no_lanes) {
   EXPECT_STATUS(citra_map_light_position(map, 0, &where), CITRA_STATUS_OK);
   EXPECT(where.x == 48 && where.y == 3.5);
   EXPECT_STATUS(citra_map_light_position(map, 1, &where), CITRA_STATUS_INVALID_ARGUMENT);
+
+  /* Spawns: defaults first (size set), then change what is needed. */
+  citra_spawn_options so = {.size = sizeof so};
+  EXPECT_STATUS(citra_spawn_options_default(&so), CITRA_STATUS_OK);
+  EXPECT(so.count == 1 && isnan(so.speed) && so.length == 4.5);
+  so.count = 8;
+  so.seed = 3;
+  so.speed = 5.0;
+  citra_agent_state placed[8];
+  size_t placed_lanes[8];
+  EXPECT_STATUS(citra_map_sample_spawns(map, &so, placed, placed_lanes, 7, &len), CITRA_STATUS_BUFFER_TOO_SMALL);
+  EXPECT(len == 8);
+  EXPECT_STATUS(citra_map_sample_spawns(map, &so, placed, placed_lanes, 8, &len), CITRA_STATUS_OK);
+  EXPECT(len == 8);
+  for (size_t i = 0; i < len; i++) {
+    citra_box body = {placed[i].x, placed[i].y, placed[i].heading, so.length, so.width};
+    EXPECT_STATUS(citra_map_box_on_road(map, &body, &on), CITRA_STATUS_OK);
+    EXPECT(on && placed[i].speed == 5.0 && placed_lanes[i] < n);
+  }
+
+  /* Routes: ask for the number of waypoints, then fill. */
+  EXPECT_STATUS(citra_map_route_lanes(map, 0, 10, 1, 30, 10, NULL, 0, &len), CITRA_STATUS_BUFFER_TOO_SMALL);
+  EXPECT(len == 7);
+  citra_point route[64];
+  EXPECT_STATUS(citra_map_route_lanes(map, 0, 10, 1, 30, 10, route, 64, &len), CITRA_STATUS_OK);
+  EXPECT(len == 7 && route[0].x == 20 && route[6].x == 80);
+  citra_pose start = {10, 1.5, 0}, goal = {80, 5, 0};
+  EXPECT_STATUS(citra_map_route_poses(map, &start, &goal, 5, route, 64, &len), CITRA_STATUS_OK);
+  EXPECT(len > 0 && route[len - 1].x == 80 && route[len - 1].y == 5.25);
+  EXPECT_STATUS(citra_map_route_lanes(map, 1, 30, 1, 10, 10, route, 64, &len), CITRA_STATUS_NOT_FOUND);
+  EXPECT_STATUS(citra_map_route_random(map, &start, 30, 1, 10, route, 64, &len), CITRA_STATUS_OK);
+  EXPECT(len == 3 && route[2].x == 40);
   EXPECT_STATUS(citra_map_free(map), CITRA_STATUS_OK);
 
   /* Geometry from a host has no lanes: the lane queries say so. */
@@ -122,6 +154,9 @@ static void lanes(const char *root, citra_map *no_lanes) {
   EXPECT_STATUS(citra_map_nearest_lane(no_lanes, &pose, PI, &at), CITRA_STATUS_NOT_FOUND);
   EXPECT_STATUS(citra_map_point_on_road(no_lanes, 0, 0, &on), CITRA_STATUS_OK);
   EXPECT(on);
+  citra_agent_state none[1];
+  EXPECT_STATUS(citra_map_sample_spawns(no_lanes, NULL, none, NULL, 1, &len), CITRA_STATUS_OK);
+  EXPECT(len == 0);
 }
 
 int main(int argc, char **argv) {
