@@ -41,7 +41,7 @@ pub(super) fn lanes(lanelets: &[LaneletShape], left_handed: bool) -> Vec<Lane> {
     let starts = EndGrid::new(lanelets.iter().map(|l| (l.left[0], l.right[0])));
     let right_bounds = EndGrid::new(lanelets.iter().map(|l| ends(l.right)));
     let left_bounds = EndGrid::new(lanelets.iter().map(|l| ends(l.left)));
-    lanelets
+    let lanes = lanelets
         .iter()
         .enumerate()
         .map(|(i, ll)| {
@@ -52,6 +52,50 @@ pub(super) fn lanes(lanelets: &[LaneletShape], left_handed: bool) -> Vec<Lane> {
             let (left, right) = if left_handed { (right, left) } else { (left, right) };
             let (centre, width) = centre_and_width(ll);
             Lane { id: ll.id.to_string(), centre, width, speed_limit: ll.speed_limit, successors, left, right }
+        })
+        .collect();
+    drop_degenerate(lanes)
+}
+
+/// Lanelets whose centre line collapses to one point (CARLA Town07 has one,
+/// lanelet 11507) carry no lane: they are dropped, and references to them
+/// are bridged to their own successors (followed through chains of dropped
+/// lanes), so the map still loads and routes still pass there.
+fn drop_degenerate(lanes: Vec<Lane>) -> Vec<Lane> {
+    let keep: Vec<bool> = lanes.iter().map(|l| l.centre.windows(2).any(|w| (w[1] - w[0]).norm() > 1e-6)).collect();
+    if keep.iter().all(|&k| k) {
+        return lanes;
+    }
+    let mut new_index = vec![None; lanes.len()];
+    let mut k = 0;
+    for (i, &kept) in keep.iter().enumerate() {
+        if kept {
+            new_index[i] = Some(k);
+            k += 1;
+        }
+    }
+    let resolve = |start: usize| -> Vec<usize> {
+        let (mut out, mut stack, mut seen) = (Vec::new(), vec![start], vec![false; lanes.len()]);
+        while let Some(j) = stack.pop() {
+            if std::mem::replace(&mut seen[j], true) {
+                continue;
+            }
+            match new_index[j] {
+                Some(n) => out.push(n),
+                None => stack.extend(lanes[j].successors.iter().copied()),
+            }
+        }
+        out
+    };
+    let one = |j: Option<usize>| j.and_then(|j| new_index[j]);
+    lanes
+        .iter()
+        .zip(&keep)
+        .filter(|(_, &kept)| kept)
+        .map(|(l, _)| {
+            let mut successors: Vec<usize> = l.successors.iter().flat_map(|&s| resolve(s)).collect();
+            successors.dedup();
+            Lane { successors, left: one(l.left), right: one(l.right), ..l.clone() }
         })
         .collect()
 }
@@ -167,6 +211,24 @@ mod tests {
 
     fn line(pts: &[(f64, f64)]) -> Vec<Vec2> {
         pts.iter().map(|&(x, y)| Vec2::new(x, y)).collect()
+    }
+
+    #[test]
+    fn a_lanelet_collapsed_to_a_point_is_dropped_and_bridged() {
+        let lane = |id: &str, pts: &[(f64, f64)], succ: Vec<usize>| Lane {
+            id: id.into(), centre: line(pts), width: 3.0, speed_limit: None, successors: succ, left: None, right: None,
+        };
+        // a -> b (a point) -> c, and d's left neighbour is c
+        let lanes = vec![
+            lane("a", &[(0.0, 0.0), (10.0, 0.0)], vec![1]),
+            lane("b", &[(10.0, 0.0), (10.0, 0.0)], vec![2]),
+            lane("c", &[(10.0, 0.0), (20.0, 0.0)], vec![]),
+            Lane { left: Some(2), ..lane("d", &[(10.0, -3.0), (20.0, -3.0)], vec![]) },
+        ];
+        let out = drop_degenerate(lanes);
+        assert_eq!(out.iter().map(|l| l.id.as_str()).collect::<Vec<_>>(), ["a", "c", "d"]);
+        assert_eq!(out[0].successors, vec![1]);
+        assert_eq!(out[2].left, Some(1));
     }
 
     #[test]
