@@ -131,9 +131,12 @@ sumo-city: $(INTEG)/sumo_cosim
 	    --trip-attributes 'departLane="best" departSpeed="max"' > randomTrips.log 2>&1
 	sp=$(SUMO_DIR); $(SUMO_ENV) $(INTEG)/sumo_cosim --net $$sp/tools/game/bs3d/bs.net.xml \
 	  --routes $(BUILD)/sumo-city/bs.rou.xml --share $(CITY_SHARE) --steps $(CITY_STEPS) --seed 1 \
-	  --png $(BUILD)/sumo-city/bs.png > $(BUILD)/sumo-city/report.txt \
+	  --png $(BUILD)/sumo-city/bs.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo-city/stats.xml \
+	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo-city/report.txt \
 	  || { cat $(BUILD)/sumo-city/report.txt; exit 1; }
 	@cat $(BUILD)/sumo-city/report.txt
+	@grep -o '<safety [^>]*>\|<teleports [^>]*>' $(BUILD)/sumo-city/stats.xml
 
 # Game-engine pattern: fixed 10 Hz steps on a worker thread, 60 FPS interpolated frames.
 $(INTEG)/game_loop: examples_c/game_loop.c include/citra.h | lib $(INTEG)

@@ -646,3 +646,31 @@ def markdown(report):
     md += ["", "Command: `onnx/scripts/evaluate.py gate --model " + m["path"] + ("" if not report["quick"] else " --quick")
            + f" --jobs {report['processes']}`; definitions in onnx/citra_eval/gate.py."]
     return "\n".join(md) + "\n"
+
+
+def compare_markdown(paths) -> str:
+    """One table of every gate for several gate.json files (the first is the
+    reference): value +- SE per model and which model is better per gate.
+    The runs share their lists and seeds (common random numbers), so the
+    differences are less noisy than the SEs suggest."""
+    reps = [json.loads(Path(p).read_text()) for p in paths]
+    names = [r["model"]["path"] for r in reps]
+    md = ["| gate | threshold | " + " | ".join(names) + " | better than the first |",
+          "|---|---:|" + "---:|" * len(names) + "---|"]
+    for k, (gid, label, thr, op) in enumerate(GATES):
+        cells, vals = [], []
+        for r in reps:
+            g = next((g for g in r["gates"] if g["id"] == gid), None)
+            if g is None or g["n"] == 0:
+                cells.append("n/a")
+                vals.append(None)
+                continue
+            se = "" if g["se"] is None or math.isnan(g["se"]) else f" ± {_f(g['se'], 3)}"
+            cells.append(f"{_f(g['value'], 3)}{se} {'PASS' if g['pass'] else 'FAIL'}")
+            vals.append(g["value"])
+        better = []
+        for name, v in zip(names[1:], vals[1:]):
+            if v is not None and vals[0] is not None and v != vals[0]:
+                better.append(f"{name}: {'yes' if (v < vals[0]) == (op == '<=') else 'no'}")
+        md.append(f"| {label} | {op} {thr} | " + " | ".join(cells) + f" | {'; '.join(better)} |")
+    return "\n".join(md) + "\n"

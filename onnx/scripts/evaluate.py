@@ -32,7 +32,8 @@ from citra_eval import run  # noqa: E402
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["indist", "ood", "speeds", "figures", "tables", "all", "gate"])
+    ap.add_argument("what", choices=["indist", "ood", "speeds", "figures", "tables", "all", "gate", "compare"])
+    ap.add_argument("reports", nargs="*", type=Path, help="compare: gate.json files (the first is the reference)")
     ap.add_argument("--out", type=Path, default=None,
                     help=f"output folder (default {run.DEFAULT_OUT}; gate: onnx/eval/gate/<model file stem>)")
     ap.add_argument("--model", default=None, help="use this ONNX file for every model name (development)")
@@ -56,6 +57,12 @@ def main(argv=None):
     ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v1)")
     a = ap.parse_args(argv)
     t0 = time.time()
+    if a.what == "compare":
+        from citra_eval import gate
+        if len(a.reports) < 2:
+            ap.error("compare needs two or more gate.json files")
+        print(gate.compare_markdown(a.reports))
+        return 0
     if a.what == "gate":
         if not a.model:
             ap.error("gate needs --model FILE")
