@@ -96,10 +96,43 @@ class citra_agent_report(C.Structure):
                 ("red_light_violations", C.c_uint64)]
 
 
+# Lanes, locations, spawns and routes (issue 12). Structs that carry a
+# leading `size` must have it set to ctypes.sizeof(...) by the caller.
+class citra_lane_info(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("width", C.c_double), ("length", C.c_double), ("speed_limit", C.c_double),
+                ("point_count", C.c_size_t), ("successor_count", C.c_size_t), ("predecessor_count", C.c_size_t),
+                ("has_left", C.c_bool), ("left", C.c_size_t), ("has_right", C.c_bool), ("right", C.c_size_t)]
+
+
+class citra_pose(C.Structure):
+    _fields_ = [("x", C.c_double), ("y", C.c_double), ("heading", C.c_double)]
+
+
+class citra_lane_position(C.Structure):
+    _fields_ = [("lane", C.c_size_t), ("s", C.c_double), ("lateral_offset", C.c_double),
+                ("heading_difference", C.c_double)]
+
+
+class citra_box(C.Structure):
+    _fields_ = [("x", C.c_double), ("y", C.c_double), ("heading", C.c_double), ("length", C.c_double),
+                ("width", C.c_double)]
+
+
+class citra_light_stop_line(C.Structure):
+    _fields_ = [("a", citra_point), ("b", citra_point), ("direction", citra_point)]
+
+
+class citra_spawn_options(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("count", C.c_size_t), ("seed", C.c_uint64), ("min_gap", C.c_double),
+                ("use_region", C.c_bool), ("region", citra_bounds), ("speed", C.c_double),
+                ("speed_without_limit", C.c_double), ("length", C.c_double), ("width", C.c_double)]
+
+
 STRUCTS = {cls.__name__: cls for cls in (
     citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
-    citra_agent_state, citra_step_timings, citra_agent_report)}
+    citra_agent_state, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
+    citra_box, citra_light_stop_line, citra_spawn_options)}
 
 
 def _p(t):
@@ -124,6 +157,24 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_map_light_count": (_S, [_H, _p(_sz)]),
     "citra_map_light_id": (_S, [_H, _sz, _buf, _sz, _p(_sz)]),
     "citra_map_save_json": (_S, [_H, _str]),
+    "citra_map_lane_count": (_S, [_H, _p(_sz)]),
+    "citra_map_lane_info": (_S, [_H, _sz, _p(citra_lane_info)]),
+    "citra_map_lane_points": (_S, [_H, _sz, _p(citra_point), _sz, _p(_sz)]),
+    "citra_map_lane_successors": (_S, [_H, _sz, _p(_sz), _sz, _p(_sz)]),
+    "citra_map_lane_predecessors": (_S, [_H, _sz, _p(_sz), _sz, _p(_sz)]),
+    "citra_map_lane_id": (_S, [_H, _sz, _buf, _sz, _p(_sz)]),
+    "citra_map_lane_find": (_S, [_H, _str, _p(_sz)]),
+    "citra_map_lane_pose_at": (_S, [_H, _sz, C.c_double, _p(citra_pose)]),
+    "citra_map_nearest_lane": (_S, [_H, _p(citra_pose), C.c_double, _p(citra_lane_position)]),
+    "citra_map_point_on_road": (_S, [_H, C.c_double, C.c_double, _p(C.c_bool)]),
+    "citra_map_box_on_road": (_S, [_H, _p(citra_box), _p(C.c_bool)]),
+    "citra_map_light_stop_lines": (_S, [_H, _sz, _p(citra_light_stop_line), _sz, _p(_sz)]),
+    "citra_map_light_position": (_S, [_H, _sz, _p(citra_point)]),
+    "citra_spawn_options_default": (_S, [_p(citra_spawn_options)]),
+    "citra_map_sample_spawns": (_S, [_H, _p(citra_spawn_options), _p(citra_agent_state), _p(_sz), _sz, _p(_sz)]),
+    "citra_map_route_lanes": (_S, [_H, _sz, C.c_double, _sz, C.c_double, C.c_double, _p(citra_point), _sz, _p(_sz)]),
+    "citra_map_route_poses": (_S, [_H, _p(citra_pose), _p(citra_pose), C.c_double, _p(citra_point), _sz, _p(_sz)]),
+    "citra_map_route_random": (_S, [_H, _p(citra_pose), C.c_double, _u64, C.c_double, _p(citra_point), _sz, _p(_sz)]),
     "citra_model_load_default": (_S, [_out_H]),
     "citra_model_load_file": (_S, [_str, _out_H]),
     "citra_model_load_bytes": (_S, [_p(C.c_uint8), _sz, _out_H]),
