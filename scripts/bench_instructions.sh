@@ -15,15 +15,20 @@ map="${1:-}"
 agents="${2:-100}"
 bin="$(ls -t "$root"/target/release/deps/instructions-* 2>/dev/null | grep -v '\.d$' | head -1)"
 [ -x "$bin" ] || { echo "build it first: cargo build --release --bench instructions" >&2; exit 1; }
+# the binary runs outside cargo, which would set ORT_DYLIB_PATH (.cargo/config.toml)
+export CITRA_ONNXRUNTIME="${CITRA_ONNXRUNTIME:-$root/third_party/onnxruntime/libonnxruntime.so}"
 extra=()
 [ -n "$map" ] && extra+=(--map "$map")
 [ -n "${MODEL:-}" ] && extra+=(--model "$MODEL")
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 count() { # what reps -> total instructions of the run
-  valgrind --tool=callgrind --callgrind-out-file="$tmp/cg.out" "$bin" --what "$1" --agents "$agents" --reps "$2" "${extra[@]}" >/dev/null 2>"$tmp/log" \
+  valgrind --tool=callgrind --callgrind-out-file="$tmp/cg.out" "$bin" --what "$1" --agents "$agents" --reps "$2" "${extra[@]}" >"$tmp/stdout" 2>"$tmp/log" \
     || { cat "$tmp/log" >&2; exit 1; }
-  awk '/^summary:/ {print $2}' "$tmp/cg.out"
+  local n
+  n=$(awk '/^summary:/ {print $2}' "$tmp/cg.out")
+  [ -n "$n" ] && grep -q "^$1: " "$tmp/stdout" || { cat "$tmp/log" >&2; echo "bench run '$1 x $2' failed" >&2; exit 1; }
+  echo "$n"
 }
 per() { # what reps_lo reps_hi units_per_rep -> instructions per unit
   local lo hi
