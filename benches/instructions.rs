@@ -8,12 +8,12 @@
 //! This binary only does the work:
 //!   instructions --what render|model|step --agents N --reps K [--map FILE] [--left-handed] [--model FILE]
 
+#[path = "support/mod.rs"]
+mod support;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use citra::geometry::Vec2;
-use citra::kinematics::State;
-use citra::map::{LoadOptions, Map};
 use citra::model::{Model, StepInputs};
 use citra::scene::{AgentConfig, ControlMode, Scene, SceneConfig};
 
@@ -32,19 +32,13 @@ fn main() {
             _ => {} // cargo bench passes --bench
         }
     }
-    let opts = LoadOptions { left_handed, ..Default::default() };
-    let map = Arc::new(match &map_path {
-        Some(p) if p.to_string_lossy().ends_with(".net.xml") => citra::map::sumo::load_file(p, &opts).unwrap(),
-        Some(p) if p.to_string_lossy().ends_with(".osm") => citra::map::lanelet2::load_file(p, &opts).unwrap(),
-        Some(p) => citra::map::json::load_file(p, &opts).unwrap(),
-        None => grid(),
-    });
+    let map = support::load_map(map_path.as_deref(), left_handed);
     let model = Arc::new(match &model_path {
         Some(p) => Model::from_file(p).unwrap(),
         None => Model::default_model().unwrap(),
     });
     let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 });
-    for st in spawn(&map, agents) {
+    for st in support::spawn(&map, agents, agents as u64) {
         scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
     }
     let ids: Vec<u64> = scene.agents().map(|a| a.id).collect();
@@ -84,37 +78,4 @@ fn main() {
         other => panic!("--what {other}: expected render, model or step"),
     }
     println!("{what}: {} agents x {reps} reps", ids.len());
-}
-
-/// The bench's default map: a 1 km grid of 14 m roads.
-fn grid() -> Map {
-    let mut parts = citra::map::MapParts::default();
-    for k in 0..11 {
-        let c = k as f64 * 100.0;
-        let r = |x0: f64, y0: f64, x1: f64, y1: f64| vec![Vec2::new(x0, y0), Vec2::new(x1, y0), Vec2::new(x1, y1), Vec2::new(x0, y1)];
-        parts.drivable.push(r(0.0, c - 7.0, 1000.0, c + 7.0));
-        parts.drivable.push(r(c - 7.0, 0.0, c + 7.0, 1000.0));
-    }
-    Map::new(parts, "grid", &LoadOptions::default()).unwrap()
-}
-
-/// Deterministic drivable spawn points (the same generator as benches/step.rs).
-fn spawn(map: &Map, n: usize) -> Vec<State> {
-    let b = map.bounds;
-    let mut x = (n as u64).wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    let mut next = || {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let mut out = Vec::new();
-    let mut tries = 0;
-    while out.len() < n && tries < 1_000_000 {
-        tries += 1;
-        let p = Vec2::new(b.min.x + next() * (b.max.x - b.min.x), b.min.y + next() * (b.max.y - b.min.y));
-        if map.is_drivable(p) {
-            let heading = (next() * 4.0).floor() * std::f64::consts::FRAC_PI_2;
-            out.push(State { x: p.x, y: p.y, heading, speed: 5.0 + 5.0 * next() });
-        }
-    }
-    out
 }

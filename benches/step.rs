@@ -8,13 +8,16 @@
 //! add --left-handed), .json as our format. Runs on one thread, as the targets
 //! are stated per core.
 
+#[path = "support/mod.rs"]
+mod support;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
 use citra::geometry::Vec2;
-use citra::kinematics::State;
-use citra::map::{LoadOptions, Map};
+
+use citra::map::Map;
 use citra::model::Model;
 use citra::scene::{AgentConfig, ControlMode, Scene, SceneConfig};
 
@@ -45,53 +48,7 @@ fn args() -> Args {
 }
 
 fn load_map(a: &Args) -> Arc<Map> {
-    let opts = LoadOptions { left_handed: a.left_handed, ..Default::default() };
-    let Some(p) = &a.map else {
-        eprintln!("no --map given: using a generated 1 km grid of 14 m roads");
-        return Arc::new(grid());
-    };
-    let name = p.display().to_string();
-    let m = if name.ends_with(".net.xml") {
-        citra::map::sumo::load_file(p, &opts)
-    } else if name.ends_with(".osm") {
-        citra::map::lanelet2::load_file(p, &opts)
-    } else {
-        citra::map::json::load_file(p, &opts)
-    };
-    Arc::new(m.unwrap_or_else(|e| panic!("{e}")))
-}
-
-fn grid() -> Map {
-    let mut parts = citra::map::MapParts::default();
-    for k in 0..11 {
-        let c = k as f64 * 100.0;
-        let r = |x0: f64, y0: f64, x1: f64, y1: f64| vec![Vec2::new(x0, y0), Vec2::new(x1, y0), Vec2::new(x1, y1), Vec2::new(x0, y1)];
-        parts.drivable.push(r(0.0, c - 7.0, 1000.0, c + 7.0));
-        parts.drivable.push(r(c - 7.0, 0.0, c + 7.0, 1000.0));
-    }
-    Map::new(parts, "grid", &LoadOptions::default()).unwrap()
-}
-
-/// Deterministic drivable spawn points, headings along the longer local axis.
-fn spawn(map: &Map, n: usize, seed: u64) -> Vec<State> {
-    let b = map.bounds;
-    let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    let mut next = || {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let mut out = Vec::new();
-    let mut tries = 0;
-    while out.len() < n && tries < 1_000_000 {
-        tries += 1;
-        let p = Vec2::new(b.min.x + next() * (b.max.x - b.min.x), b.min.y + next() * (b.max.y - b.min.y));
-        if !map.is_drivable(p) {
-            continue;
-        }
-        let heading = (next() * 4.0).floor() * std::f64::consts::FRAC_PI_2;
-        out.push(State { x: p.x, y: p.y, heading, speed: 5.0 + 5.0 * next() });
-    }
-    out
+    support::load_map(a.map.as_deref(), a.left_handed)
 }
 
 /// CPU time of this thread, seconds: robust to other processes sharing the
@@ -122,7 +79,7 @@ fn main() {
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &a.sizes {
         let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 });
-        for st in spawn(&map, n, n as u64) {
+        for st in support::spawn(&map, n, n as u64) {
             scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
         }
         let n = scene.agent_count();
@@ -159,11 +116,11 @@ fn main() {
     if a.long > 0 {
         let n = 100;
         let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 2 });
-        for st in spawn(&map, n, 99) {
+        for st in support::spawn(&map, n, 99) {
             scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
         }
         let mut marks = Vec::new();
-        let respawn = spawn(&map, 1000, 7);
+        let respawn = support::spawn(&map, 1000, 7);
         let ids: Vec<u64> = scene.agents().map(|a| a.id).collect();
         let t0 = Instant::now();
         for s in 0..a.long {
