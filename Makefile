@@ -11,6 +11,9 @@ BUILD := build
 
 .PHONY: all ort lib demo test test-rust test-c test-python header clean
 PYENV := $(BUILD)/pyenv
+# The quick dataset the Rust, data, training and evaluation tests read through $$CITRA_DATA.
+QUICK_DATA := $(BUILD)/dataset-quick
+QUICK_LOCATIONS := gen_grid_4x4_1lane_tls gen_roundabout_r18_4arm sumo_cross carla_Town01
 
 all: lib
 
@@ -34,8 +37,8 @@ demo: $(BUILD)/minimal
 test: test-rust test-c test-python
 
 # Benches are built, not run (harness = false binaries would run in full).
-test-rust: ort
-	$(CARGO) test
+test-rust: ort $(QUICK_DATA)/manifest.json
+	CITRA_DATA=$(CURDIR)/$(QUICK_DATA) $(CARGO) test
 	$(CARGO) build --release --benches
 
 # C examples and C tests under AddressSanitizer + UBSan; the header as C++ too.
@@ -60,8 +63,6 @@ $(PYENV)/.installed: onnx/requirements-test.txt python/pyproject.toml python/set
 
 # The quick dataset (a few SUMO-only locations plus CARLA Town01's net, ~1-2 min)
 # that the data, training and evaluation tests read through $$CITRA_DATA.
-QUICK_DATA := $(BUILD)/dataset-quick
-QUICK_LOCATIONS := gen_grid_4x4_1lane_tls gen_roundabout_r18_4arm sumo_cross carla_Town01
 $(QUICK_DATA)/manifest.json: $(PYENV)/.installed onnx/citra_data/*.py
 	rm -rf $(QUICK_DATA)
 	PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/python onnx/scripts/make_dataset.py --quick --procs 2 \

@@ -1,13 +1,17 @@
-//! Every map the training data generator wrote loads (skipped when the
-//! dataset has not been generated: it is not committed).
+//! Every map the training data generator wrote loads. The dataset is not
+//! committed: `make test` generates the quick one and points $CITRA_DATA at
+//! it (the full one is onnx/datasets/v1, the default). Without a dataset the
+//! test fails: it never passes without having run.
 
 #[test]
 fn all_generated_maps_load() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("onnx/datasets/v1/maps");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        eprintln!("skipped: {} not generated", dir.display());
-        return;
-    };
+    let root = std::env::var_os("CITRA_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("onnx/datasets/v1"));
+    let dir = root.join("maps");
+    let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| {
+        panic!("{}: {e}: generate a dataset (onnx/scripts/make_dataset.py [--quick]) or set CITRA_DATA; make test does", dir.display())
+    });
     let opts = citra::map::LoadOptions::default();
     let mut n = 0;
     for e in entries {
@@ -24,5 +28,6 @@ fn all_generated_maps_load() {
         assert!(!map.drivable.is_empty(), "{name}");
         n += 1;
     }
+    assert!(n > 0, "no maps in {}", dir.display());
     eprintln!("{n} maps loaded");
 }
