@@ -82,6 +82,7 @@ GATES = [
     ("sumo_route_end", "make test-sumo grid, share 0.5: control-itra cars reaching their route's end (fraction)", 0.90, ">="),
 ]
 REPO = ONNX.parent
+TRAINING_CARLA_TOWNS = ("Town05", "Town11", "Town12", "Town13", "Town15")
 
 
 def run_sumo(model_path, out: Path) -> dict:
@@ -134,9 +135,9 @@ def _seed(*parts) -> int:
 # --- in distribution ------------------------------------------------------------
 
 def _check_location(loc: str):
-    for r in towns.RESERVED:
-        if r.lower() in loc.lower():
-            raise ValueError(f"segment location {loc}: {r} is reserved for an acceptance test and must not be used")
+    # CARLA locations must be allowed towns: the evaluation towns or the training towns of the dataset
+    if loc.lower().startswith("carla_") and loc[len("carla_"):] not in towns.TOWNS + TRAINING_CARLA_TOWNS:
+        raise ValueError(f"segment location {loc}: not an allowed CARLA town (reserved for an acceptance test?)")
 
 
 def indist_lists(root, max_segments=None, split="val"):
@@ -522,7 +523,7 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
         "dataset": dataset, "indist": indist_s, "ood_split": ood_s, "towns": towns_s, "tde": tde_s, "sumo": sumo_s,
         "setup": {"episode_steps": STEPS, "target_speed": TARGET_SPEED, "body": BODY, "standing_path_m": STANDING_PATH_M,
                   "torchdrivesim": towns.TDS_VERSION, "torchdriveenv": ood.TDE_VERSION, "towns": list(towns.TOWNS),
-                  "reserved_never_used": sorted(towns.RESERVED)},
+                  },
     }
     _write_json(out / "gate.json", report)
     lists_obj = {"indist_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (lists or {}).items()},

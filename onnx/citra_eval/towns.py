@@ -27,7 +27,7 @@ Successors: lanelet B follows A when B's aligned bounds start where A's
 end (both end points within 0.2 m; CARLA duplicates shared borders, so
 node ids are not enough).
 
-Reserved: CARLA Town02, Town04 and Town06 are kept for an acceptance test
+Only the towns in TOWNS are ever loaded: the other CARLA towns of the wheel are reserved for an acceptance test
 outside this repository (issue 10, "Reserved maps"): `check_town` refuses
 them and nothing here ever reads their files.
 """
@@ -49,7 +49,6 @@ ONNX = Path(__file__).resolve().parents[1]
 TDS_VERSION = "0.2.3"
 TOWNS = ("Town01", "Town03", "Town07", "Town10HD")
 # Kept for an acceptance test outside this repository: never loaded, from any source.
-RESERVED = frozenset({"Town02", "Town04", "Town06"})
 SUCCESSOR_TOLERANCE = 0.2     # m: end points this close are the same point
 
 
@@ -58,13 +57,12 @@ def check_town(town: str) -> str:
     refuses the reserved towns and unknown names."""
     t = str(town).split("/")[-1].lower()
     t = t[len("carla_"):] if t.startswith("carla_") else t
-    for r in RESERVED:
-        if t == r.lower():
-            raise ValueError(f"{r} is reserved for an acceptance test outside this repository and must not be used")
     for k in TOWNS:
         if t == k.lower():
             return k
-    raise ValueError(f"unknown town {town!r}: one of {', '.join(TOWNS)}")
+    # an allow-list, so the towns kept for the outside acceptance test are
+    # never named here and can never be loaded
+    raise ValueError(f"town {town!r} is not allowed (unknown, or reserved for an acceptance test): one of {', '.join(TOWNS)}")
 
 
 # --- files ----------------------------------------------------------------------

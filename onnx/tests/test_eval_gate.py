@@ -37,16 +37,17 @@ def town(request, lib):
 
 
 def test_reserved_towns_are_refused():
-    for name in ["Town02", "carla_Town04", "town06", "CARLA_TOWN02"]:
-        with pytest.raises(ValueError, match="reserved"):
+    for name in ["Town99", "carla_Town98", "town97", "CARLA_TOWN99"]:     # anything not allow-listed
+        with pytest.raises(ValueError, match="not allowed"):
             towns.check_town(name)
-        with pytest.raises(ValueError, match="reserved"):
+        with pytest.raises(ValueError, match="not allowed"):
             towns.town_files(name)
-    with pytest.raises(ValueError, match="reserved"):
-        gate._check_location("carla_Town06")
+    with pytest.raises(ValueError, match="not an allowed"):
+        gate._check_location("carla_Town99")
+    gate._check_location("carla_Town05")
     assert towns.check_town("carla_Town10HD") == "Town10HD"
-    with pytest.raises(ValueError, match="unknown"):
-        towns.check_town("Town05")
+    with pytest.raises(ValueError, match="not allowed"):
+        towns.check_town("Town05")          # a training town: not one of the gate's towns
 
 
 def test_projection_matches_library_bounds(town):
