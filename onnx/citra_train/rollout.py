@@ -19,7 +19,9 @@ import torch
 from . import kinematics as K
 from .conditions import ConditionTracker, EgoConditions
 from .data import SceneBatch
-from .render import EGO_COL, EGO_ROW, METERS_PER_PIXEL
+from .render import CHANNELS, EGO_COL, EGO_ROW, METERS_PER_PIXEL
+
+CH_OTHERS, CH_RED = CHANNELS.index("other_agents"), CHANNELS.index("light_red")
 
 
 @dataclass
@@ -41,6 +43,12 @@ class LossConfig:
     # predicted box's corners sampled on the (blurred) drivable-area channel
     # of the step's own birdview; 0 turns it off
     offroad_weight: float = 0.0
+    # auxiliary collision and red-light losses (same deviation): points of the
+    # ego's box sampled on the other-agents and the red-light channels of the
+    # birdview rendered at the ego's own (detached) state, so frame and time
+    # are exactly the renderer's; 0 turns each off
+    collision_weight: float = 0.0
+    redlight_weight: float = 0.0
 
 
 def perturb_start(s0: np.ndarray, rng, cfg: LossConfig) -> np.ndarray:
@@ -65,18 +73,26 @@ def relative(s, target, scale):
                         (target[:, 3] - s[:, 3]) / 3.0], 1).clamp(-5, 5)
 
 
-def box_corners_px(s_prev, s_next, length, width, mpp=METERS_PER_PIXEL, ego_col=EGO_COL, ego_row=EGO_ROW):
-    """Corners [B, 4, 2] of the box at s_next as continuous (col, row) image
-    coordinates of the birdview rendered at s_prev (the renderer's frame:
-    col = ego_col - left / mpp, row = ego_row - forward / mpp, see
-    src/render/birdview.rs). Differentiable in s_next."""
+# (forward, left) offsets of a box's points in units of (length, width)
+CORNERS = ((0.5, 0.5), (0.5, -0.5), (-0.5, -0.5), (-0.5, 0.5))
+BOX_POINTS = CORNERS + ((0.5, 0.0), (0.0, 0.5), (-0.5, 0.0), (0.0, -0.5), (0.0, 0.0))
+FRONT_POINTS = ((0.5, 0.5), (0.5, 0.0), (0.5, -0.5))
+
+
+def box_corners_px(s_prev, s_next, length, width, mpp=METERS_PER_PIXEL, ego_col=EGO_COL, ego_row=EGO_ROW,
+                   offsets=CORNERS):
+    """Corners [B, 4, 2] (or the points `offsets` [B, P, 2]) of the box at
+    s_next as continuous (col, row) image coordinates of the birdview
+    rendered at s_prev (the renderer's frame: col = ego_col - left / mpp,
+    row = ego_row - forward / mpp, see src/render/birdview.rs).
+    Differentiable in s_next."""
     dx, dy = s_next[:, 0] - s_prev[:, 0], s_next[:, 1] - s_prev[:, 1]
     c0, s0 = torch.cos(s_prev[:, 2]), torch.sin(s_prev[:, 2])
     fwd, left = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
     rel = s_next[:, 2] - s_prev[:, 2]
     cr, sr = torch.cos(rel), torch.sin(rel)
     out = []
-    for kf, kl in ((0.5, 0.5), (0.5, -0.5), (-0.5, -0.5), (-0.5, 0.5)):
+    for kf, kl in offsets:
         cf, cl = kf * length, kl * width
         f = fwd + cf * cr - cl * sr
         l = left + cf * sr + cl * cr
@@ -84,30 +100,57 @@ def box_corners_px(s_prev, s_next, length, width, mpp=METERS_PER_PIXEL, ego_col=
     return torch.stack(out, 1)
 
 
-def offroad_penalty(drivable, corners_px):
-    """Mean over boxes of sum over corners of relu(0.5 - d)^2, d the mean of
-    the drivable-area channel [B, H, W] over a 7x7 and a 15x15 pixel box
-    around each corner (averaged), so d = 0.5 on the road's edge and the
-    gradient reaches ~4 m beyond it. The box means come from an integral
-    image sampled bilinearly at the box corners: cost per corner, not per
-    pixel (a full-image blur cost as much as the rest of the step)."""
+def box_means(channel, points_px, radii):
+    """Means of `channel` [B, H, W] over square boxes of half-size r pixels
+    (for each r in `radii`) around continuous (col, row) points [B, P, 2]:
+    a list of [B, P] tensors. The means come from an integral image sampled
+    bilinearly at the box corners: cost per point, not per pixel (a
+    full-image blur cost as much as the rest of the step)."""
     import torch.nn.functional as F
-    B, H, W = drivable.shape
-    S = F.pad(drivable.cumsum(-1).cumsum(-2), (1, 0, 1, 0))[:, None]      # [B, 1, H+1, W+1]: S[i, j] = sum x[:i, :j]
-    u, v = corners_px[..., 0], corners_px[..., 1]                        # [B, 4] continuous (col, row)
+    B, H, W = channel.shape
+    S = F.pad(channel.cumsum(-1).cumsum(-2), (1, 0, 1, 0))[:, None]       # [B, 1, H+1, W+1]: S[i, j] = sum x[:i, :j]
+    u, v = points_px[..., 0], points_px[..., 1]
 
     def at(uu, vv):   # S at continuous edge coordinates (bilinear)
         grid = torch.stack([uu / W * 2 - 1, vv / H * 2 - 1], -1)[:, :, None].to(S.dtype)
         return F.grid_sample(S, grid, align_corners=True, padding_mode="border")[:, 0, :, 0]
 
-    def box_mean(r):
+    out = []
+    for r in radii:
         u1, u2 = (u - r).clamp(0, W), (u + r).clamp(0, W)
         v1, v2 = (v - r).clamp(0, H), (v + r).clamp(0, H)
         total = at(u2, v2) - at(u1, v2) - at(u2, v1) + at(u1, v1)
-        return total / ((u2 - u1) * (v2 - v1)).clamp(min=1e-3)
+        out.append(total / ((u2 - u1) * (v2 - v1)).clamp(min=1e-3))
+    return out
 
-    d = 0.5 * (box_mean(3.5) + box_mean(7.5))
+
+def offroad_penalty(drivable, corners_px):
+    """Mean over boxes of sum over corners of relu(0.5 - d)^2, d the mean of
+    the drivable-area channel [B, H, W] over a 7x7 and a 15x15 pixel box
+    around each corner (averaged), so d = 0.5 on the road's edge and the
+    gradient reaches ~4 m beyond it."""
+    m7, m15 = box_means(drivable, corners_px, (3.5, 7.5))
+    d = 0.5 * (m7 + m15)
     return (torch.relu(0.5 - d) ** 2).sum(1).mean()
+
+
+def collision_penalty(others, points_px):
+    """Mean over boxes of sum over the box's points of d^2, d the mean of the
+    other-agents channel over 3x3 and 7x7 pixels (1.8 and 4.2 m) around each
+    point, averaged (a tent-like kernel: no flat top): zero while every point
+    is more than ~2 m from any other box (a queue keeps 2.5 m), growing as
+    the box overlaps one."""
+    d = sum(box_means(others, points_px, (1.5, 3.5))) / 2
+    return (d ** 2).sum(1).mean()
+
+
+def redlight_penalty(red, front_px):
+    """Mean over boxes of sum over the box's front points of d, d the mean of
+    the red-light channel (1 m thick stop lines) over 3x3 and 7x7 pixels
+    around each point, averaged (a box filter alone is flat while the line
+    lies inside it): a push back from a red stop line felt within ~2 m of it."""
+    d = sum(box_means(red, front_px, (1.5, 3.5))) / 2
+    return d.sum(1).mean()
 
 
 def kl_std_normal(mu, logstd):
@@ -142,8 +185,9 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
     if post and prior_mask is not None:
         prior_rows = torch.as_tensor(prior_mask, dtype=torch.bool, device=dev)
     pred = [s.detach().cpu().numpy().astype(np.float64)]
-    nll_pos, nll_head, nll_speed, kls, offroad_pen = [], [], [], [], []
-    if post and lc.offroad_weight > 0:
+    nll_pos, nll_head, nll_speed, kls, offroad_pen, coll_pen, red_pen = [], [], [], [], [], [], []
+    interact = post and (lc.collision_weight > 0 or lc.redlight_weight > 0)
+    if post and (lc.offroad_weight > 0 or interact):
         dims = torch.as_tensor(batch.ego_dims(), dtype=torch.float32, device=dev)   # [B, 2] length, width
     collide = np.zeros(B, dtype=bool)
     offroad = np.zeros(B, dtype=bool)
@@ -156,6 +200,15 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 collide |= (ego * bv_np[:, 2]).sum((1, 2)) > 2.0
                 offroad |= (ego * (1.0 - bv_np[:, 0])).sum((1, 2)) > 4.0
             bv = torch.from_numpy(bv_np).to(dev)       # a fresh array per step (SceneBatch.render)
+            if interact and t > 0:
+                # bv was rendered at s (detached), with the others at frame t: the
+                # box's points are the ego's own pixels, differentiable in s
+                if lc.collision_weight > 0:
+                    pts = box_corners_px(s.detach(), s, dims[:, 0], dims[:, 1], offsets=BOX_POINTS)
+                    coll_pen.append(collision_penalty(bv[:, CH_OTHERS].float(), pts))
+                if lc.redlight_weight > 0:
+                    pts = box_corners_px(s.detach(), s, dims[:, 0], dims[:, 1], offsets=FRONT_POINTS)
+                    red_pen.append(redlight_penalty(bv[:, CH_RED].float(), pts))
             ts_np, m_np = tracker.target_speed()
             ts = torch.from_numpy(ts_np)[:, None].to(dev)
             m = torch.from_numpy(m_np)[:, None].to(dev)
@@ -207,6 +260,8 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
             "nll_speed": torch.stack(nll_speed).mean(),
             "kl": kl_dim.sum(), "kl_fb": torch.clamp(kl_dim, min=lc.free_bits).sum(),
             "offroad": torch.stack(offroad_pen).mean() if offroad_pen else torch.zeros((), device=dev),
+            "collision": torch.stack(coll_pen).mean() if coll_pen else torch.zeros((), device=dev),
+            "redlight": torch.stack(red_pen).mean() if red_pen else torch.zeros((), device=dev),
         })
     return out
 

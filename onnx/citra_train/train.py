@@ -42,7 +42,8 @@ RUNS = ROOT / "onnx" / "runs"
 # values unless they are given again on the command line (then a new phase
 # records the change).
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
-               "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter")
+               "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
+               "collision_weight", "redlight_weight")
 
 
 def parse(argv=None):
@@ -76,6 +77,8 @@ def parse(argv=None):
     p.add_argument("--sigma-pos", type=float, default=None)
     p.add_argument("--perturb-lateral", type=float, default=None, help="std (m) of the start's lateral perturbation")
     p.add_argument("--offroad-weight", type=float, default=None, help="weight of the auxiliary off-road loss (0: off)")
+    p.add_argument("--collision-weight", type=float, default=None, help="weight of the auxiliary collision loss (0: off)")
+    p.add_argument("--redlight-weight", type=float, default=None, help="weight of the auxiliary red-light loss (0: off)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
     p.add_argument("--eval-segments", type=int, default=120, help="val segments for the final closed-loop evaluation (0: skip)")
     return p.parse_args(argv)
@@ -100,7 +103,7 @@ def manifest_hash(data_root=None) -> str:
 def loss_config(recipe) -> LossConfig:
     lc = LossConfig()
     for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos",
-              "perturb_lateral", "offroad_weight"):
+              "perturb_lateral", "offroad_weight", "collision_weight", "redlight_weight"):
         if recipe.get(k) is not None:
             setattr(lc, k, recipe[k])
     return lc
@@ -131,7 +134,8 @@ class Trainer:
             r = rollout(self.core, batch, conds, "posterior", start=start, loss_cfg=self.lcfg, prior_mask=prior_rows,
                         device=self.device)
         nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
-        loss = nll + beta * r["kl_fb"] + self.lcfg.offroad_weight * r["offroad"]
+        loss = (nll + beta * r["kl_fb"] + self.lcfg.offroad_weight * r["offroad"]
+                + self.lcfg.collision_weight * r["collision"] + self.lcfg.redlight_weight * r["redlight"])
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
@@ -139,7 +143,8 @@ class Trainer:
             self.opt.step()
         rec = {k: float(v.detach()) for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
                                                   ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn),
-                                                  ("offroad", r["offroad"]))}
+                                                  ("offroad", r["offroad"]), ("collision", r["collision"]),
+                                                  ("redlight", r["redlight"]))}
         rec["ade_post"] = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
         rec["segments"] = len(segs)
         return rec
@@ -286,7 +291,7 @@ def main(argv=None):
                       "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
             state["history"].append(h)
             log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
-                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
+                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
                 f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
             agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
         if state["step"] % args.val_every == 0:

@@ -152,3 +152,27 @@ def test_offroad_penalty_pushes_back_onto_the_road():
     pen = offroad_penalty(drivable, off)
     pen.backward()
     assert float(pen) > 0 and float(off.grad[0, :, 0].sum()) > 0  # descending the gradient moves left (onto the road)
+
+
+def test_collision_penalty_pushes_away_from_another_box():
+    from citra_train.rollout import collision_penalty
+    others = torch.zeros(1, 64, 64)
+    others[:, 20:28, 30:34] = 1.0                                # another car ahead: rows 20-27
+    far = torch.tensor([[[32.0, 40.0], [32.0, 44.0]]])           # 12 px (7 m) behind it
+    assert float(collision_penalty(others, far)) == 0.0
+    near = torch.tensor([[[32.0, 29.0], [32.0, 33.0]]]).requires_grad_(True)   # front point 1 px behind its rear
+    pen = collision_penalty(others, near)
+    pen.backward()
+    assert float(pen) > 0 and float(near.grad[0, :, 1].sum()) < 0  # descending the gradient moves back (row up)
+
+
+def test_redlight_penalty_is_felt_only_near_a_red_line():
+    from citra_train.rollout import redlight_penalty
+    red = torch.zeros(1, 64, 64)
+    red[:, 30:32, 24:40] = 1.0                                   # a red stop line across the lane at rows 30-31
+    before = torch.tensor([[[28.0, 40.0], [32.0, 40.0], [36.0, 40.0]]])   # front 9 px (5 m) before it
+    assert float(redlight_penalty(red, before)) == 0.0
+    close = torch.tensor([[[28.0, 33.0], [32.0, 33.0], [36.0, 33.0]]]).requires_grad_(True)
+    pen = redlight_penalty(red, close)
+    pen.backward()
+    assert float(pen) > 0 and float(close.grad[0, :, 1].sum()) < 0   # pushed back: away from the line
