@@ -58,7 +58,30 @@ class SegmentPool:
         k, i = self.index[j]
         return self.shards[k].segment(i)
 
+    def ego_max_speed(self, j, T=40) -> float:
+        """The ego's top speed over the first T frames of segment j, read
+        from the shard's arrays without building the segment."""
+        k, i = self.index[j]
+        sh = self.shards[k]
+        a = sh.a
+        t0 = int(a["seg_start"][i])
+        st, fr = sh.track(int(a["seg_ego"][i]))
+        lo, hi = np.searchsorted(fr, [t0, t0 + min(T, int(a["seg_len"][i]))])
+        return float(st[lo:hi, 3].max()) if hi > lo else 0.0
+
+    def set_standing_weight(self, w: float, v_standing: float = 0.5) -> float:
+        """Samples segments whose ego never exceeds v_standing (m/s) with
+        relative weight w (1: uniform). A quarter of the training segments
+        hold a standing ego: at w < 1 more of each batch drives. Returns the
+        fraction of standing segments."""
+        standing = np.array([self.ego_max_speed(j) < v_standing for j in range(len(self.index))])
+        p = np.where(standing, w, 1.0)
+        self._p = None if w == 1.0 else p / p.sum()
+        return float(standing.mean())
+
     def sample(self, rng, n):
+        if getattr(self, "_p", None) is not None:
+            return [self.get(int(j)) for j in rng.choice(len(self.index), n, p=self._p)]
         return [self.get(int(j)) for j in rng.integers(0, len(self.index), n)]
 
     def fixed(self, n, seed=123):

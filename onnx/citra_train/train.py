@@ -43,7 +43,7 @@ RUNS = ROOT / "onnx" / "runs"
 # records the change).
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
-               "collision_weight", "redlight_weight")
+               "collision_weight", "redlight_weight", "standing_weight")
 
 
 def parse(argv=None):
@@ -79,6 +79,8 @@ def parse(argv=None):
     p.add_argument("--offroad-weight", type=float, default=None, help="weight of the auxiliary off-road loss (0: off)")
     p.add_argument("--collision-weight", type=float, default=None, help="weight of the auxiliary collision loss (0: off)")
     p.add_argument("--redlight-weight", type=float, default=None, help="weight of the auxiliary red-light loss (0: off)")
+    p.add_argument("--standing-weight", type=float, default=None,
+                   help="relative sampling weight of segments whose ego stands still throughout (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
     p.add_argument("--eval-segments", type=int, default=120, help="val segments for the final closed-loop evaluation (0: skip)")
     return p.parse_args(argv)
@@ -222,6 +224,9 @@ def main(argv=None):
     log(f"[data] {data_version} ({data_hash}): train {len(train)} segments / {len(train.locations())} locations, "
         f"val {len(val)} segments ({time.time() - t_load:.1f} s)")
 
+    sw = float(recipe.get("standing_weight") or 1.0)
+    if sw != 1.0:
+        log(f"[data] standing egos ({train.set_standing_weight(sw):.1%} of the training segments) sampled with weight {sw}")
     ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0))
     lcfg = loss_config(recipe)
     trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]))

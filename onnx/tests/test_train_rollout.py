@@ -176,3 +176,13 @@ def test_redlight_penalty_is_felt_only_near_a_red_line():
     pen = redlight_penalty(red, close)
     pen.backward()
     assert float(pen) > 0 and float(close.grad[0, :, 1].sum()) < 0   # pushed back: away from the line
+
+
+def test_standing_weight_changes_the_share_of_standing_egos(pool):
+    standing = pool.set_standing_weight(0.01)
+    rng = np.random.default_rng(0)
+    drawn = [float(s.states[s.ego_index, :40, 3].max()) < 0.5 for s in pool.sample(rng, 400)]
+    assert standing > 0.05                       # the data has standing egos
+    assert np.mean(drawn) < standing / 4         # and they are now rare in batches
+    pool.set_standing_weight(1.0)
+    assert getattr(pool, "_p") is None
