@@ -143,7 +143,7 @@ fn main() {
             }
         }
         println!();
-        println!("long run: {} steps of {} agents ({} tiles cached)", a.long, scene.agent_count(), map.tiles_cached());
+        println!("long run: {} steps of {} agents ({} tiles cached)", a.long, scene.agent_count(), scene.tiles_cached());
         for (s, kib, t) in &marks {
             println!("  after {s:>6} steps: RSS {:.1} MiB, {:.2} ms/step so far", *kib as f64 / 1024.0, t / *s as f64 * 1e3);
         }

@@ -4,6 +4,7 @@ mod common;
 
 use citra::geometry::{OrientedBox, Vec2};
 use citra::map::LightState;
+use citra::render::tiles::TileCache;
 use citra::render::{render_birdview, BirdviewInput, Channel, RasterSpec};
 
 fn spec() -> RasterSpec {
@@ -28,7 +29,7 @@ fn ego_box_lands_on_expected_pixels() {
     let map = common::junction();
     let s = spec();
     let mut out = vec![0.0; s.len()];
-    let input = BirdviewInput { map: &map, ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
     render_birdview(&s, &input, &mut out);
     let e = plane(&s, &out, Channel::Ego);
     // 4.8 m x 1.8 m at 0.6 m/px: 8 rows x 3 columns centred on (32, 44).
@@ -55,7 +56,7 @@ fn rotation_puts_the_heading_up() {
         let ahead = e.center + Vec2::from_angle(heading) * 12.0;
         let other = [OrientedBox { center: ahead, heading, length: 1.2, width: 1.2 }];
         let mut out = vec![0.0; s.len()];
-        let input = BirdviewInput { map: &map, ego: e, others: &other, waypoint: Some(e.center + Vec2::from_angle(heading + std::f64::consts::FRAC_PI_2) * 6.0), waypoint_radius: 2.0, light_states: &[LightState::Off] };
+        let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: e, others: &other, waypoint: Some(e.center + Vec2::from_angle(heading + std::f64::consts::FRAC_PI_2) * 6.0), waypoint_radius: 2.0, light_states: &[LightState::Off] };
         render_birdview(&s, &input, &mut out);
         let o = plane(&s, &out, Channel::OtherAgents);
         assert_eq!(at(&s, o, 31, 24), 1.0, "heading {heading}");
@@ -78,7 +79,7 @@ fn map_layers_follow_the_road() {
     let mut out = vec![0.0; s.len()];
     // Eastbound in the south lane (y = -3.5) far from the junction: the road
     // spans y in [-7, 7], i.e. 3.5 m to the right and 10.5 m to the left.
-    let input = BirdviewInput { map: &map, ego: ego(-100.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: ego(-100.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
     render_birdview(&s, &input, &mut out);
     let d = plane(&s, &out, Channel::DrivableArea);
     assert!(at(&s, d, 32, 10) > 0.99); // ahead, on the road
@@ -100,7 +101,7 @@ fn lights_draw_by_state() {
     let e = ego(-20.0, -3.5, 0.0);
     for (state, ch) in [(LightState::Red, Channel::LightRed), (LightState::Yellow, Channel::LightYellow), (LightState::Green, Channel::LightGreen)] {
         let mut out = vec![0.0; s.len()];
-        let input = BirdviewInput { map: &map, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[state] };
+        let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[state] };
         render_birdview(&s, &input, &mut out);
         // The stop line at x = -8 is 12 m ahead: row 44 - 20 = 24.
         for c in Channel::ALL.iter().filter(|c| matches!(c, Channel::LightRed | Channel::LightYellow | Channel::LightGreen)) {
@@ -114,7 +115,7 @@ fn lights_draw_by_state() {
         }
     }
     let mut out = vec![0.0; s.len()];
-    let input = BirdviewInput { map: &map, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
     render_birdview(&s, &input, &mut out);
     for c in [Channel::LightRed, Channel::LightYellow, Channel::LightGreen] {
         assert!(plane(&s, &out, c).iter().all(|v| *v == 0.0));
@@ -126,8 +127,40 @@ fn far_outside_the_map_renders_empty_static_layers() {
     let map = common::junction();
     let s = spec();
     let mut out = vec![1.0; s.len()];
-    let input = BirdviewInput { map: &map, ego: ego(5.0e6, -3.0e6, 1.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: ego(5.0e6, -3.0e6, 1.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
     render_birdview(&s, &input, &mut out);
     assert!(plane(&s, &out, Channel::DrivableArea).iter().all(|v| *v == 0.0));
     assert!(plane(&s, &out, Channel::Ego).iter().sum::<f32>() > 20.0);
+}
+
+/// The renderer owns the tile cache (the map knows nothing of it): every
+/// scene on one map shares one, it outlives the scenes while the map lives,
+/// and it goes with the map.
+#[test]
+fn scenes_on_one_map_share_its_tiles_and_the_tiles_go_with_the_map() {
+    use citra::kinematics::State;
+    use citra::scene::{AgentConfig, ControlMode, Scene, SceneConfig};
+    let map = common::junction();
+    let other_map = common::junction();
+    let mut a = Scene::without_model(map.clone(), spec(), SceneConfig::default());
+    let b = Scene::without_model(map.clone(), spec(), SceneConfig::default());
+    let c = Scene::without_model(other_map.clone(), spec(), SceneConfig::default());
+    let id = a.add_agent(AgentConfig::default(), State { x: -50.0, y: -3.5, heading: 0.0, speed: 0.0 }, ControlMode::Host).unwrap();
+    let mut out = vec![0.0; spec().len()];
+    a.render_birdview(id, &mut out).unwrap();
+    let drawn = a.tiles_cached();
+    assert!(drawn > 0);
+    assert_eq!(b.tiles_cached(), drawn, "a second scene on the map sees the first one's tiles");
+    assert_eq!(c.tiles_cached(), 0, "another map (even an equal one) has its own cache");
+    // From another thread too.
+    let m2 = map.clone();
+    let seen = std::thread::spawn(move || Scene::without_model(m2, spec(), SceneConfig::default()).tiles_cached()).join().unwrap();
+    assert_eq!(seen, drawn);
+    drop((a, b));
+    assert_eq!(Scene::without_model(map.clone(), spec(), SceneConfig::default()).tiles_cached(), drawn, "kept while the map lives");
+    let cache = TileCache::for_map(&map);
+    drop(map);
+    TileCache::release_unused();
+    assert_eq!(std::sync::Arc::strong_count(&cache), 1, "the map is gone: the renderer let go of its tiles");
+    drop((c, other_map));
 }

@@ -260,6 +260,8 @@ pub unsafe extern "C" fn citra_map_from_geometry(geometry: *const citra_map_geom
 pub unsafe extern "C" fn citra_map_free(map: *mut citra_map) -> citra_status {
     boundary(|| {
         if free_handle(map) {
+            // The renderer's tiles of a map no scene holds go with it.
+            crate::render::tiles::TileCache::release_unused();
             Ok(())
         } else {
             Err(CError::new(citra_status::InvalidHandle, "map is not a live handle (freed already?)"))

@@ -280,6 +280,8 @@ pub unsafe extern "C" fn citra_scene_new_render_only(map: *const citra_map, rast
 pub unsafe extern "C" fn citra_scene_free(scene: *mut citra_scene) -> citra_status {
     boundary(|| {
         if free_handle(scene) {
+            // Its map's tiles go too when this scene held the map last.
+            crate::render::tiles::TileCache::release_unused();
             Ok(())
         } else {
             Err(CError::new(citra_status::InvalidHandle, "scene is not a live handle (freed already?)"))

@@ -24,7 +24,6 @@ mod sumo_lanes;
 
 use crate::error::{Error, Result};
 use crate::geometry::{distance_to_polygon_boundary, distance_to_segment, point_in_polygon, Aabb, OrientedBox, Vec2};
-use crate::render::tiles::TileCache;
 pub use index::GridIndex;
 pub use lanes::{Lane, LanePosition};
 use interior::InteriorGrid;
@@ -138,7 +137,7 @@ pub struct LoadOptions {
 }
 
 /// A validated map with a spatial index; immutable and shareable across
-/// threads (`Arc<Map>`), scenes and the renderer's tile cache.
+/// threads and scenes (`Arc<Map>`).
 #[derive(Debug)]
 pub struct Map {
     /// Where it came from, for messages ("file.net.xml", "geometry").
@@ -161,8 +160,6 @@ pub struct Map {
     drivable_boxes: Vec<Aabb>,
     boundary_index: GridIndex,
     stop_line_index: GridIndex,
-    /// Rasterised static layers, made lazily per resolution (see render::tiles).
-    pub(crate) tiles: TileCache,
 }
 
 /// Index cell size in metres: a few lanes wide, so a query touches few cells.
@@ -281,13 +278,7 @@ impl Map {
             drivable_boxes,
             boundary_index,
             stop_line_index,
-            tiles: TileCache::default(),
         })
-    }
-
-    /// Number of rasterised tiles held (all resolutions).
-    pub fn tiles_cached(&self) -> usize {
-        self.tiles.len()
     }
 
     /// Index of a light id, if the map has it.

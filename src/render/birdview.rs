@@ -4,7 +4,7 @@ use crate::geometry::{Aabb, OrientedBox, Vec2};
 use crate::map::{LightState, Map};
 use crate::render::coverage::Plane;
 use crate::render::spec::{Channel, RasterSpec};
-use crate::render::tiles::{TileStyle, TileWindow};
+use crate::render::tiles::{TileCache, TileStyle, TileWindow};
 
 /// Stop lines are drawn as bars this thick (metres) across the lane.
 pub const STOP_LINE_THICKNESS_M: f64 = 1.0;
@@ -17,6 +17,8 @@ pub type AgentShape = OrientedBox;
 /// Everything one birdview shows.
 pub struct BirdviewInput<'a> {
     pub map: &'a Map,
+    /// The map's tile cache (scenes share [`TileCache::for_map`]'s).
+    pub tiles: &'a TileCache,
     pub ego: OrientedBox,
     /// Other agents; those out of view are skipped cheaply.
     pub others: &'a [AgentShape],
@@ -122,14 +124,14 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         }
     }
     if static_planes.iter().any(|p| p.is_some()) {
-        sample_static(spec, &frame, input.map, &view, out, static_planes);
+        sample_static(spec, &frame, input.map, input.tiles, &view, out, static_planes);
     }
 }
 
 /// Resamples the map tiles under every pixel centre.
-fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, view: &Aabb, out: &mut [f32], planes: [Option<usize>; 2]) {
+fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCache, view: &Aabb, out: &mut [f32], planes: [Option<usize>; 2]) {
     let style = TileStyle::for_birdview(spec.meters_per_pixel);
-    let Some(window) = TileWindow::new(map, style, view) else {
+    let Some(window) = TileWindow::new(map, tiles, style, view) else {
         // Nothing of the map in view: the static planes are empty.
         for b in planes.iter().flatten() {
             out[*b..*b + spec.plane_len()].iter_mut().for_each(|v| *v = 0.0);

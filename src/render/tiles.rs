@@ -4,10 +4,12 @@
 //! than the bilinear lookups that replace it.
 //!
 //! Tiles are made lazily, the first time a view touches them, and kept per
-//! map in a cache shared by every scene and thread using that map.
+//! map in a cache the renderer owns: [`TileCache::for_map`] hands every scene
+//! and thread on one map the same cache, which lives as long as the map (the
+//! map itself knows nothing of rendering).
 
 use std::collections::HashMap;
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock, Weak};
 
 use tiny_skia::{FillRule, Mask, PathBuilder, Stroke, StrokeDash, Transform};
 
@@ -47,10 +49,22 @@ struct TileKey {
     j: i64,
 }
 
-/// Per-map cache of rendered tiles, keyed by resolution.
+/// One map's rendered tiles, keyed by resolution. A cache holds tiles of
+/// one map only: pass it the same map every time (scenes get theirs from
+/// [`TileCache::for_map`]).
 #[derive(Debug, Default)]
 pub struct TileCache {
     tiles: RwLock<HashMap<TileKey, Arc<Tile>>>,
+}
+
+/// The shared cache of every map that a scene has rendered: one entry per
+/// map, dropped once the map is gone (see [`TileCache::release_unused`]).
+/// The `Weak` keeps the map's allocation, so its address cannot be reused
+/// by another map while the entry exists.
+static SHARED: Mutex<Vec<(Weak<Map>, Arc<TileCache>)>> = Mutex::new(Vec::new());
+
+fn shared() -> std::sync::MutexGuard<'static, Vec<(Weak<Map>, Arc<TileCache>)>> {
+    SHARED.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Texel size and line width of one raster resolution.
@@ -71,7 +85,28 @@ impl TileStyle {
 }
 
 impl TileCache {
-    /// The tile (i, j) at `style`, rendering it if needed.
+    /// The cache of `map` shared by every scene and thread that renders it;
+    /// made on first use and kept while the map lives, so that scenes made
+    /// one after another on a map find its tiles drawn already.
+    pub fn for_map(map: &Arc<Map>) -> Arc<TileCache> {
+        let mut all = shared();
+        all.retain(|(m, _)| m.strong_count() > 0);
+        if let Some((_, cache)) = all.iter().find(|(m, _)| std::ptr::eq(m.as_ptr(), Arc::as_ptr(map))) {
+            return cache.clone();
+        }
+        let cache = Arc::new(TileCache::default());
+        all.push((Arc::downgrade(map), cache.clone()));
+        cache
+    }
+
+    /// Frees the tiles of maps that no longer exist. [`TileCache::for_map`]
+    /// does it too; the C API calls it after freeing a map or a scene, so
+    /// that a host's freed map takes its tiles with it at once.
+    pub fn release_unused() {
+        shared().retain(|(m, _)| m.strong_count() > 0);
+    }
+
+    /// The tile (i, j) at `style` of `map`, rendering it if needed.
     pub fn get(&self, map: &Map, style: TileStyle, i: i64, j: i64) -> Arc<Tile> {
         let key = TileKey { texel_bits: style.texel.to_bits(), line_bits: style.line_width.to_bits(), i, j };
         if let Some(t) = self.tiles.read().unwrap_or_else(|e| e.into_inner()).get(&key) {
@@ -85,8 +120,14 @@ impl TileCache {
         w.entry(key).or_insert(tile).clone()
     }
 
+    /// Tiles held (all resolutions).
     pub fn len(&self) -> usize {
         self.tiles.read().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    /// Whether no tile is held.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }
 
@@ -194,7 +235,8 @@ pub struct TileWindow {
 const MAX_WINDOW_TILES: i64 = 16;
 
 impl TileWindow {
-    pub fn new(map: &Map, style: TileStyle, area: &Aabb) -> Option<TileWindow> {
+    /// The tiles of `map` (from `cache`, drawn there if needed) that `area` touches.
+    pub fn new(map: &Map, cache: &TileCache, style: TileStyle, area: &Aabb) -> Option<TileWindow> {
         let side = TILE as f64 * style.texel;
         if !(area.min.is_finite() && area.max.is_finite()) || !area.intersects(&map.bounds.expanded(side)) {
             return None;
@@ -210,7 +252,7 @@ impl TileWindow {
         let mut tiles = Vec::with_capacity((cols * rows) as usize);
         for j in j0..=j1 {
             for i in i0..=i1 {
-                tiles.push(map.tiles.get(map, style, i, j));
+                tiles.push(cache.get(map, style, i, j));
             }
         }
         Some(TileWindow { style, i0, j0, cols, rows, tiles })

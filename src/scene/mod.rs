@@ -15,6 +15,7 @@ use crate::map::{LightState, Map};
 use crate::model::spec::{DT, WAYPOINT_RADIUS};
 use crate::model::{Model, StepInputs};
 use crate::render::topdown::{render_topdown, AgentStyle, TopdownAgent, TopdownView};
+use crate::render::tiles::TileCache;
 use crate::render::{render_birdview, BirdviewInput, RasterSpec};
 pub use agent::{Agent, AgentConfig, ControlMode, InfractionTotals, Infractions};
 
@@ -37,6 +38,8 @@ pub struct SceneConfig {
 /// Agents on a map, stepped by a model.
 pub struct Scene {
     map: Arc<Map>,
+    /// The map's rendered tiles, shared with every other scene on the map.
+    tiles: Arc<TileCache>,
     model: Option<Arc<Model>>,
     raster: RasterSpec,
     config: SceneConfig,
@@ -83,7 +86,8 @@ impl Scene {
 
     fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, config: SceneConfig) -> Scene {
         let lights = vec![LightState::Off; map.light_ids.len()];
-        Scene { map, model, raster, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default() }
+        let tiles = TileCache::for_map(&map);
+        Scene { map, tiles, model, raster, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default() }
     }
 
     pub fn map(&self) -> &Arc<Map> {
@@ -94,6 +98,10 @@ impl Scene {
     }
     pub fn raster(&self) -> &RasterSpec {
         &self.raster
+    }
+    /// Map tiles rendered so far (shared by every scene on this map).
+    pub fn tiles_cached(&self) -> usize {
+        self.tiles.len()
     }
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
@@ -286,6 +294,7 @@ impl Scene {
         let a = &self.agents[&id];
         let input = BirdviewInput {
             map: &self.map,
+            tiles: &self.tiles,
             ego: a.shape(),
             others: &others,
             waypoint: a.current_waypoint(),
@@ -363,6 +372,7 @@ impl Scene {
             let a = &self.agents[id];
             let input = BirdviewInput {
                 map: &self.map,
+                tiles: &self.tiles,
                 ego: a.shape(),
                 others: &s.others,
                 waypoint: a.current_waypoint(),
