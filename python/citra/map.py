@@ -18,11 +18,14 @@ _FORMATS = {"sumo": ".net.xml", "lanelet2": ".osm", "json": ".json"}
 
 
 def _format_of(path: Path) -> str:
+    # A gzipped file (x.net.xml.gz) is read as it is: the library finds gzip
+    # by its magic bytes, so only the ending before ".gz" names the format.
+    name = path.name[:-3] if path.name.endswith(".gz") else path.name
     for fmt, ending in _FORMATS.items():
-        if path.name.endswith(ending):
+        if name.endswith(ending):
             return fmt
     raise CitraError(Status.INVALID_ARGUMENT, f"{path}: unknown map format (expected .net.xml, .osm or .json, "
-                     "or pass format=)", "loading a map")
+                     "each optionally gzipped (.gz), or pass format=)", "loading a map")
 
 
 def _points(points, what: str) -> np.ndarray:
@@ -65,8 +68,8 @@ class Map(Handle):
     @classmethod
     def load(cls, path: str | os.PathLike, *, format: str | None = None, left_handed: bool = False,
              origin_lat: float = 0.0, origin_lon: float = 0.0) -> "Map":
-        """Loads a map file. `format` ("sumo", "lanelet2" or "json") defaults to
-        the file name's ending. `left_handed`: the source has y south (CARLA);
+        """Loads a map file, plain or gzipped. `format` ("sumo", "lanelet2" or
+        "json") defaults to the file name's ending (".gz" aside). `left_handed`: the source has y south (CARLA);
         y is mirrored. `origin_lat`/`origin_lon`: Lanelet2's projection origin
         for nodes without local coordinates."""
         path = Path(path)

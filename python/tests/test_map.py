@@ -17,6 +17,12 @@ def test_each_format_loads_by_its_file_name(lib_available, name, lights):
         assert len(m.light_ids) == lights
 
 
+@pytest.mark.parametrize("name", ["tiny.net.xml", "tiny.osm", "lanes.json"])
+def test_gzipped_maps_load_by_the_name_before_gz(lib_available, name):
+    plain, gz = citra.Map.load(MAPS / name), citra.Map.load(MAPS / f"{name}.gz")
+    assert gz.light_ids == plain.light_ids and tuple(gz.bounds) == tuple(plain.bounds)
+
+
 def test_json_map_lists_its_lights(lib_available):
     assert citra.Map.load(MAPS / "tiny.json").light_ids == ["west", "north"]
 
@@ -31,7 +37,7 @@ def test_format_can_be_named(lib_available, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["bad_truncated.net.xml", "bad_truncated.osm", "bad_truncated.json",
-                                  "bad_unknown_field.json"])
+                                  "bad_unknown_field.json", "bad_truncated.net.xml.gz"])
 def test_malformed_maps_are_map_format_errors(lib_available, name):
     with pytest.raises(CitraError) as e:
         citra.Map.load(MAPS / name)

@@ -151,9 +151,18 @@ fn load(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citr
 /// elements lights with stop lines. Nodes with `local_x`/`local_y` tags use
 /// them; others are projected from lat/lon like lanelet2's UtmProjector with
 /// the origin in `opts` (NULL = defaults: origin 0,0, right-handed).
+/// Lanelet2 has no light timing: the lights show CITRA_LIGHT_STATE_OFF (not
+/// drawn, never run) until the host sets them.
+///
+/// Every file loader reads gzipped files too (`.osm.gz`, `.net.xml.gz`,
+/// `.json.gz`; found by the gzip magic bytes, whatever the name), with the
+/// same 1 GiB cap on what they decompress to as on plain files: past it,
+/// CITRA_STATUS_IO (a gzip bomb stops there); corrupt or truncated gzip
+/// data gives CITRA_STATUS_MAP_FORMAT.
 /// On success the caller owns `*out` (release with citra_map_free); on error
-/// CITRA_STATUS_IO or CITRA_STATUS_MAP_FORMAT with a message naming the file
-/// and the fault, and `*out` is unchanged.
+/// CITRA_STATUS_IO (missing, not a regular file, over 1 GiB) or
+/// CITRA_STATUS_MAP_FORMAT with a message naming the file and the fault,
+/// and `*out` is unchanged.
 ///
 /// # Safety
 /// `path` is NUL-terminated; `opts` is NULL or readable; `out` is writable.
@@ -167,7 +176,8 @@ pub unsafe extern "C" fn citra_map_load_lanelet2(path: *const c_char, opts: *con
 /// (`tl`, `linkIndex`) a light with id "TLID:INDEX" and a stop line at the
 /// end of its incoming lane, `tlLogic` programs the light programs.
 /// Coordinates stay SUMO's network coordinates (as TraCI and FCD output use).
-/// Ownership and errors as citra_map_load_lanelet2.
+/// Gzipped nets (`.net.xml.gz`) load as they are. Ownership and errors as
+/// citra_map_load_lanelet2.
 ///
 /// # Safety
 /// As citra_map_load_lanelet2.

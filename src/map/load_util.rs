@@ -7,11 +7,12 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::geometry::Vec2;
 
-/// Reads a map file as UTF-8. Returns the text and the source name used in
-/// messages (the path as given).
+/// Reads a map file as UTF-8, decompressing gzip data (found by its magic
+/// bytes, so `x.net.xml.gz` and a gzipped file under any name both load).
+/// Returns the text and the source name used in messages (the path as given).
 pub(crate) fn read_map_file(path: &Path) -> Result<(String, String)> {
     let source = path.display().to_string();
-    let bytes = crate::files::read_regular_file(path, crate::files::MAX_MAP_FILE_BYTES, "map file")?;
+    let (bytes, _) = crate::files::read_maybe_gzipped(path, crate::files::MAX_MAP_FILE_BYTES, crate::files::MAX_DECOMPRESSED_MAP_BYTES, "map file")?;
     let text = String::from_utf8(bytes)
         .map_err(|e| format_error(&source, format!("not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to())))?;
     Ok((text, source))
@@ -159,6 +160,33 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Gzipped fixtures load to the same maps as the plain ones, through
+    /// every loader; gzip is found by its magic bytes, not the name; a
+    /// truncated gzip is a format error naming the file.
+    #[test]
+    fn gzipped_maps_load_like_plain_ones() {
+        use crate::map::load_util::test_support::fixture;
+        type Load = fn(&std::path::Path, &LoadOptions) -> crate::error::Result<super::super::Map>;
+        let cases: [(&str, Load); 3] = [("tiny.net.xml", sumo::load_file), ("tiny.osm", lanelet2::load_file), ("lanes.json", json::load_file)];
+        let dir = std::env::temp_dir().join(format!("citra-gz-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, load) in cases {
+            let opts = LoadOptions::default();
+            let plain = load(&fixture(name), &opts).unwrap();
+            let gz = load(&fixture(&format!("{name}.gz")), &opts).unwrap_or_else(|e| panic!("{name}.gz: {}", e.message));
+            assert_eq!(json::to_string(&plain), json::to_string(&gz), "{name}");
+            assert_eq!(gz.source, fixture(&format!("{name}.gz")).display().to_string());
+            // Gzip data under the plain name loads too.
+            let renamed = dir.join(name);
+            std::fs::copy(fixture(&format!("{name}.gz")), &renamed).unwrap();
+            assert_eq!(json::to_string(&load(&renamed, &opts).unwrap()), json::to_string(&plain), "{name} renamed");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+        let e = sumo::load_file(&fixture("bad_truncated.net.xml.gz"), &LoadOptions::default()).unwrap_err();
+        assert_eq!(e.kind, crate::error::ErrorKind::MapFormat);
+        assert!(e.message.contains("bad_truncated.net.xml.gz: cannot decompress"), "{}", e.message);
     }
 
     /// 30,000 nested elements (a few hundred KB) used to overflow the stack;

@@ -159,6 +159,28 @@ static void lanes(const char *root, citra_map *no_lanes) {
   EXPECT(len == 0);
 }
 
+/* Gzipped maps load through every loader (issue 12 item 8); a truncated
+ * gzip is a format error naming the file. */
+static void gzipped(const char *root) {
+  static const char *names[3] = {"tiny.net.xml.gz", "tiny.osm.gz", "lanes.json.gz"};
+  typedef citra_status (*loader)(const char *, const citra_map_options *, citra_map **);
+  loader loaders[3] = {citra_map_load_sumo, citra_map_load_lanelet2, citra_map_load_json};
+  char path[4096];
+  for (int k = 0; k < 3; k++) {
+    snprintf(path, sizeof path, "%s/tests/fixtures/maps/%s", root, names[k]);
+    citra_map *map = NULL;
+    EXPECT_STATUS(loaders[k](path, NULL, &map), CITRA_STATUS_OK);
+    size_t n = 0;
+    EXPECT_STATUS(citra_map_lane_count(map, &n), CITRA_STATUS_OK);
+    EXPECT(n > 0);
+    EXPECT_STATUS(citra_map_free(map), CITRA_STATUS_OK);
+  }
+  snprintf(path, sizeof path, "%s/tests/fixtures/maps/bad_truncated.net.xml.gz", root);
+  citra_map *bad = NULL;
+  EXPECT_STATUS(citra_map_load_sumo(path, NULL, &bad), CITRA_STATUS_MAP_FORMAT);
+  EXPECT(bad == NULL && strstr(citra_last_error_message(), "bad_truncated.net.xml.gz") != NULL);
+}
+
 int main(int argc, char **argv) {
   if (argc < 2) {
     fprintf(stderr, "usage: test_api REPO_ROOT\n");
@@ -197,6 +219,7 @@ int main(int argc, char **argv) {
   EXPECT(strcmp(id_buf, "L") == 0);
   EXPECT_STATUS(citra_map_light_id(map, 1, id_buf, sizeof id_buf, NULL), CITRA_STATUS_INVALID_ARGUMENT);
   lanes(argv[1], map);
+  gzipped(argv[1]);
 
   citra_scene_config cfg = {.seed = 5};
   citra_scene *scene = NULL;
