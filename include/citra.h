@@ -202,6 +202,60 @@ typedef struct citra_model citra_model;
 typedef struct citra_scene citra_scene;
 
 /**
+ * An agent's body.
+ */
+typedef struct {
+  /**
+   * Box length, metres.
+   */
+  double length;
+  /**
+   * Box width, metres.
+   */
+  double width;
+  /**
+   * Distance from the box centre back to the rear axle, metres (> 0).
+   */
+  double rear_axle_offset;
+} citra_agent_config;
+
+/**
+ * An agent's kinematic state: box centre, heading, speed.
+ */
+typedef struct {
+  /**
+   * Box centre, metres east.
+   */
+  double x;
+  /**
+   * Box centre, metres north.
+   */
+  double y;
+  /**
+   * Radians counter-clockwise from +x (east).
+   */
+  double heading;
+  /**
+   * m/s, >= 0 (agents do not reverse).
+   */
+  double speed;
+} citra_agent_state;
+
+/**
+ * A point in the map frame (metres, x east, y north).
+ */
+typedef struct {
+  /**
+   * Metres east.
+   */
+  double x;
+  /**
+   * Metres north.
+   */
+  double y;
+} citra_point;
+
+/**
  * Facts about one lane, filled by citra_map_lane_info. This struct may
  * grow in later versions: set `size` to `sizeof(citra_lane_info)` before
  * the call; the library fills only the fields that fit in `size` bytes.
@@ -252,20 +306,6 @@ typedef struct {
    */
   size_t right;
 } citra_lane_info;
-
-/**
- * A point in the map frame (metres, x east, y north).
- */
-typedef struct {
-  /**
-   * Metres east.
-   */
-  double x;
-  /**
-   * Metres north.
-   */
-  double y;
-} citra_point;
 
 /**
  * A position and heading in the map frame.
@@ -566,104 +606,6 @@ typedef struct {
 } citra_view;
 
 /**
- * Scene settings.
- */
-typedef struct {
-  /**
-   * Seeds the model's latent noise: the same seed and calls repeat a run bit for bit.
-   */
-  uint64_t seed;
-} citra_scene_config;
-
-/**
- * An agent's body.
- */
-typedef struct {
-  /**
-   * Box length, metres.
-   */
-  double length;
-  /**
-   * Box width, metres.
-   */
-  double width;
-  /**
-   * Distance from the box centre back to the rear axle, metres (> 0).
-   */
-  double rear_axle_offset;
-} citra_agent_config;
-
-/**
- * A raster spec for scenes without a model (rendering only).
- */
-typedef struct {
-  /**
-   * Pixels across.
-   */
-  uint32_t width;
-  /**
-   * Pixels down.
-   */
-  uint32_t height;
-  /**
-   * Metres per pixel.
-   */
-  double meters_per_pixel;
-  /**
-   * The ego's column (pixel coordinate).
-   */
-  double ego_col;
-  /**
-   * The ego's row (pixel coordinate).
-   */
-  double ego_row;
-  /**
-   * Comma-separated channel names, e.g. "drivable_area,ego,waypoint".
-   */
-  const char *channels;
-} citra_raster_spec;
-
-/**
- * An agent's kinematic state: box centre, heading, speed.
- */
-typedef struct {
-  /**
-   * Box centre, metres east.
-   */
-  double x;
-  /**
-   * Box centre, metres north.
-   */
-  double y;
-  /**
-   * Radians counter-clockwise from +x (east).
-   */
-  double heading;
-  /**
-   * m/s, >= 0 (agents do not reverse).
-   */
-  double speed;
-} citra_agent_state;
-
-/**
- * How long the last step's parts took, seconds.
- */
-typedef struct {
-  /**
-   * Rendering the birdviews.
-   */
-  double render;
-  /**
-   * The model call.
-   */
-  double model;
-  /**
-   * Kinematics, conditions and infraction checks.
-   */
-  double kinematics_and_checks;
-} citra_step_timings;
-
-/**
  * Everything about one agent after the last step.
  */
 typedef struct {
@@ -734,6 +676,64 @@ typedef struct {
 } citra_agent_report;
 
 /**
+ * Scene settings.
+ */
+typedef struct {
+  /**
+   * Seeds the model's latent noise: the same seed and calls repeat a run bit for bit.
+   */
+  uint64_t seed;
+} citra_scene_config;
+
+/**
+ * A raster spec for scenes without a model (rendering only).
+ */
+typedef struct {
+  /**
+   * Pixels across.
+   */
+  uint32_t width;
+  /**
+   * Pixels down.
+   */
+  uint32_t height;
+  /**
+   * Metres per pixel.
+   */
+  double meters_per_pixel;
+  /**
+   * The ego's column (pixel coordinate).
+   */
+  double ego_col;
+  /**
+   * The ego's row (pixel coordinate).
+   */
+  double ego_row;
+  /**
+   * Comma-separated channel names, e.g. "drivable_area,ego,waypoint".
+   */
+  const char *channels;
+} citra_raster_spec;
+
+/**
+ * How long the last step's parts took, seconds.
+ */
+typedef struct {
+  /**
+   * Rendering the birdviews.
+   */
+  double render;
+  /**
+   * The model call.
+   */
+  double model;
+  /**
+   * Kinematics, conditions and infraction checks.
+   */
+  double kinematics_and_checks;
+} citra_step_timings;
+
+/**
  * What citra_map_sample_spawns places. This struct may grow in later
  * versions: set `size = sizeof(citra_spawn_options)`, then fill it with
  * citra_spawn_options_default and change what you need.
@@ -786,6 +786,123 @@ typedef struct {
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
+
+/**
+ * Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the centre.
+ *
+ * # Safety
+ * `out` is writable.
+ */
+citra_status citra_agent_config_default(citra_agent_config *out);
+
+/**
+ * Adds an agent with body `config` (NULL = default car), initial `state`
+ * and control `mode` (a citra_control_mode). `*out_id` receives its id;
+ * ids start at 1 and are never reused in a scene. Its recurrent state
+ * starts at zero; it has no waypoints and no target speed.
+ *
+ * # Safety
+ * `scene` is live; `config` NULL or readable; `state` readable; `out_id` writable.
+ */
+citra_status citra_scene_add_agent(citra_scene *scene,
+                                   const citra_agent_config *config,
+                                   const citra_agent_state *initial,
+                                   uint32_t mode_value,
+                                   uint64_t *out_id);
+
+/**
+ * Removes an agent. CITRA_STATUS_NOT_FOUND for an unknown id.
+ *
+ * # Safety
+ * `scene` is live.
+ */
+citra_status citra_scene_remove_agent(citra_scene *scene, uint64_t id);
+
+/**
+ * Sets an agent's state: host-driven agents before each step; for a
+ * model-driven agent it is a teleport (its recurrent state is kept).
+ *
+ * # Safety
+ * `scene` is live; `state` readable.
+ */
+citra_status citra_scene_set_agent_state(citra_scene *scene,
+                                         uint64_t id,
+                                         const citra_agent_state *new_state);
+
+/**
+ * Sets the states of `count` agents at once (`ids[k]` gets `states[k]`), as
+ * a host does for its agents every step. All are checked first: on error
+ * no state changes.
+ *
+ * # Safety
+ * `scene` is live; `ids` and `states` hold `count` elements (NULL when 0).
+ */
+citra_status citra_scene_set_agent_states(citra_scene *scene,
+                                          const uint64_t *ids,
+                                          const citra_agent_state *states,
+                                          size_t count);
+
+/**
+ * Switches who drives an agent (`mode` is a citra_control_mode).
+ *
+ * # Safety
+ * `scene` is live.
+ */
+citra_status citra_scene_set_control_mode(citra_scene *scene, uint64_t id, uint32_t mode_value);
+
+/**
+ * Exports an agent's recurrent state into `out` (`len` must equal the
+ * model's recurrent_size; see citra_model_info), for checkpoints.
+ *
+ * # Safety
+ * `scene` is live; `out` holds `len` floats.
+ */
+citra_status citra_scene_get_recurrent_state(const citra_scene *scene,
+                                             uint64_t id,
+                                             float *out,
+                                             size_t len);
+
+/**
+ * Imports an agent's recurrent state (`len` floats, finite, the model's
+ * recurrent_size).
+ *
+ * # Safety
+ * `scene` is live; `values` holds `len` floats.
+ */
+citra_status citra_scene_set_recurrent_state(citra_scene *scene,
+                                             uint64_t id,
+                                             const float *values,
+                                             size_t len);
+
+/**
+ * Replaces an agent's waypoints with `count` points (copied; 0 clears).
+ * The first is shown to the model until the agent comes within 2 m, then
+ * the next, in order.
+ *
+ * # Safety
+ * `scene` is live; `points` holds `count` points (NULL when 0).
+ */
+citra_status citra_scene_set_waypoints(citra_scene *scene,
+                                       uint64_t id,
+                                       const citra_point *points,
+                                       size_t count);
+
+/**
+ * Sets an agent's target speed in m/s (0 to 200). It counts as reached
+ * within 1 m/s.
+ *
+ * # Safety
+ * `scene` is live.
+ */
+citra_status citra_scene_set_target_speed(citra_scene *scene, uint64_t id, double speed);
+
+/**
+ * Clears an agent's target speed: it returns to the model's prior behaviour.
+ *
+ * # Safety
+ * `scene` is live.
+ */
+citra_status citra_scene_clear_target_speed(citra_scene *scene, uint64_t id);
 
 /**
  * The number of lanes (0 for maps from host geometry, which has none).
@@ -941,6 +1058,38 @@ citra_status citra_map_light_stop_lines(const citra_map *map,
  * `map` is live; `out` is writable.
  */
 citra_status citra_map_light_position(const citra_map *map, size_t light, citra_point *out);
+
+/**
+ * Sets one traffic light (`state` is a citra_light_state). Setting any
+ * light hands all lights to the host (stops the map's programs).
+ * CITRA_STATUS_NOT_FOUND when the map has no such light.
+ *
+ * # Safety
+ * `scene` is live; `light_id` is NUL-terminated.
+ */
+citra_status citra_scene_set_light_state(citra_scene *scene,
+                                         const char *light_id,
+                                         uint32_t state_value);
+
+/**
+ * Sets every light of the map at once: `states[k]` (a citra_light_state)
+ * for light index k (see citra_map_light_id); `count` must be the map's
+ * light count. Hands the lights to the host like citra_scene_set_light_state.
+ *
+ * # Safety
+ * `scene` is live; `states` holds `count` values (NULL when 0).
+ */
+citra_status citra_scene_set_light_states(citra_scene *scene, const uint32_t *states, size_t count);
+
+/**
+ * Lets the map's own light programs run every light (`on` = true) from
+ * scene time, or hands them back to the host (false). Maps without
+ * programs give CITRA_STATUS_INVALID_ARGUMENT for true.
+ *
+ * # Safety
+ * `scene` is live.
+ */
+citra_status citra_scene_run_light_programs(citra_scene *scene, bool on);
 
 /**
  * Loads a Lanelet2 `.osm` map: lanelets become lane polygons (drivable area
@@ -1183,6 +1332,27 @@ citra_status citra_scene_write_png(const citra_scene *scene_ptr,
                                    const char *path);
 
 /**
+ * One agent's report.
+ *
+ * # Safety
+ * `scene` is live; `out` writable.
+ */
+citra_status citra_scene_get_agent(const citra_scene *scene, uint64_t id, citra_agent_report *out);
+
+/**
+ * Reports of all agents in ascending id order into `out` (room for
+ * `capacity`); `*out_len` receives the number of agents. With too little
+ * room: CITRA_STATUS_BUFFER_TOO_SMALL, `*out_len` set, `out` unchanged.
+ *
+ * # Safety
+ * `scene` is live; `out` holds `capacity` reports; `out_len` writable.
+ */
+citra_status citra_scene_get_agents(const citra_scene *scene,
+                                    citra_agent_report *out,
+                                    size_t capacity,
+                                    size_t *out_len);
+
+/**
  * The loaded library's version, "MAJOR.MINOR.PATCH" (static, never NULL).
  * Compare with the CITRA_VERSION_* macros to detect a header/library mismatch.
  */
@@ -1234,14 +1404,6 @@ citra_status citra_contract_json(char *buf, size_t capacity, size_t *out_len);
 citra_status citra_scene_config_default(citra_scene_config *out);
 
 /**
- * Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the centre.
- *
- * # Safety
- * `out` is writable.
- */
-citra_status citra_agent_config_default(citra_agent_config *out);
-
-/**
  * Makes a scene on `map`, stepped by `model`, with `config` (NULL =
  * defaults). The scene keeps its own references to the map and model.
  * On success the caller owns `*out` and must release it with
@@ -1279,123 +1441,6 @@ citra_status citra_scene_new_render_only(const citra_map *map,
 citra_status citra_scene_free(citra_scene *scene);
 
 /**
- * Adds an agent with body `config` (NULL = default car), initial `state`
- * and control `mode` (a citra_control_mode). `*out_id` receives its id;
- * ids start at 1 and are never reused in a scene. Its recurrent state
- * starts at zero; it has no waypoints and no target speed.
- *
- * # Safety
- * `scene` is live; `config` NULL or readable; `state` readable; `out_id` writable.
- */
-citra_status citra_scene_add_agent(citra_scene *scene,
-                                   const citra_agent_config *config,
-                                   const citra_agent_state *initial,
-                                   uint32_t mode_value,
-                                   uint64_t *out_id);
-
-/**
- * Removes an agent. CITRA_STATUS_NOT_FOUND for an unknown id.
- *
- * # Safety
- * `scene` is live.
- */
-citra_status citra_scene_remove_agent(citra_scene *scene, uint64_t id);
-
-/**
- * Sets an agent's state: host-driven agents before each step; for a
- * model-driven agent it is a teleport (its recurrent state is kept).
- *
- * # Safety
- * `scene` is live; `state` readable.
- */
-citra_status citra_scene_set_agent_state(citra_scene *scene,
-                                         uint64_t id,
-                                         const citra_agent_state *new_state);
-
-/**
- * Sets the states of `count` agents at once (`ids[k]` gets `states[k]`), as
- * a host does for its agents every step. All are checked first: on error
- * no state changes.
- *
- * # Safety
- * `scene` is live; `ids` and `states` hold `count` elements (NULL when 0).
- */
-citra_status citra_scene_set_agent_states(citra_scene *scene,
-                                          const uint64_t *ids,
-                                          const citra_agent_state *states,
-                                          size_t count);
-
-/**
- * Sets every light of the map at once: `states[k]` (a citra_light_state)
- * for light index k (see citra_map_light_id); `count` must be the map's
- * light count. Hands the lights to the host like citra_scene_set_light_state.
- *
- * # Safety
- * `scene` is live; `states` holds `count` values (NULL when 0).
- */
-citra_status citra_scene_set_light_states(citra_scene *scene, const uint32_t *states, size_t count);
-
-/**
- * Switches who drives an agent (`mode` is a citra_control_mode).
- *
- * # Safety
- * `scene` is live.
- */
-citra_status citra_scene_set_control_mode(citra_scene *scene, uint64_t id, uint32_t mode_value);
-
-/**
- * Replaces an agent's waypoints with `count` points (copied; 0 clears).
- * The first is shown to the model until the agent comes within 2 m, then
- * the next, in order.
- *
- * # Safety
- * `scene` is live; `points` holds `count` points (NULL when 0).
- */
-citra_status citra_scene_set_waypoints(citra_scene *scene,
-                                       uint64_t id,
-                                       const citra_point *points,
-                                       size_t count);
-
-/**
- * Sets an agent's target speed in m/s (0 to 200). It counts as reached
- * within 1 m/s.
- *
- * # Safety
- * `scene` is live.
- */
-citra_status citra_scene_set_target_speed(citra_scene *scene, uint64_t id, double speed);
-
-/**
- * Clears an agent's target speed: it returns to the model's prior behaviour.
- *
- * # Safety
- * `scene` is live.
- */
-citra_status citra_scene_clear_target_speed(citra_scene *scene, uint64_t id);
-
-/**
- * Sets one traffic light (`state` is a citra_light_state). Setting any
- * light hands all lights to the host (stops the map's programs).
- * CITRA_STATUS_NOT_FOUND when the map has no such light.
- *
- * # Safety
- * `scene` is live; `light_id` is NUL-terminated.
- */
-citra_status citra_scene_set_light_state(citra_scene *scene,
-                                         const char *light_id,
-                                         uint32_t state_value);
-
-/**
- * Lets the map's own light programs run every light (`on` = true) from
- * scene time, or hands them back to the host (false). Maps without
- * programs give CITRA_STATUS_INVALID_ARGUMENT for true.
- *
- * # Safety
- * `scene` is live.
- */
-citra_status citra_scene_run_light_programs(citra_scene *scene, bool on);
-
-/**
  * Advances the scene by 0.1 s: renders every model-driven agent's
  * birdview, runs the model once for all of them, moves them with the
  * kinematic bicycle model, advances waypoints and target speeds, and checks
@@ -1414,51 +1459,6 @@ citra_status citra_scene_step(citra_scene *scene, citra_step_timings *timings);
  * `scene` is live; the out-pointers are NULL or writable.
  */
 citra_status citra_scene_counts(const citra_scene *scene, uint64_t *out_steps, size_t *out_agents);
-
-/**
- * One agent's report.
- *
- * # Safety
- * `scene` is live; `out` writable.
- */
-citra_status citra_scene_get_agent(const citra_scene *scene, uint64_t id, citra_agent_report *out);
-
-/**
- * Reports of all agents in ascending id order into `out` (room for
- * `capacity`); `*out_len` receives the number of agents. With too little
- * room: CITRA_STATUS_BUFFER_TOO_SMALL, `*out_len` set, `out` unchanged.
- *
- * # Safety
- * `scene` is live; `out` holds `capacity` reports; `out_len` writable.
- */
-citra_status citra_scene_get_agents(const citra_scene *scene,
-                                    citra_agent_report *out,
-                                    size_t capacity,
-                                    size_t *out_len);
-
-/**
- * Exports an agent's recurrent state into `out` (`len` must equal the
- * model's recurrent_size; see citra_model_info), for checkpoints.
- *
- * # Safety
- * `scene` is live; `out` holds `len` floats.
- */
-citra_status citra_scene_get_recurrent_state(const citra_scene *scene,
-                                             uint64_t id,
-                                             float *out,
-                                             size_t len);
-
-/**
- * Imports an agent's recurrent state (`len` floats, finite, the model's
- * recurrent_size).
- *
- * # Safety
- * `scene` is live; `values` holds `len` floats.
- */
-citra_status citra_scene_set_recurrent_state(citra_scene *scene,
-                                             uint64_t id,
-                                             const float *values,
-                                             size_t len);
 
 /**
  * A static, human-readable name for a status code (never NULL; unknown

@@ -7,7 +7,7 @@ use citra::capi::map::*;
 use citra::capi::model::*;
 use citra::capi::render::*;
 use citra::capi::runtime::*;
-use citra::capi::scene::*;
+use citra::capi::{agents::*, conditions::*, lights::*, reports::*, scene::*};
 use citra::capi::status::*;
 
 fn last_error() -> String {
@@ -38,7 +38,7 @@ fn state(x: f64) -> citra_agent_state {
 
 #[test]
 fn statuses_have_names_and_errors_have_messages() {
-    for v in 0..=15u32 {
+    for v in citra_status::ALL.iter().map(|s| *s as u32) {
         let s = unsafe { CStr::from_ptr(citra_status_str(v)) }.to_str().unwrap();
         assert!(!s.is_empty() && s != "unknown status", "{v}");
     }

@@ -11,7 +11,7 @@ use std::sync::{Arc, Barrier};
 
 use citra::capi::map::*;
 use citra::capi::model::*;
-use citra::capi::scene::*;
+use citra::capi::{agents::*, conditions::*, lights::*, reports::*, scene::*};
 use citra::capi::status::*;
 use citra::geometry::Vec2;
 use citra::kinematics::State;

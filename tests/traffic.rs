@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use citra::capi::lanes::citra_pose;
 use citra::capi::map::*;
-use citra::capi::scene::citra_agent_state;
+use citra::capi::agents::citra_agent_state;
 use citra::capi::status::*;
 use citra::capi::traffic::*;
 use citra::geometry::{distance_to_segment, Aabb, OrientedBox, Vec2};

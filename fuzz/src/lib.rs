@@ -18,7 +18,7 @@ use citra::capi::map::*;
 use citra::capi::model::*;
 use citra::capi::render::*;
 use citra::capi::runtime::*;
-use citra::capi::scene::*;
+use citra::capi::{agents::*, conditions::*, lights::*, reports::*, scene::*};
 use citra::capi::status::*;
 use citra::error::ErrorKind;
 use citra::kinematics::State;

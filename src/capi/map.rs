@@ -53,6 +53,8 @@ pub enum citra_boundary_kind {
     Virtual = 3,
 }
 
+c_enum!(citra_boundary_kind <=> BoundaryKind { Solid => "solid", Dashed => "dashed", RoadEdge => "road edge", Virtual => "virtual" });
+
 /// A polygon (the drivable area is the union of such polygons).
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
@@ -211,13 +213,7 @@ fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
     let tri = points(g.triangles, g.triangle_count.checked_mul(3).ok_or_else(|| CError::new(citra_status::InvalidArgument, "triangle_count too large"))?, "triangles")?;
     parts.drivable.extend(tri.chunks(3).map(|t| t.to_vec()));
     for (k, line) in slice(g.boundaries, g.boundary_count, "boundaries")?.iter().enumerate() {
-        let kind = match line.kind {
-            0 => BoundaryKind::Solid,
-            1 => BoundaryKind::Dashed,
-            2 => BoundaryKind::RoadEdge,
-            3 => BoundaryKind::Virtual,
-            other => return Err(CError::new(citra_status::InvalidArgument, format!("boundary {k} has kind {other}, not a citra_boundary_kind"))),
-        };
+        let kind: BoundaryKind = citra_boundary_kind::parse(line.kind, &format!("boundary {k}: kind"))?.into();
         if line.len < 2 {
             return Err(CError::new(citra_status::InvalidArgument, format!("boundary {k} has {} points, 2 or more needed", line.len)));
         }

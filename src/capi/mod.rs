@@ -7,11 +7,19 @@
 #![allow(non_camel_case_types)]
 #![deny(missing_docs)]
 
+// First: the c_enum! macro the modules below use.
+#[macro_use]
+mod enums;
+
+pub mod agents;
+pub mod conditions;
 pub mod ffi;
 pub mod lanes;
+pub mod lights;
 pub mod map;
 pub mod model;
 pub mod render;
+pub mod reports;
 pub mod runtime;
 pub mod scene;
 pub mod sized;

@@ -92,30 +92,33 @@ pub(crate) fn set_last_error(message: &str) {
     LAST_ERROR.with(|e| *e.borrow_mut() = c);
 }
 
+c_enum!(citra_status {
+    Ok => "ok",
+    InvalidArgument => "invalid argument",
+    NullPointer => "null pointer",
+    NotFound => "not found",
+    BufferTooSmall => "buffer too small",
+    Io => "i/o error",
+    MapFormat => "malformed map",
+    ModelFormat => "malformed model",
+    ModelMismatch => "model does not match the runtime",
+    Runtime => "ONNX Runtime unavailable",
+    Inference => "inference failed",
+    NonFiniteOutput => "model output not finite",
+    NoModel => "scene has no model",
+    Busy => "scene busy in another thread",
+    InvalidHandle => "invalid handle",
+    Panic => "internal error (panic)",
+});
+
 /// A static, human-readable name for a status code (never NULL; unknown
 /// codes give "unknown status").
 #[no_mangle]
 pub extern "C" fn citra_status_str(status: u32) -> *const c_char {
-    let s: &'static [u8] = match status {
-        0 => b"ok\0",
-        1 => b"invalid argument\0",
-        2 => b"null pointer\0",
-        3 => b"not found\0",
-        4 => b"buffer too small\0",
-        5 => b"i/o error\0",
-        6 => b"malformed map\0",
-        7 => b"malformed model\0",
-        8 => b"model does not match the runtime\0",
-        9 => b"ONNX Runtime unavailable\0",
-        10 => b"inference failed\0",
-        11 => b"model output not finite\0",
-        12 => b"scene has no model\0",
-        13 => b"scene busy in another thread\0",
-        14 => b"invalid handle\0",
-        15 => b"internal error (panic)\0",
-        _ => b"unknown status\0",
-    };
-    s.as_ptr() as *const c_char
+    match citra_status::from_value(status) {
+        Some(s) => s.c_name(),
+        None => c"unknown status".as_ptr(),
+    }
 }
 
 /// The message of the last failed call on this thread, as a NUL-terminated

@@ -5,7 +5,7 @@
 use super::ffi::{boundary, finite, handle, non_null, read_in, slice_mut, CResult};
 use super::lanes::citra_pose;
 use super::map::{citra_bounds, citra_map, citra_point};
-use super::scene::citra_agent_state;
+use super::agents::citra_agent_state;
 use super::sized::{copy_items, read_sized, write_sized};
 use super::status::{citra_status, CError};
 use crate::geometry::{Aabb, Vec2};

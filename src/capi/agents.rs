@@ -1,0 +1,169 @@
+//! Agents: adding and removing them, their bodies, states, control modes
+//! and recurrent states.
+
+use super::ffi::{boundary, non_null, read_in, slice, slice_mut, write_out};
+use super::scene::{citra_scene, scene};
+use super::status::{citra_status, CError};
+use crate::kinematics::State;
+use crate::scene::{AgentConfig, ControlMode};
+
+/// An agent's kinematic state: box centre, heading, speed.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default)]
+pub struct citra_agent_state {
+    /// Box centre, metres east.
+    pub x: f64,
+    /// Box centre, metres north.
+    pub y: f64,
+    /// Radians counter-clockwise from +x (east).
+    pub heading: f64,
+    /// m/s, >= 0 (agents do not reverse).
+    pub speed: f64,
+}
+
+/// An agent's body.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_agent_config {
+    /// Box length, metres.
+    pub length: f64,
+    /// Box width, metres.
+    pub width: f64,
+    /// Distance from the box centre back to the rear axle, metres (> 0).
+    pub rear_axle_offset: f64,
+}
+
+/// Who drives an agent (values of the `mode` arguments).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum citra_control_mode {
+    /// The model drives it.
+    Model = 0,
+    /// The host sets its state every step; model agents still see it.
+    Host = 1,
+}
+
+c_enum!(citra_control_mode <=> ControlMode { Model => "model", Host => "host" });
+
+fn state(s: &citra_agent_state) -> State {
+    State { x: s.x, y: s.y, heading: s.heading, speed: s.speed }
+}
+
+/// Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the centre.
+///
+/// # Safety
+/// `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_agent_config_default(out: *mut citra_agent_config) -> citra_status {
+    boundary(|| {
+        let d = AgentConfig::default();
+        write_out(out, citra_agent_config { length: d.length, width: d.width, rear_axle_offset: d.rear_axle_offset }, "out")
+    })
+}
+
+/// Adds an agent with body `config` (NULL = default car), initial `state`
+/// and control `mode` (a citra_control_mode). `*out_id` receives its id;
+/// ids start at 1 and are never reused in a scene. Its recurrent state
+/// starts at zero; it has no waypoints and no target speed.
+///
+/// # Safety
+/// `scene` is live; `config` NULL or readable; `state` readable; `out_id` writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_add_agent(scene: *mut citra_scene, config: *const citra_agent_config, initial: *const citra_agent_state, mode_value: u32, out_id: *mut u64) -> citra_status {
+    boundary(|| {
+        let mut s = self::scene(scene)?;
+        let cfg = if config.is_null() {
+            AgentConfig::default()
+        } else {
+            let c = read_in(config, "config")?;
+            AgentConfig { length: c.length, width: c.width, rear_axle_offset: c.rear_axle_offset }
+        };
+        let st = state(&read_in(initial, "state")?);
+        let m: ControlMode = citra_control_mode::parse(mode_value, "mode")?.into();
+        non_null(out_id, "out_id")?;
+        let id = s.add_agent(cfg, st, m)?;
+        write_out(out_id, id, "out_id")
+    })
+}
+
+/// Removes an agent. CITRA_STATUS_NOT_FOUND for an unknown id.
+///
+/// # Safety
+/// `scene` is live.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_remove_agent(scene: *mut citra_scene, id: u64) -> citra_status {
+    boundary(|| Ok(self::scene(scene)?.remove_agent(id)?))
+}
+
+/// Sets an agent's state: host-driven agents before each step; for a
+/// model-driven agent it is a teleport (its recurrent state is kept).
+///
+/// # Safety
+/// `scene` is live; `state` readable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_agent_state(scene: *mut citra_scene, id: u64, new_state: *const citra_agent_state) -> citra_status {
+    boundary(|| {
+        let st = state(&read_in(new_state, "state")?);
+        Ok(self::scene(scene)?.set_state(id, st)?)
+    })
+}
+
+/// Sets the states of `count` agents at once (`ids[k]` gets `states[k]`), as
+/// a host does for its agents every step. All are checked first: on error
+/// no state changes.
+///
+/// # Safety
+/// `scene` is live; `ids` and `states` hold `count` elements (NULL when 0).
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_agent_states(scene: *mut citra_scene, ids: *const u64, states: *const citra_agent_state, count: usize) -> citra_status {
+    boundary(|| {
+        let ids = slice(ids, count, "ids")?;
+        let sts: Vec<State> = slice(states, count, "states")?.iter().map(state).collect();
+        let mut s = self::scene(scene)?;
+        s.set_states(ids, &sts)?;
+        Ok(())
+    })
+}
+
+/// Switches who drives an agent (`mode` is a citra_control_mode).
+///
+/// # Safety
+/// `scene` is live.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_control_mode(scene: *mut citra_scene, id: u64, mode_value: u32) -> citra_status {
+    boundary(|| {
+        let m: ControlMode = citra_control_mode::parse(mode_value, "mode")?.into();
+        Ok(self::scene(scene)?.set_mode(id, m)?)
+    })
+}
+
+/// Exports an agent's recurrent state into `out` (`len` must equal the
+/// model's recurrent_size; see citra_model_info), for checkpoints.
+///
+/// # Safety
+/// `scene` is live; `out` holds `len` floats.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_get_recurrent_state(scene: *const citra_scene, id: u64, out: *mut f32, len: usize) -> citra_status {
+    boundary(|| {
+        let s = self::scene(scene)?;
+        let h = s.recurrent_state(id)?;
+        if len != h.len() {
+            return Err(CError::new(citra_status::InvalidArgument, format!("len is {len}, the recurrent state has {} floats", h.len())));
+        }
+        slice_mut(out, len, "out")?.copy_from_slice(h);
+        Ok(())
+    })
+}
+
+/// Imports an agent's recurrent state (`len` floats, finite, the model's
+/// recurrent_size).
+///
+/// # Safety
+/// `scene` is live; `values` holds `len` floats.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_recurrent_state(scene: *mut citra_scene, id: u64, values: *const f32, len: usize) -> citra_status {
+    boundary(|| {
+        let h = slice(values, len, "values")?.to_vec();
+        Ok(self::scene(scene)?.set_recurrent_state(id, &h)?)
+    })
+}
