@@ -11,8 +11,10 @@
  *   last failed call on the calling thread.
  * - Handles (citra_model, citra_map, citra_scene) are opaque. Whoever gets a
  *   handle from a _new/_load function owns it and releases it with the
- *   matching _free; _free(NULL) is a no-op. A freed handle passed again is
- *   detected (CITRA_STATUS_INVALID_HANDLE) unless its memory was reused.
+ *   matching _free; _free(NULL) is a no-op. Handles are tokens, not
+ *   addresses, and a token is never reused: a freed handle passed again, or
+ *   a handle of another type, always gives CITRA_STATUS_INVALID_HANDLE, also
+ *   after new handles were made (a stale handle never acts on a new object).
  * - Pointers, lengths, ids and floats are checked: NULL where not allowed,
  *   NaN or infinity, unknown ids and wrong buffer sizes give a status, never
  *   a crash. No panic crosses this boundary (CITRA_STATUS_PANIC instead).
