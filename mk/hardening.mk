@@ -55,7 +55,7 @@ soak: ort | $(BUILD)
 
 # Instruction counts per view, model call and agent-step (issue 15; callgrind,
 # load-proof): the README's Speed figures come from this.
-BENCH_MAP ?= $(firstword $(wildcard onnx/datasets/v1/maps/carla_Town03.net.xml))
+BENCH_MAP ?= $(firstword $(wildcard onnx/datasets/v2/maps/carla_Town03.net.xml))
 bench-instructions: ort
 	$(CARGO) build --release --bench instructions
 	scripts/bench_instructions.sh $(BENCH_MAP) 100

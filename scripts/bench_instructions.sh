@@ -6,7 +6,7 @@
 #
 #   scripts/bench_instructions.sh [MAP] [AGENTS]
 #     MAP: a .net.xml / .osm / .json (default: the bench's generated grid;
-#          make bench-instructions uses onnx/datasets/v1/maps/carla_Town03.net.xml when present)
+#          make bench-instructions uses onnx/datasets/v2/maps/carla_Town03.net.xml when present)
 #     AGENTS: default 100
 #   MODEL=FILE.onnx to bench another model (default: the embedded one).
 set -euo pipefail

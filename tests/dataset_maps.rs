@@ -1,13 +1,13 @@
 //! Every map the training data generator wrote loads. The dataset is not
 //! committed: `make test` generates the quick one and points $CITRA_DATA at
-//! it (the full one is onnx/datasets/v1, the default). Without a dataset the
+//! it (the full one is onnx/datasets/v2, the default). Without a dataset the
 //! test fails: it never passes without having run.
 
 #[test]
 fn all_generated_maps_load() {
     let root = std::env::var_os("CITRA_DATA")
         .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("onnx/datasets/v1"));
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("onnx/datasets/v2"));
     let dir = root.join("maps");
     let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| {
         panic!("{}: {e}: generate a dataset (onnx/scripts/make_dataset.py [--quick]) or set CITRA_DATA; make test does", dir.display())

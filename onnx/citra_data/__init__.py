@@ -7,4 +7,4 @@ See onnx/DATA.md for the data card and the shard format.
 """
 
 __version__ = "1.0.0"
-DATASET_VERSION = "v1"
+DATASET_VERSION = "v2"

@@ -2,7 +2,7 @@
 
 Layout: <root>/<split>/<location>/<run>.npz, <root>/maps/<location>.net.xml
 (or .osm), <root>/manifest.json. The default root is $CITRA_DATA or
-onnx/datasets/v1.
+onnx/datasets/v2.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import Iterator
 
 import numpy as np
 
-DEFAULT_ROOT = Path(os.environ.get("CITRA_DATA", Path(__file__).resolve().parents[1] / "datasets" / "v1"))
+DEFAULT_ROOT = Path(os.environ.get("CITRA_DATA", Path(__file__).resolve().parents[1] / "datasets" / "v2"))
 
 
 @dataclass

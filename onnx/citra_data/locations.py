@@ -120,6 +120,11 @@ def site_speed_limit(loc) -> float:
 # held-out real sites (never used for training)
 OOD_REAL = {"inD_DEU_AachenBendplatz-1", "INTERACTION_USA_Roundabout-1"}
 CARLA_OOD = ["Town01", "Town03", "Town07", "Town10HD"]
+# CARLA towns for training (py123d's OpenDRIVE, converted like the held-out
+# ones): the unseen-town gates drive CARLA towns, which no training map
+# resembled before. Town12 and Town13 (8-10 MB of OpenDRIVE, ~10 km across)
+# are left out for size; the reserved towns are never used.
+CARLA_TRAIN = ["Town05", "Town11", "Town15"]
 
 
 def all_locations() -> list[Location]:
@@ -136,6 +141,9 @@ def all_locations() -> list[Location]:
                              f"commonroad-dataset-converter crdata/datasets/{rel}", ("commonroad", rel), dataset=ds))
     for town in CARLA_OOD:
         locs.append(Location(f"carla_{town}", "carla", "ood", f"py123d carla_maps/{town}.xodr.gz",
+                             ("opendrive", town)))
+    for town in CARLA_TRAIN:
+        locs.append(Location(f"carla_{town}", "carla", "train", f"py123d carla_maps/{town}.xodr.gz",
                              ("opendrive", town)))
     return locs
 

@@ -227,12 +227,37 @@ def cap_lane_speeds(net: Path, vmax: float) -> int:
     return n
 
 
+# OpenDRIVE lane types left out of the converted nets, so that a CARLA town
+# converted here looks like CARLA's own Lanelet2 export of it (torchdrivesim's
+# files): those hold driving lanes only. netconvert's default type map keeps
+# "parking" (a 2.5-3.5 m strip along the kerb) and "bidirectional" (a shared
+# turn lane in the median) as car lanes: the birdview's road came out 35%
+# wider than the Lanelet2 town's (drivable-area IoU 0.76 on Town03) and SUMO's
+# cars drove in the parking strips. Measured by
+# onnx/tests/test_raster_consistency.py.
+OPENDRIVE_DISCARD = ("parking", "bidirectional")
+
+
+def opendrive_typemap(tmp: Path) -> Path:
+    """SUMO's own OpenDRIVE type map with OPENDRIVE_DISCARD discarded."""
+    src = (sumo_home() / "data" / "typemap" / "opendriveNetconvert.typ.xml").read_text()
+    for t in OPENDRIVE_DISCARD:
+        src, n = re.subn(rf'<type id="{t}"[^>]*/>', f'<type id="{t}" discard="true"/>', src)
+        if n != 1:
+            raise RuntimeError(f"SUMO's OpenDRIVE type map has no single type {t!r}")
+    out = tmp / "opendrive.typ.xml"
+    out.write_text(src)
+    return out
+
+
 def build_opendrive(src_gz: Path, out: Path, tmp: Path) -> None:
     """CARLA OpenDRIVE (.xodr.gz from py123d) -> SUMO net. The OpenDRIVE frame
-    is kept (no offset normalisation); CARLA's own (left-handed) frame is y-mirrored."""
+    is kept (no offset normalisation); CARLA's own (left-handed) frame is
+    y-mirrored. Lane types in OPENDRIVE_DISCARD are left out."""
     tmp.mkdir(parents=True, exist_ok=True)
     x = tmp / Path(src_gz).name.replace(".gz", "")
     with gzip.open(src_gz, "rb") as f, open(x, "wb") as g:
         shutil.copyfileobj(f, g)
     _run([sumo_bin("netconvert"), "--opendrive-files", str(x), "--offset.disable-normalization", "true",
+          "--type-files", str(opendrive_typemap(tmp)),
           "--tls.guess-signals", "true", "--junctions.corner-detail", "5", "-o", str(out)])

@@ -6,7 +6,7 @@ own checks. Nothing here imports torch or onnxruntime.
 
     lib = Citra()                                   # target/release/libcitra.so (or $CITRA_LIB)
     model = lib.load_model("onnx/models/control_itra.onnx")
-    m = lib.load_map("onnx/datasets/v1/maps/sumo_cross.net.xml")
+    m = lib.load_map("onnx/datasets/v2/maps/sumo_cross.net.xml")
     sc = Scene(model, m, seed=7)
     ego = sc.add_agent((4.5, 1.9, 1.75), (x, y, h, v), MODE_MODEL)
     sc.set_waypoints(ego, [(x1, y1)]); sc.set_target_speed(ego, 8.0)

@@ -1,5 +1,5 @@
 """CARLA / torchdrivesim (left-handed, y south) <-> our CARLA nets
-(`onnx/datasets/v1/maps/carla_Town*.net.xml`, the OpenDRIVE frame, y north):
+(`onnx/datasets/v2/maps/carla_Town*.net.xml`, the OpenDRIVE frame, y north):
 x -> x, y -> -y, heading -> -heading. The map is the same set of roads; only
 the y axis is mirrored (DATA.md, "CARLA frame")."""
 from __future__ import annotations

@@ -4,7 +4,7 @@ every number through libcitra, comparable between models.
     onnx/scripts/evaluate.py gate --model FILE [--out DIR] [--quick] [--jobs 2]
 
 Parts (each a list of small jobs run in `--jobs` worker processes):
-1. indist: the validation split of onnx/datasets/v1, egos whose recorded
+1. indist: the validation split of onnx/datasets/v2, egos whose recorded
    path over the horizon is longer than 5 m. 8 s without conditions:
    off-road and collision (the library's checks, indist.py); 4 s with W/TS
    (the waypoint and target speed of the horizon's last recorded frame):

@@ -8,7 +8,7 @@ with `pip download --no-deps` into a cache folder ignored by git
 `resources/background_traffic/*.json` are read from the wheel (zip), never
 copied into the repo.
 
-Map: `onnx/datasets/v1/maps/carla_Town{01,03,07}.net.xml` (OpenDRIVE frame),
+Map: `onnx/datasets/v2/maps/carla_Town{01,03,07}.net.xml` (OpenDRIVE frame),
 so every CARLA coordinate from the wheel is mirrored: y -> -y,
 heading -> -heading (frames.py). Lights: the net's own tlLogic programs run
 from t = 0 (citra_scene_run_light_programs).

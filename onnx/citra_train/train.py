@@ -54,7 +54,7 @@ def parse(argv=None):
     p.add_argument("--quick", action="store_true", help="about a minute on a tiny subset, end to end incl. export")
     p.add_argument("--fresh", action="store_true", help="start over even if the run directory holds a checkpoint")
     p.add_argument("--run-dir", default=None, help="default onnx/runs/<variant> (onnx/runs/quick/<variant> with --quick)")
-    p.add_argument("--data", default=None, help="dataset root (default onnx/datasets/v1)")
+    p.add_argument("--data", default=None, help="dataset root (default onnx/datasets/v2)")
     p.add_argument("--batch", type=int, default=None, help="segments per optimiser step (default 32)")
     p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 1e-3)")
     p.add_argument("--threads", type=int, default=1)

@@ -54,7 +54,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="gate: smoke sizes (a few episodes of every part)")
     ap.add_argument("--parts", default="indist,ood,towns,tde,sumo", help="gate: the parts to run (ood: the held-out split, reported only)")
-    ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v1)")
+    ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v2)")
     a = ap.parse_args(argv)
     t0 = time.time()
     if a.what == "compare":

@@ -14,7 +14,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 budget_mb="${1:-36}"
-data="${CITRA_DATA:-$root/onnx/datasets/v1}"
+data="${CITRA_DATA:-$root/onnx/datasets/v2}"
 run="$root/onnx/runs/control-itra"
 grep -qx '/.gpu/' "$root/.git/info/exclude" 2>/dev/null || echo '/.gpu/' >> "$root/.git/info/exclude"
 rm -rf "$root/.gpu" && mkdir -p "$root/.gpu/data"

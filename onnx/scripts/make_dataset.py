@@ -3,13 +3,13 @@
 
     python onnx/scripts/make_dataset.py            # full (~50k+ train segments)
     python onnx/scripts/make_dataset.py --quick    # ~1 minute, a few locations
-    python onnx/scripts/make_dataset.py --plots-only    # data-card plots of onnx/datasets/v1
+    python onnx/scripts/make_dataset.py --plots-only    # data-card plots of onnx/datasets/v2
     python onnx/scripts/make_dataset.py --real interaction --input INTERACTION/recorded_trackfiles/DR_USA_Roundabout_FT \
         --map INTERACTION/maps/DR_USA_Roundabout_FT.osm --location DR_USA_Roundabout_FT
     python onnx/scripts/make_dataset.py --real levelx --input inD/data --map inD/maps/lanelets/01_bendplatz/location1.osm \
         --location inD_bendplatz
 
-Output: onnx/datasets/v1/{train,val,ood}/<location>/runNN.npz, maps/, manifest.json
+Output: onnx/datasets/v2/{train,val,ood}/<location>/runNN.npz, maps/, manifest.json
 """
 import argparse
 import os
@@ -22,7 +22,7 @@ sys.path.insert(0, str(HERE.parent))
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=HERE.parent / "datasets" / "v1")
+    ap.add_argument("--out", type=Path, default=HERE.parent / "datasets" / "v2")
     ap.add_argument("--quick", action="store_true", help="a few locations, short runs (tests)")
     ap.add_argument("--procs", type=int, default=2)
     ap.add_argument("--only", nargs="*", help="restrict to these location names")
@@ -44,7 +44,7 @@ def main():
             os.environ["PATH"] = f"{venv}{os.pathsep}{os.environ['PATH']}"
     if a.real:
         from citra_data.real import make_real_dataset
-        out = a.out if a.out != HERE.parent / "datasets" / "v1" else HERE.parent / "datasets" / f"real_{a.real}"
+        out = a.out if a.out != HERE.parent / "datasets" / "v2" else HERE.parent / "datasets" / f"real_{a.real}"
         s = make_real_dataset(a.real, a.input, out, a.location or a.input.name, map_file=a.map, val_every=a.val_every)
         print(f"{s['segments']} segments, drops {s['drops']}; manifest: {out / 'manifest.json'}")
         return

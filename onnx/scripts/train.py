@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Train ITRA / Control-ITRA on onnx/datasets/v1 and export the ONNX model.
+"""Train ITRA / Control-ITRA on onnx/datasets/v2 and export the ONNX model.
 
     onnx/.venv-train/bin/python onnx/scripts/train.py --quick                  # ~1 min smoke run
     onnx/.venv-train/bin/python onnx/scripts/train.py --variant control-itra --minutes 55

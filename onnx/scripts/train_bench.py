@@ -7,7 +7,7 @@
 One optimiser step = `--batch` closed-loop posterior rollouts of 40 frames
 (render through libcitra, model, kinematics, backward, Adam), exactly what
 train.py does. Prints wall time and process CPU time per step, so figures
-mean something on a shared machine. Needs onnx/datasets/v1 (or --data).
+mean something on a shared machine. Needs onnx/datasets/v2 (or --data).
 """
 import argparse
 import json

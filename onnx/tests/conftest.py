@@ -4,7 +4,7 @@ generates the quick dataset, so a skip there means something is missing.
 Without the variable (a developer's partial set-up) skips stay skips.
 
 Dataset-dependent tests read the dataset at $CITRA_DATA (default
-onnx/datasets/v1); `make test` points it at the quick dataset it generates.
+onnx/datasets/v2); `make test` points it at the quick dataset it generates.
 """
 import os
 

@@ -5,7 +5,7 @@ and a --quick gate run must write the full report.
 
 Nothing here skips: without the library, the fixture model, network access
 to PyPI (torchdrivesim's and torchdriveenv's wheels) or the dataset
-(onnx/datasets/v1, `make_dataset.py`), the tests fail and say why.
+(onnx/datasets/v2, `make_dataset.py`), the tests fail and say why.
 """
 import json
 import math
