@@ -528,6 +528,32 @@ typedef struct {
 } citra_bounds;
 
 /**
+ * A window of the world for a top-down picture (north up).
+ */
+typedef struct {
+  /**
+   * Centre of the picture, metres east.
+   */
+  double center_x;
+  /**
+   * Centre of the picture, metres north.
+   */
+  double center_y;
+  /**
+   * Metres per pixel (> 0).
+   */
+  double meters_per_pixel;
+  /**
+   * Picture width, pixels (1 to 8192).
+   */
+  uint32_t width;
+  /**
+   * Picture height, pixels (1 to 8192).
+   */
+  uint32_t height;
+} citra_view;
+
+/**
  * What a model expects and produces.
  */
 typedef struct {
@@ -582,32 +608,6 @@ typedef struct {
 } citra_model_info;
 
 /**
- * A window of the world for a top-down picture (north up).
- */
-typedef struct {
-  /**
-   * Centre of the picture, metres east.
-   */
-  double center_x;
-  /**
-   * Centre of the picture, metres north.
-   */
-  double center_y;
-  /**
-   * Metres per pixel (> 0).
-   */
-  double meters_per_pixel;
-  /**
-   * Picture width, pixels (1 to 8192).
-   */
-  uint32_t width;
-  /**
-   * Picture height, pixels (1 to 8192).
-   */
-  uint32_t height;
-} citra_view;
-
-/**
  * Everything about one agent after the last step.
  */
 typedef struct {
@@ -640,7 +640,7 @@ typedef struct {
    */
   double target_speed;
   /**
-   * |speed - target| <= 1 m/s at the last step.
+   * |speed - target| <= the target-speed tolerance at the last step.
    */
   bool target_speed_reached;
   /**
@@ -878,8 +878,9 @@ citra_status citra_scene_set_recurrent_state(citra_scene *scene,
 
 /**
  * Replaces an agent's waypoints with `count` points (copied; 0 clears).
- * The first is shown to the model until the agent comes within 2 m, then
- * the next, in order.
+ * The first is shown to the model until the agent comes within the
+ * waypoint radius (2 m unless the model says otherwise; see
+ * citra_scene_get_step_rules), then the next, in order.
  *
  * # Safety
  * `scene` is live; `points` holds `count` points (NULL when 0).
@@ -891,7 +892,8 @@ citra_status citra_scene_set_waypoints(citra_scene *scene,
 
 /**
  * Sets an agent's target speed in m/s (0 to 200). It counts as reached
- * within 1 m/s.
+ * within the target-speed tolerance (1 m/s unless the model says otherwise;
+ * see citra_scene_get_step_rules).
  *
  * # Safety
  * `scene` is live.
@@ -1203,6 +1205,28 @@ citra_status citra_map_light_id(const citra_map *map,
 citra_status citra_map_save_json(const citra_map *map, const char *path);
 
 /**
+ * Fills `*out` with the north-up view of `width` x `height` pixels that
+ * shows all of `region` (NULL: the whole map, citra_map_bounds) with at
+ * least `margin` blank pixels on every side, ready for
+ * citra_scene_render_topdown and citra_scene_write_png. The view is
+ * centred on the region; its scale (meters_per_pixel) is that of the
+ * tighter side, so the other side shows more than the region. A region
+ * of zero width or height (a straight road) is fitted by its other side.
+ * CITRA_STATUS_INVALID_ARGUMENT for a size outside 1..=8192, a margin
+ * that leaves no pixel, a region that is not finite, has min > max or is
+ * a single point; `*out` is unchanged then.
+ *
+ * # Safety
+ * `map` is live; `region` is NULL or readable; `out` is writable.
+ */
+citra_status citra_map_fit_view(const citra_map *map,
+                                const citra_bounds *region,
+                                uint32_t width,
+                                uint32_t height,
+                                uint32_t margin,
+                                citra_view *out);
+
+/**
  * Loads the model embedded in the library (the shipped default).
  * On success `*out` receives a model the caller owns and must release with
  * citra_model_free; on error `*out` is unchanged.
@@ -1443,7 +1467,9 @@ citra_status citra_scene_new_render_only(const citra_map *map,
 citra_status citra_scene_free(citra_scene *scene);
 
 /**
- * Advances the scene by 0.1 s: renders every model-driven agent's
+ * Advances the scene by one step of dt seconds (the model's dt, 0.1 s for
+ * the shipped models and scenes without a model; see
+ * citra_scene_get_step_rules): renders every model-driven agent's
  * birdview, runs the model once for all of them, moves them with the
  * kinematic bicycle model, advances waypoints and target speeds, and checks
  * every agent for infractions. `timings` may be NULL. On any error the

@@ -175,6 +175,7 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_map_route_lanes": (_S, [_H, _sz, C.c_double, _sz, C.c_double, C.c_double, _p(citra_point), _sz, _p(_sz)]),
     "citra_map_route_poses": (_S, [_H, _p(citra_pose), _p(citra_pose), C.c_double, _p(citra_point), _sz, _p(_sz)]),
     "citra_map_route_random": (_S, [_H, _p(citra_pose), C.c_double, _u64, C.c_double, _p(citra_point), _sz, _p(_sz)]),
+    "citra_map_fit_view": (_S, [_H, _p(citra_bounds), _u32, _u32, _u32, _p(citra_view)]),
     "citra_model_load_default": (_S, [_out_H]),
     "citra_model_load_file": (_S, [_str, _out_H]),
     "citra_model_load_bytes": (_S, [_p(C.c_uint8), _sz, _out_H]),

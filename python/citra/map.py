@@ -119,6 +119,20 @@ class Map(Handle):
         """Writes the map in control-itra's JSON format (docs/map-json.md)."""
         _library.check(_library.library().citra_map_save_json(self._handle, os.fsencode(path)), f"saving {path}")
 
+    def fit_view(self, width: int, height: int, *, region: Sequence[float] | None = None, margin: int = 0) -> dict:
+        """The north-up view of a `width` x `height` picture that shows the
+        whole map, or `region` (min_x, min_y, max_x, max_y), with `margin`
+        blank pixels at least on every side: a dict of center,
+        meters_per_pixel, width and height, ready for
+        `Scene.render_topdown(**view)` and `Scene.write_png(path, **view)`."""
+        r = None if region is None else _cdefs.citra_bounds(*(float(v) for v in region))
+        v = _cdefs.citra_view()
+        _library.check(_library.library().citra_map_fit_view(self._handle, C.byref(r) if r is not None else None,
+                                                             int(width), int(height), int(margin), C.byref(v)),
+                       f"{self.path}: fit view")
+        return {"center": (v.center_x, v.center_y), "meters_per_pixel": v.meters_per_pixel,
+                "width": v.width, "height": v.height}
+
     def light_mapping(self, other_ids: Sequence) -> np.ndarray:
         """For each of this map's lights (in map order), the position of the
         same id in `other_ids` (a dataset's or a host's light list), or -1.

@@ -98,3 +98,22 @@ def test_light_mapping_finds_each_map_light_in_another_list(lib_available):
     assert m.light_mapping(["east", "north", "west"]).tolist() == [2, 0]
     assert m.light_mapping([]).tolist() == [-1, -1]
     assert m.light_mapping(np.array(["west"])).dtype == np.int64
+
+
+def test_fit_view_shows_the_whole_map_in_the_picture(lib_available):
+    m = citra.Map.load(MAPS / "tiny.net.xml")
+    v = m.fit_view(300, 200, margin=5)
+    b = m.bounds
+    assert v["width"] == 300 and v["height"] == 200
+    assert v["center"] == pytest.approx(((b.min_x + b.max_x) / 2, (b.min_y + b.max_y) / 2))
+    mpp = v["meters_per_pixel"]
+    assert (b.max_x - b.min_x) / mpp <= 290 + 1e-9 and (b.max_y - b.min_y) / mpp <= 190 + 1e-9
+    img = citra.Scene(m).render_topdown(**v)
+    assert img.shape == (200, 300, 4)
+    assert (img[:4, :, :3] == (34, 40, 34)).all() and (img[:, :4, :3] == (34, 40, 34)).all()   # the margin
+    assert (img[5:-5, 5:-5, :3] != (34, 40, 34)).any(axis=-1).sum() > 1000                   # the map
+    part = m.fit_view(100, 100, region=(0, 0, 50, 20))
+    assert part["center"] == (25.0, 10.0) and part["meters_per_pixel"] == 0.5
+    with pytest.raises(CitraError) as e:
+        m.fit_view(100, 100, region=(1, 1, 1, 1))
+    assert e.value.status == Status.INVALID_ARGUMENT and "single point" in e.value.message

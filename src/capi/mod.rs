@@ -17,6 +17,7 @@ pub mod ffi;
 pub mod lanes;
 pub mod lights;
 pub mod map;
+pub mod map_views;
 pub mod model;
 pub mod render;
 pub mod reports;

@@ -8,6 +8,7 @@
 
 pub mod birdview;
 pub mod coverage;
+pub mod fit;
 pub mod spec;
 pub mod tiles;
 pub mod topdown;

@@ -274,6 +274,26 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_scene_render_topdown(scene, &view, rgba, 80 * 4), CITRA_STATUS_OK);
   free(rgba);
 
+  /* A view fitted to the whole map (400 x 16 m): the width sets the scale,
+   * the margin stays background, the road is drawn in the middle. */
+  citra_view fit = {0};
+  EXPECT_STATUS(citra_map_fit_view(map, NULL, 200, 100, 4, &fit), CITRA_STATUS_OK);
+  EXPECT(fit.center_x == 0 && fit.center_y == 0 && fit.meters_per_pixel == 400.0 / 192 && fit.width == 200 && fit.height == 100);
+  citra_bounds part = {-10, -8, 10, 8};
+  EXPECT_STATUS(citra_map_fit_view(map, &part, 200, 100, 0, &fit), CITRA_STATUS_OK);
+  EXPECT(fit.meters_per_pixel == 16.0 / 100);
+  citra_bounds dot = {1, 1, 1, 1};
+  EXPECT_STATUS(citra_map_fit_view(map, &dot, 200, 100, 0, &fit), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(fit.meters_per_pixel == 16.0 / 100);
+  EXPECT_STATUS(citra_map_fit_view(map, NULL, 200, 100, 50, &fit), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT_STATUS(citra_map_fit_view(NULL, NULL, 200, 100, 0, &fit), CITRA_STATUS_NULL_POINTER);
+  EXPECT_STATUS(citra_map_fit_view(map, NULL, 200, 100, 4, &fit), CITRA_STATUS_OK);
+  rgba = malloc(200 * 4 * 100);
+  EXPECT_STATUS(citra_scene_render_topdown(scene, &fit, rgba, 200 * 4), CITRA_STATUS_OK);
+  EXPECT(rgba[0] == 34 && rgba[1] == 40 && rgba[2] == 34);                      /* margin: background */
+  EXPECT(rgba[(50 * 200 + 100) * 4] != 34 || rgba[(50 * 200 + 100) * 4 + 1] != 40); /* centre: drawn */
+  free(rgba);
+
   /* Last error copy with a small buffer. */
   char small[2];
   size_t need = 0;
