@@ -134,6 +134,13 @@ typedef enum {
    * The host sets its state every step; model agents still see it.
    */
   CITRA_CONTROL_MODE_HOST = 1,
+  /**
+   * The host sets its action (citra_scene_set_agent_action) and the step
+   * moves it with the library's kinematics and the model's limits, as it
+   * moves model-driven agents: a player's car, an RL policy. Model agents
+   * see it.
+   */
+  CITRA_CONTROL_MODE_HOST_ACTION = 2,
 } citra_control_mode;
 
 /**
@@ -179,6 +186,29 @@ typedef enum {
    */
   CITRA_BOUNDARY_KIND_VIRTUAL = 3,
 } citra_boundary_kind;
+
+/**
+ * ONNX Runtime graph optimisation levels (values of
+ * citra_model_options.optimization_level).
+ */
+typedef enum {
+  /**
+   * No graph rewrites (for debugging a model).
+   */
+  CITRA_OPTIMIZATION_LEVEL_DISABLE = 0,
+  /**
+   * Constant folding and removal of redundant nodes.
+   */
+  CITRA_OPTIMIZATION_LEVEL_BASIC = 1,
+  /**
+   * Basic plus node fusions.
+   */
+  CITRA_OPTIMIZATION_LEVEL_EXTENDED = 2,
+  /**
+   * Every optimisation, layout changes included (the default, as ONNX Runtime's).
+   */
+  CITRA_OPTIMIZATION_LEVEL_ALL = 3,
+} citra_optimization_level;
 
 /**
  * A loaded map. Immutable and thread-safe: any number of scenes on any
@@ -242,6 +272,29 @@ typedef struct {
    */
   double speed;
 } citra_agent_state;
+
+/**
+ * An action of the kinematic bicycle, as the model outputs it: what the
+ * step applies to a CITRA_CONTROL_MODE_HOST_ACTION agent.
+ *
+ * One step of dt (citra_model_info's limits apply, see below):
+ * `v' = clamp(v + acceleration dt, 0, max_speed)`,
+ * `x' = x + v' cos(heading + steering) dt`, `y' = y + v' sin(heading + steering) dt`,
+ * `heading' = heading + v' / rear_axle_offset * sin(steering) dt`.
+ */
+typedef struct {
+  /**
+   * m/s^2; positive speeds up. Clamped into
+   * [-max_deceleration, max_acceleration] by the step.
+   */
+  double acceleration;
+  /**
+   * Radians: the slip angle of the velocity at the box centre, positive
+   * to the left (counter-clockwise). Clamped into
+   * [-max_steering, max_steering] by the step.
+   */
+  double steering;
+} citra_agent_action;
 
 /**
  * A point in the map frame (metres, x east, y north).
@@ -608,6 +661,44 @@ typedef struct {
 } citra_model_info;
 
 /**
+ * ONNX Runtime settings for a model, given when it is loaded. This struct
+ * may grow in later versions: set `size = sizeof(citra_model_options)`,
+ * fill it with citra_model_options_default, then change what you need.
+ */
+typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_model_options).
+   */
+  size_t size;
+  /**
+   * Threads that split the work inside one operator (default 1; 0: ONNX
+   * Runtime's choice, one per core). On 2 shared cores the default pool
+   * was 2x slower than one thread; measure before raising it.
+   */
+  uint32_t intra_op_threads;
+  /**
+   * Threads that run independent operators at once (default 1; 0: ONNX
+   * Runtime's choice). Used only with `parallel_execution`.
+   */
+  uint32_t inter_op_threads;
+  /**
+   * Run independent branches of the graph in parallel (default false;
+   * the shipped models are one chain of operators).
+   */
+  bool parallel_execution;
+  /**
+   * A citra_optimization_level (default CITRA_OPTIMIZATION_LEVEL_ALL).
+   */
+  uint32_t optimization_level;
+  /**
+   * Let idle pool threads spin before they sleep (default true, as ONNX
+   * Runtime): lower latency on free cores, CPU taken from the host on
+   * busy ones. Matters only with more than one thread.
+   */
+  bool allow_spinning;
+} citra_model_options;
+
+/**
  * Everything about one agent after the last step.
  */
 typedef struct {
@@ -736,6 +827,32 @@ typedef struct {
 } citra_step_timings;
 
 /**
+ * The step length and condition rules a scene applies: its model's (from
+ * the model's metadata) or, for a scene without a model, the contract's
+ * defaults (0.1 s, 2 m, 1 m/s). May grow in later versions: set `size` to
+ * `sizeof(citra_step_rules)` before the call; the library fills only the
+ * fields that fit in `size` bytes.
+ */
+typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_step_rules).
+   */
+  size_t size;
+  /**
+   * Seconds per citra_scene_step.
+   */
+  double dt;
+  /**
+   * Metres: a waypoint this close to the box centre is passed (and drawn this size).
+   */
+  double waypoint_radius;
+  /**
+   * m/s: a target speed this close counts as reached.
+   */
+  double target_speed_tolerance;
+} citra_step_rules;
+
+/**
  * What citra_map_sample_spawns places. This struct may grow in later
  * versions: set `size = sizeof(citra_spawn_options)`, then fill it with
  * citra_spawn_options_default and change what you need.
@@ -845,12 +962,62 @@ citra_status citra_scene_set_agent_states(citra_scene *scene,
                                           size_t count);
 
 /**
- * Switches who drives an agent (`mode` is a citra_control_mode).
+ * Switches who drives an agent (`mode` is a citra_control_mode). An agent
+ * switched into CITRA_CONTROL_MODE_HOST_ACTION starts with the zero action.
  *
  * # Safety
  * `scene` is live.
  */
 citra_status citra_scene_set_control_mode(citra_scene *scene, uint64_t id, uint32_t mode_value);
+
+/**
+ * Sets the action the next steps apply to host-action agent `id`
+ * (CITRA_CONTROL_MODE_HOST_ACTION): the step integrates it with the
+ * library's kinematic bicycle and clamps it into the model's limits
+ * (citra_model_info: max_acceleration, max_deceleration, max_steering,
+ * max_speed; a render-only scene applies the defaults 4, 8, 0.5 rad and
+ * 40 m/s), exactly as it does the model's actions. The action is held: each
+ * step applies the last one set until another is set; an agent entering the
+ * mode starts with the zero action (keeps its speed, drives straight).
+ * Host-action agents move in the same step as model agents, from the same
+ * instant: model agents see them where they were before the step.
+ *
+ * Errors: CITRA_STATUS_INVALID_ARGUMENT for a NaN or infinite value or an
+ * agent in another control mode, CITRA_STATUS_NOT_FOUND for an unknown id;
+ * on error the held action is unchanged.
+ *
+ * # Safety
+ * `scene` is live; `action` readable.
+ */
+citra_status citra_scene_set_agent_action(citra_scene *scene,
+                                          uint64_t id,
+                                          const citra_agent_action *action);
+
+/**
+ * Sets the actions of `count` host-action agents at once (`ids[k]` gets
+ * `actions[k]`), as citra_scene_set_agent_action does for one. All are
+ * checked first: on error no action changes.
+ *
+ * # Safety
+ * `scene` is live; `ids` and `actions` hold `count` elements (NULL when 0).
+ */
+citra_status citra_scene_set_agent_actions(citra_scene *scene,
+                                           const uint64_t *ids,
+                                           const citra_agent_action *actions,
+                                           size_t count);
+
+/**
+ * Writes the action the next step applies to host-action agent `id` into
+ * `*out`: the one last set, clamped into the limits (what the step will
+ * integrate). CITRA_STATUS_INVALID_ARGUMENT for an agent in another control
+ * mode; on error `*out` is unchanged.
+ *
+ * # Safety
+ * `scene` is live; `out` writable.
+ */
+citra_status citra_scene_get_agent_action(const citra_scene *scene,
+                                          uint64_t id,
+                                          citra_agent_action *out);
 
 /**
  * Exports an agent's recurrent state into `out` (`len` must equal the
@@ -1299,6 +1466,64 @@ citra_status citra_model_channel_name(const citra_model *model,
                                       size_t *out_len);
 
 /**
+ * Fills `*out` with the defaults (one intra-op thread, one inter-op
+ * thread, sequential execution, every graph optimisation, spinning
+ * allowed: what citra_model_load_default and friends use). Set
+ * `out->size = sizeof *out` first.
+ *
+ * # Safety
+ * `out` points to a citra_model_options whose `size` is set.
+ */
+citra_status citra_model_options_default(citra_model_options *out);
+
+/**
+ * As citra_model_load_default, with ONNX Runtime settings (`opts` NULL:
+ * the defaults). A thread count over 1024 or an unknown
+ * optimization_level is CITRA_STATUS_INVALID_ARGUMENT; `*out` is
+ * unchanged on any error. The caller owns `*out` (citra_model_free).
+ *
+ * # Safety
+ * `opts` is NULL or a readable citra_model_options with `size` set; `out` is writable.
+ */
+citra_status citra_model_load_default_with_options(const citra_model_options *opts,
+                                                   citra_model **out);
+
+/**
+ * As citra_model_load_file, with ONNX Runtime settings (`opts` NULL: the
+ * defaults). Errors and ownership as citra_model_load_default_with_options.
+ *
+ * # Safety
+ * `path` is NUL-terminated; `opts` is NULL or a readable citra_model_options
+ * with `size` set; `out` is writable.
+ */
+citra_status citra_model_load_file_with_options(const char *path,
+                                                const citra_model_options *opts,
+                                                citra_model **out);
+
+/**
+ * As citra_model_load_bytes, with ONNX Runtime settings (`opts` NULL: the
+ * defaults). Errors and ownership as citra_model_load_default_with_options.
+ *
+ * # Safety
+ * `bytes` points to `len` readable bytes; `opts` is NULL or a readable
+ * citra_model_options with `size` set; `out` is writable.
+ */
+citra_status citra_model_load_bytes_with_options(const uint8_t *bytes,
+                                                 size_t len,
+                                                 const citra_model_options *opts,
+                                                 citra_model **out);
+
+/**
+ * The ONNX Runtime settings `model` was loaded with. Set
+ * `out->size = sizeof *out` first; an older, shorter struct gets the
+ * fields it has.
+ *
+ * # Safety
+ * `model` is live; `out` points to a citra_model_options whose `size` is set.
+ */
+citra_status citra_model_get_options(const citra_model *model, citra_model_options *out);
+
+/**
  * Floats in one birdview of this scene (channels x height x width).
  *
  * # Safety
@@ -1479,6 +1704,18 @@ citra_status citra_scene_free(citra_scene *scene);
  * `scene` is live; `timings` NULL or writable.
  */
 citra_status citra_scene_step(citra_scene *scene, citra_step_timings *timings);
+
+/**
+ * The scene's step length and condition rules (see citra_step_rules). Set
+ * `out->size = sizeof(citra_step_rules)` first; a smaller size is
+ * CITRA_STATUS_INVALID_ARGUMENT. A host that steps its own simulation in
+ * lockstep advances it by `dt` per citra_scene_step.
+ *
+ * # Safety
+ * `scene` is live; `out` points to a citra_step_rules (at least
+ * `out->size` bytes) whose `size` is set.
+ */
+citra_status citra_scene_get_step_rules(const citra_scene *scene, citra_step_rules *out);
 
 /**
  * Steps taken and the number of agents.

@@ -128,11 +128,16 @@ class citra_spawn_options(C.Structure):
                 ("speed_without_limit", C.c_double), ("length", C.c_double), ("width", C.c_double)]
 
 
+class citra_model_options(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("intra_op_threads", C.c_uint32), ("inter_op_threads", C.c_uint32),
+                ("parallel_execution", C.c_bool), ("optimization_level", C.c_uint32), ("allow_spinning", C.c_bool)]
+
+
 STRUCTS = {cls.__name__: cls for cls in (
     citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
     citra_agent_state, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
-    citra_box, citra_light_stop_line, citra_spawn_options)}
+    citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options)}
 
 
 def _p(t):
@@ -183,6 +188,11 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_model_get_info": (_S, [_H, _p(citra_model_info)]),
     "citra_model_variant": (_S, [_H, _buf, _sz, _p(_sz)]),
     "citra_model_channel_name": (_S, [_H, _sz, _buf, _sz, _p(_sz)]),
+    "citra_model_options_default": (_S, [_p(citra_model_options)]),
+    "citra_model_load_default_with_options": (_S, [_p(citra_model_options), _out_H]),
+    "citra_model_load_file_with_options": (_S, [_str, _p(citra_model_options), _out_H]),
+    "citra_model_load_bytes_with_options": (_S, [_p(C.c_uint8), _sz, _p(citra_model_options), _out_H]),
+    "citra_model_get_options": (_S, [_H, _p(citra_model_options)]),
     "citra_scene_birdview_len": (_S, [_H, _p(_sz)]),
     "citra_scene_render_birdview": (_S, [_H, _u64, _p(C.c_float), _sz]),
     "citra_scene_render_birdviews": (_S, [_H, _p(_u64), _sz, _p(C.c_float), _sz]),

@@ -37,6 +37,37 @@ class BoundaryKind(enum.IntEnum):
     VIRTUAL = 3
 
 
+class OptimizationLevel(enum.IntEnum):
+    """ONNX Runtime's graph optimisation level (citra_optimization_level)."""
+
+    DISABLE = 0
+    BASIC = 1
+    EXTENDED = 2
+    ALL = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelOptions:
+    """ONNX Runtime settings given when a model is loaded (citra_model_options);
+    the defaults are the library's (citra_model_options_default)."""
+
+    intra_op_threads: int = 1
+    inter_op_threads: int = 1
+    parallel_execution: bool = False
+    optimization_level: OptimizationLevel = OptimizationLevel.ALL
+    allow_spinning: bool = True
+
+    def to_c(self) -> "_cdefs.citra_model_options":
+        return _cdefs.citra_model_options(C.sizeof(_cdefs.citra_model_options), int(self.intra_op_threads),
+                                          int(self.inter_op_threads), bool(self.parallel_execution),
+                                          int(self.optimization_level), bool(self.allow_spinning))
+
+    @classmethod
+    def from_c(cls, o) -> "ModelOptions":
+        return cls(o.intra_op_threads, o.inter_op_threads, bool(o.parallel_execution),
+                   OptimizationLevel(o.optimization_level), bool(o.allow_spinning))
+
+
 class AgentState(NamedTuple):
     """Box centre (m, map frame), heading (rad, counter-clockwise from +x), speed (m/s, >= 0)."""
 

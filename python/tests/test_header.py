@@ -79,7 +79,8 @@ def test_the_header_reader_sees_the_whole_header(header):
     assert len(header.functions) == len(re.findall(r"\bcitra_\w+\s*\(", text)) > 40
     assert len(header.structs) == len(re.findall(r"typedef\s+struct\s*\{", text)) >= 15
     assert header.opaque == {"citra_map", "citra_model", "citra_scene"}
-    assert set(header.enums) == {"citra_status", "citra_control_mode", "citra_light_state", "citra_boundary_kind"}
+    assert set(header.enums) == {"citra_status", "citra_control_mode", "citra_light_state", "citra_boundary_kind",
+                                 "citra_optimization_level"}
 
 
 def test_every_struct_has_the_header_fields_in_order_with_their_types(header):
@@ -133,6 +134,7 @@ def test_every_function_is_declared_with_the_header_signature(header):
     (citra.ControlMode, "citra_control_mode", "CITRA_CONTROL_MODE_"),
     (citra.LightState, "citra_light_state", "CITRA_LIGHT_STATE_"),
     (citra.BoundaryKind, "citra_boundary_kind", "CITRA_BOUNDARY_KIND_"),
+    (citra.OptimizationLevel, "citra_optimization_level", "CITRA_OPTIMIZATION_LEVEL_"),
 ])
 def test_enums_have_the_header_values(header, enum, c_name, prefix):
     assert {k.removeprefix(prefix): v for k, v in header.enums[c_name].items()} == {e.name: e.value for e in enum}
@@ -144,6 +146,11 @@ def test_enums_have_the_header_values(header, enum, c_name, prefix):
 ])
 def test_value_types_mirror_their_structs(ours, c_name):
     assert list(ours._fields) == [f[0] for f in _cdefs.STRUCTS[c_name]._fields_]
+
+
+def test_model_options_mirror_their_struct():
+    c_fields = [f[0] for f in _cdefs.citra_model_options._fields_]
+    assert ["size"] + [f.name for f in dataclasses.fields(citra.ModelOptions)] == c_fields
 
 
 def test_agent_report_mirrors_its_struct():

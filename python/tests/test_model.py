@@ -62,3 +62,15 @@ def test_scenes_keep_their_model_alive(junction):
     m.close()                                   # the library holds its own reference
     sc.step()
     assert sc.agent(a).state.x > 20.0
+
+
+def test_runtime_options_are_applied_and_read_back(lib_available, fixture_model):
+    assert fixture_model.options == citra.ModelOptions()          # the library's defaults: one thread
+    opts = citra.ModelOptions(intra_op_threads=2, optimization_level=citra.OptimizationLevel.BASIC,
+                              allow_spinning=False)
+    m = citra.Model.load(FIXTURE_MODEL, opts)
+    assert m.options == opts
+    assert citra.Model.from_bytes(FIXTURE_MODEL.read_bytes(), opts).options == opts
+    with pytest.raises(CitraError) as e:
+        citra.Model.load(FIXTURE_MODEL, citra.ModelOptions(intra_op_threads=5000))
+    assert e.value.status == Status.INVALID_ARGUMENT and "intra_op_threads" in e.value.message

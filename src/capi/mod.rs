@@ -19,6 +19,7 @@ pub mod lights;
 pub mod map;
 pub mod map_views;
 pub mod model;
+pub mod model_options;
 pub mod render;
 pub mod reports;
 pub mod runtime;

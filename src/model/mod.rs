@@ -2,6 +2,7 @@
 //! ONNX Runtime. [`spec`] holds the contract (names, shapes, metadata) that
 //! the runtime checks before it accepts a model.
 
+pub mod options;
 pub mod runtime;
 pub mod spec;
 
@@ -11,6 +12,7 @@ use ort::session::Session;
 use ort::value::TensorRef;
 
 use crate::error::{Error, ErrorKind, Result};
+pub use options::{OptimizationLevel, SessionOptions};
 pub use spec::ModelSpec;
 
 /// The default model, embedded so that the library works with no model file.
@@ -47,6 +49,8 @@ pub struct StepOutputs {
 /// scenes at once take turns on an internal lock.
 pub struct Model {
     pub spec: ModelSpec,
+    /// The ONNX Runtime settings it was loaded with.
+    pub options: SessionOptions,
     session: Mutex<Session>,
 }
 
@@ -57,30 +61,46 @@ impl std::fmt::Debug for Model {
 }
 
 impl Model {
-    /// Loads and checks a model from ONNX bytes. `source` names it in messages.
+    /// Loads and checks a model from ONNX bytes with the default session
+    /// options. `source` names it in messages.
     pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Model> {
+        Self::from_bytes_with(bytes, source, &SessionOptions::default())
+    }
+
+    /// Loads and checks a model from ONNX bytes with the given session options.
+    pub fn from_bytes_with(bytes: &[u8], source: &str, options: &SessionOptions) -> Result<Model> {
+        options.check()?;
         let env = runtime::environment()?;
         if bytes.is_empty() {
             return Err(Error::new(ErrorKind::ModelFormat, format!("{source}: empty model file")));
         }
         let session = Session::builder(env)
-            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
-            .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
+            .and_then(|b| options.apply(b))
             .and_then(|mut b| b.commit_from_memory(bytes))
             .map_err(|e| Error::new(ErrorKind::ModelFormat, format!("{source}: not a usable ONNX model: {e}")))?;
         let spec = spec::check_session(&session, source)?;
-        Ok(Model { spec, session: Mutex::new(session) })
+        Ok(Model { spec, options: *options, session: Mutex::new(session) })
     }
 
     /// Loads and checks a model file.
     pub fn from_file(path: &std::path::Path) -> Result<Model> {
+        Self::from_file_with(path, &SessionOptions::default())
+    }
+
+    /// Loads and checks a model file with the given session options.
+    pub fn from_file_with(path: &std::path::Path, options: &SessionOptions) -> Result<Model> {
         let bytes = crate::files::read_regular_file(path, crate::files::MAX_MODEL_FILE_BYTES, "model file")?;
-        Self::from_bytes(&bytes, &path.display().to_string())
+        Self::from_bytes_with(&bytes, &path.display().to_string(), options)
     }
 
     /// The embedded default model.
     pub fn default_model() -> Result<Model> {
-        Self::from_bytes(DEFAULT_MODEL, "embedded default model")
+        Self::default_model_with(&SessionOptions::default())
+    }
+
+    /// The embedded default model with the given session options.
+    pub fn default_model_with(options: &SessionOptions) -> Result<Model> {
+        Self::from_bytes_with(DEFAULT_MODEL, "embedded default model", options)
     }
 
     /// Runs one step for a batch. Fails without side effects; refuses NaN or

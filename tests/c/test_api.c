@@ -204,6 +204,25 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_model_load_file(path, &model), CITRA_STATUS_OK);
   citra_model_info info;
   EXPECT_STATUS(citra_model_get_info(model, &info), CITRA_STATUS_OK);
+
+  /* ONNX Runtime options: defaults first (size set), then change what is needed. */
+  citra_model_options mo = {.size = sizeof mo};
+  EXPECT_STATUS(citra_model_options_default(&mo), CITRA_STATUS_OK);
+  EXPECT(mo.intra_op_threads == 1 && mo.optimization_level == CITRA_OPTIMIZATION_LEVEL_ALL && !mo.parallel_execution);
+  mo.intra_op_threads = 2;
+  mo.allow_spinning = false;
+  citra_model *threaded = NULL;
+  EXPECT_STATUS(citra_model_load_file_with_options(path, &mo, &threaded), CITRA_STATUS_OK);
+  citra_model_options back = {.size = sizeof back};
+  EXPECT_STATUS(citra_model_get_options(threaded, &back), CITRA_STATUS_OK);
+  EXPECT(back.intra_op_threads == 2 && !back.allow_spinning);
+  EXPECT_STATUS(citra_model_free(threaded), CITRA_STATUS_OK);
+  mo.optimization_level = 77;
+  threaded = NULL;
+  EXPECT_STATUS(citra_model_load_file_with_options(path, &mo, &threaded), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(threaded == NULL);
+  citra_model_options unsized_opts = {.size = 0};
+  EXPECT_STATUS(citra_model_load_default_with_options(&unsized_opts, &threaded), CITRA_STATUS_INVALID_ARGUMENT);
   EXPECT(info.raster_channels == 9 && info.raster_width == 64);
 
   citra_map *bad = NULL;
