@@ -12,7 +12,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use citra::capi::render::*;
-use citra::capi::{agents::*, conditions::*, lights::*, reports::*, scene::*};
+use citra::capi::{agents::*, lights::*, reports::*, scene::*};
 use citra::capi::status::*;
 use fuzz_logic::MapKind;
 

@@ -22,7 +22,7 @@ fn fixture_and_default_load() {
 fn wrong_dt_is_named() {
     let e = load("bad_dt.onnx");
     assert_eq!(e.kind, ErrorKind::ModelMismatch);
-    assert!(e.message.contains("'dt' is 0.2"), "{}", e.message);
+    assert!(e.message.contains("'dt' is 2.5 s, the runtime accepts 0.01 to 1 s"), "{}", e.message);
 }
 
 #[test]
@@ -63,7 +63,7 @@ fn metadata_fields_are_checked_one_by_one() {
     citra::model::ModelSpec::from_json(good, "m").unwrap();
     for (from, to, field) in [
         ("\"version\":1", "\"version\":2", "'version'"),
-        ("\"waypoint_radius\":2.0", "\"waypoint_radius\":3.0", "'waypoint_radius'"),
+        ("\"waypoint_radius\":2.0", "\"waypoint_radius\":30.0", "'waypoint_radius' is 30 m"),
         ("[\"ego\"]", "[\"ego\",\"radar\"]", "unknown raster channel 'radar'"),
         ("\"max_steering\":0.5", "\"max_steering\":-1", "'kinematics.max_steering'"),
         ("\"recurrent_size\":8", "\"recurrent_size\":0", "'recurrent_size'"),

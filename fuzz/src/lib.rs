@@ -131,6 +131,10 @@ pub fn model_spec_target(data: &[u8]) {
                 assert!(v.is_finite() && v > 0.0);
             }
             assert!(s.recurrent_size >= 1 && s.latent_size >= 1);
+            let r = s.rules;
+            for ((name, lo, hi, _), v) in citra::model::spec::StepRules::BOUNDS.iter().zip([r.dt, r.waypoint_radius, r.target_speed_tolerance]) {
+                assert!(*lo <= v && v <= *hi, "{name} {v} outside [{lo}, {hi}]");
+            }
             for name in citra::model::spec::INPUTS.iter().chain(citra::model::spec::OUTPUTS.iter()) {
                 assert!(s.expected_shape(name).iter().skip(1).all(|&d| d >= 1));
             }

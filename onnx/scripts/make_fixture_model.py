@@ -11,7 +11,10 @@ input, so batching and shapes are exercised like a real network.
     python onnx/scripts/make_fixture_model.py        # writes the files below
 
 Outputs: onnx/models/fixture.onnx, tests/fixtures/models/{bad_dt,missing_input,
-nan_output,fixed_batch}.onnx
+nan_output,fixed_batch}.onnx, and tests/fixtures/models/dt0.2_radius3.onnx: the
+fixture with other step rules in its metadata (dt 0.2 s, waypoint radius 3 m,
+target-speed tolerance 0.5 m/s), which scenes must apply instead of the
+defaults (tests/step_rules.rs).
 """
 import json
 import os
@@ -36,20 +39,23 @@ Z = 4   # latent size
 CRUISE = 8.0  # m/s without a target speed
 
 
-def spec(dt=DT, variant="fixture"):
-    return {
+def spec(dt=DT, variant="fixture", waypoint_radius=None, target_speed_tolerance=None):
+    s = {
         "format": CONTRACT["format"], "version": CONTRACT["version"],
         "raster": {"width": W, "height": H, "meters_per_pixel": RASTER["meters_per_pixel"], "ego_col": EGO_COL,
                    "ego_row": EGO_ROW, "channels": CHANNELS},
-        "dt": dt, "waypoint_radius": CONTRACT["waypoint_radius"],
+        "dt": dt, "waypoint_radius": CONTRACT["waypoint_radius"] if waypoint_radius is None else waypoint_radius,
         "kinematics": {"max_acceleration": 4.0, "max_deceleration": 8.0,
                        "max_steering": 0.5, "max_speed": 40.0},
         "recurrent_size": R, "latent_size": Z, "variant": variant,
         "training_data": "none (hand-made fixture)", "source_commit": "n/a",
     }
+    if target_speed_tolerance is not None:
+        s["target_speed_tolerance"] = target_speed_tolerance
+    return s
 
 
-def build(dt=DT, drop_input=None, nan_output=False, fixed_batch=False):
+def build(dt=DT, drop_input=None, nan_output=False, fixed_batch=False, waypoint_radius=None, target_speed_tolerance=None):
     rng = np.random.default_rng(7)
     batch = 1 if fixed_batch else "N"
     f32 = TensorProto.FLOAT
@@ -142,7 +148,8 @@ def build(dt=DT, drop_input=None, nan_output=False, fixed_batch=False):
     graph = helper.make_graph(n, "citra_fixture", inputs, outputs, init)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="citra-fixture")
     model.ir_version = 8
-    helper.set_model_props(model, {CONTRACT["metadata_key"]: json.dumps(spec(dt=dt))})
+    helper.set_model_props(model, {CONTRACT["metadata_key"]: json.dumps(spec(dt=dt, waypoint_radius=waypoint_radius,
+                                                                            target_speed_tolerance=target_speed_tolerance))})
     onnx.checker.check_model(model)
     return model
 
@@ -153,7 +160,9 @@ def main():
     os.makedirs(out_models, exist_ok=True)
     os.makedirs(out_bad, exist_ok=True)
     onnx.save(build(), os.path.join(out_models, "fixture.onnx"))
-    onnx.save(build(dt=2 * DT), os.path.join(out_bad, "bad_dt.onnx"))
+    # Beyond the bounds a model may set dt within (the contract's model_step_rule_bounds).
+    onnx.save(build(dt=CONTRACT["model_step_rule_bounds"]["dt"][1] * 2.5), os.path.join(out_bad, "bad_dt.onnx"))
+    onnx.save(build(dt=0.2, waypoint_radius=3.0, target_speed_tolerance=0.5), os.path.join(out_bad, "dt0.2_radius3.onnx"))
     onnx.save(build(drop_input="target_speed_mask"), os.path.join(out_bad, "missing_input.onnx"))
     onnx.save(build(nan_output=True), os.path.join(out_bad, "nan_output.onnx"))
     onnx.save(build(fixed_batch=True), os.path.join(out_bad, "fixed_batch.onnx"))

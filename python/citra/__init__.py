@@ -9,7 +9,7 @@
         sc.set_waypoints(ego, [(40.0, -3.5), (60.0, 10.0)])
         sc.set_target_speed(ego, 12.0)
         for _ in range(100):
-            sc.step()                                  # 0.1 s
+            sc.step()                                  # 0.1 s (sc.step_rules.dt)
         print(sc.agent(ego))                           # AgentReport: state, waypoints, infractions
         sc.write_png("scene.png", center=(30.0, 0.0))
 
@@ -25,13 +25,13 @@ from .map import Map
 from .model import Model
 from .scene import Scene
 from .types import (REPORT_DTYPE, AgentBody, AgentReport, AgentState, BoundaryKind, Bounds, ControlMode, LightState,
-                    ModelInfo, ModelOptions, OptimizationLevel, Raster, StepTimings, StopLine)
+                    ModelInfo, ModelOptions, OptimizationLevel, Raster, StepRules, StepTimings, StopLine)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AgentBody", "AgentReport", "AgentState", "BoundaryKind", "Bounds", "CitraError", "ControlMode", "HEADER_VERSION",
     "LightState", "Map", "Model", "ModelInfo", "ModelOptions", "OptimizationLevel", "REPORT_DTYPE", "Raster", "Scene",
-    "Status", "StepTimings", "StopLine", "contract", "find_library", "init_runtime", "library_path", "runtime_path",
-    "version",
+    "Status", "StepRules", "StepTimings", "StopLine", "contract", "find_library", "init_runtime", "library_path",
+    "runtime_path", "version",
 ]

@@ -86,6 +86,12 @@ class citra_step_timings(C.Structure):
     _fields_ = [("render", C.c_double), ("model", C.c_double), ("kinematics_and_checks", C.c_double)]
 
 
+# A leading `size`: set it to ctypes.sizeof(citra_step_rules).
+class citra_step_rules(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("dt", C.c_double), ("waypoint_radius", C.c_double),
+                ("target_speed_tolerance", C.c_double)]
+
+
 class citra_agent_report(C.Structure):
     _fields_ = [("id", C.c_uint64), ("state", citra_agent_state), ("mode", C.c_uint32),
                 ("waypoints_total", C.c_uint64), ("waypoints_reached", C.c_uint64),
@@ -137,7 +143,7 @@ STRUCTS = {cls.__name__: cls for cls in (
     citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
     citra_agent_state, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
-    citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options)}
+    citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules)}
 
 
 def _p(t):
@@ -220,6 +226,7 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_run_light_programs": (_S, [_H, C.c_bool]),
     "citra_scene_step": (_S, [_H, _p(citra_step_timings)]),
     "citra_scene_counts": (_S, [_H, _p(_u64), _p(_sz)]),
+    "citra_scene_get_step_rules": (_S, [_H, _p(citra_step_rules)]),
     "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),
     "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _p(_sz)]),
     "citra_scene_get_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),

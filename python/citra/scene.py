@@ -12,8 +12,8 @@ from ._handle import Handle
 from .errors import CitraError, Status
 from .map import Map, _point_ptr, _points
 from .model import Model
-from .types import (REPORT_DTYPE, AgentReport, ControlMode, LightState, Raster, StepTimings, agent_config_c,
-                    agent_state_c)
+from .types import (REPORT_DTYPE, AgentReport, ControlMode, LightState, Raster, StepRules, StepTimings,
+                    agent_config_c, agent_state_c)
 
 _U64 = C.POINTER(C.c_uint64)
 _F32 = C.POINTER(C.c_float)
@@ -151,8 +151,17 @@ class Scene(Handle):
 
     # -- stepping and reports ----------------------------------------------
 
+    @property
+    def step_rules(self) -> StepRules:
+        """dt, waypoint radius and target-speed tolerance: the model's (from its
+        metadata), or the contract's defaults for a scene without a model."""
+        r = _cdefs.citra_step_rules(size=C.sizeof(_cdefs.citra_step_rules))
+        _library.check(self._lib.citra_scene_get_step_rules(self._handle, C.byref(r)), "step rules")
+        return StepRules(r.dt, r.waypoint_radius, r.target_speed_tolerance)
+
     def step(self) -> StepTimings:
-        """Advances 0.1 s (the contract's dt). On any error the scene is unchanged."""
+        """Advances one step of `step_rules.dt` seconds (the model's dt; 0.1 s, the
+        contract's, for the shipped models). On any error the scene is unchanged."""
         t = _cdefs.citra_step_timings()
         _library.check(self._lib.citra_scene_step(self._handle, C.byref(t)), "step")
         return StepTimings(t.render, t.model, t.kinematics_and_checks)

@@ -109,6 +109,15 @@ class StepTimings(NamedTuple):
     kinematics_and_checks: float
 
 
+class StepRules(NamedTuple):
+    """What a scene applies: seconds per step, the waypoint radius (m) and the
+    target-speed tolerance (m/s); its model's, or the contract's defaults."""
+
+    dt: float
+    waypoint_radius: float
+    target_speed_tolerance: float
+
+
 class StopLine(NamedTuple):
     """A stop line from `a` to `b`, crossed along `direction`, governed by light `light_id`."""
 

@@ -7,8 +7,9 @@ use super::status::citra_status;
 use crate::geometry::Vec2;
 
 /// Replaces an agent's waypoints with `count` points (copied; 0 clears).
-/// The first is shown to the model until the agent comes within 2 m, then
-/// the next, in order.
+/// The first is shown to the model until the agent comes within the
+/// waypoint radius (2 m unless the model says otherwise; see
+/// citra_scene_get_step_rules), then the next, in order.
 ///
 /// # Safety
 /// `scene` is live; `points` holds `count` points (NULL when 0).
@@ -21,7 +22,8 @@ pub unsafe extern "C" fn citra_scene_set_waypoints(scene: *mut citra_scene, id: 
 }
 
 /// Sets an agent's target speed in m/s (0 to 200). It counts as reached
-/// within 1 m/s.
+/// within the target-speed tolerance (1 m/s unless the model says otherwise;
+/// see citra_scene_get_step_rules).
 ///
 /// # Safety
 /// `scene` is live.

@@ -24,7 +24,7 @@ pub struct citra_agent_report {
     pub has_target_speed: bool,
     /// The target speed, m/s (0 without one).
     pub target_speed: f64,
-    /// |speed - target| <= 1 m/s at the last step.
+    /// |speed - target| <= the target-speed tolerance at the last step.
     pub target_speed_reached: bool,
     /// The target was reached at some step since it was set.
     pub target_speed_ever_reached: bool,

@@ -8,6 +8,7 @@ use std::sync::{Mutex, MutexGuard, TryLockError};
 use super::ffi::{boundary, free_handle, handle, into_handle, non_null, read_in, string, write_out, CResult};
 use super::map::citra_map;
 use super::model::citra_model;
+use super::sized::write_sized;
 use super::status::{citra_status, CError};
 use crate::render::RasterSpec;
 use crate::scene::{Scene, SceneConfig};
@@ -43,6 +44,24 @@ pub(crate) fn scene<'a>(p: *const citra_scene) -> CResult<MutexGuard<'a, Scene>>
 pub struct citra_scene_config {
     /// Seeds the model's latent noise: the same seed and calls repeat a run bit for bit.
     pub seed: u64,
+}
+
+/// The step length and condition rules a scene applies: its model's (from
+/// the model's metadata) or, for a scene without a model, the contract's
+/// defaults (0.1 s, 2 m, 1 m/s). May grow in later versions: set `size` to
+/// `sizeof(citra_step_rules)` before the call; the library fills only the
+/// fields that fit in `size` bytes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_step_rules {
+    /// Set by the caller to sizeof(citra_step_rules).
+    pub size: usize,
+    /// Seconds per citra_scene_step.
+    pub dt: f64,
+    /// Metres: a waypoint this close to the box centre is passed (and drawn this size).
+    pub waypoint_radius: f64,
+    /// m/s: a target speed this close counts as reached.
+    pub target_speed_tolerance: f64,
 }
 
 /// How long the last step's parts took, seconds.
@@ -142,7 +161,9 @@ pub unsafe extern "C" fn citra_scene_free(scene: *mut citra_scene) -> citra_stat
     })
 }
 
-/// Advances the scene by 0.1 s: renders every model-driven agent's
+/// Advances the scene by one step of dt seconds (the model's dt, 0.1 s for
+/// the shipped models and scenes without a model; see
+/// citra_scene_get_step_rules): renders every model-driven agent's
 /// birdview, runs the model once for all of them, moves them with the
 /// kinematic bicycle model, advances waypoints and target speeds, and checks
 /// every agent for infractions. `timings` may be NULL. On any error the
@@ -158,6 +179,23 @@ pub unsafe extern "C" fn citra_scene_step(scene: *mut citra_scene, timings: *mut
             write_out(timings, citra_step_timings { render: t.render, model: t.model, kinematics_and_checks: t.kinematics_and_checks }, "timings")?;
         }
         Ok(())
+    })
+}
+
+/// The scene's step length and condition rules (see citra_step_rules). Set
+/// `out->size = sizeof(citra_step_rules)` first; a smaller size is
+/// CITRA_STATUS_INVALID_ARGUMENT. A host that steps its own simulation in
+/// lockstep advances it by `dt` per citra_scene_step.
+///
+/// # Safety
+/// `scene` is live; `out` points to a citra_step_rules (at least
+/// `out->size` bytes) whose `size` is set.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_get_step_rules(scene: *const citra_scene, out: *mut citra_step_rules) -> citra_status {
+    boundary(|| {
+        let r = self::scene(scene)?.rules();
+        let rules = citra_step_rules { size: 0, dt: r.dt, waypoint_radius: r.waypoint_radius, target_speed_tolerance: r.target_speed_tolerance };
+        write_sized(out, rules, std::mem::size_of::<citra_step_rules>(), "out")
     })
 }
 

@@ -15,7 +15,10 @@
 //! | `next_recurrent_state` | [N, R] | h_t                                        |
 //!
 //! All float32; N is dynamic. Metadata key `citra.spec` holds a JSON object
-//! (see [`SpecJson`]) with the raster, dt, kinematic limits and provenance.
+//! (see [`SpecJson`]) with the raster, dt, the waypoint radius, kinematic
+//! limits and provenance. A scene steps at the model's dt and applies its
+//! waypoint radius (and target-speed tolerance, when the metadata has one):
+//! [`StepRules`], checked against [`StepRules::BOUNDS`].
 
 use ort::session::Session;
 use ort::value::{TensorElementType, ValueType};
@@ -25,10 +28,56 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::kinematics::Limits;
 use crate::render::RasterSpec;
 
-/// The runtime steps at 10 Hz.
+/// The default step, seconds (10 Hz): scenes without a model step at it,
+/// and every shipped model declares it.
 pub const DT: f64 = 0.1;
-/// Waypoints count as reached within this radius (metres); drawn that size.
+/// The default waypoint radius, metres: waypoints count as reached within
+/// it and are drawn that size.
 pub const WAYPOINT_RADIUS: f64 = 2.0;
+/// The default target-speed tolerance: a target speed counts as reached
+/// within this many m/s.
+pub const TARGET_SPEED_TOLERANCE: f64 = 1.0;
+
+/// The step length and the condition rules a scene applies: its model's
+/// (from the metadata) or, without a model, the defaults above.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRules {
+    /// Seconds per step.
+    pub dt: f64,
+    /// Metres: a waypoint this close to the box centre is passed; drawn this size.
+    pub waypoint_radius: f64,
+    /// m/s: a target speed this close counts as reached.
+    pub target_speed_tolerance: f64,
+}
+
+impl StepRules {
+    /// The contract's defaults.
+    pub const DEFAULT: StepRules = StepRules { dt: DT, waypoint_radius: WAYPOINT_RADIUS, target_speed_tolerance: TARGET_SPEED_TOLERANCE };
+
+    /// The closed ranges a model's metadata may set each within (name, min,
+    /// max, unit): from 100 Hz to 1 Hz, waypoints from 10 cm to 20 m wide, a
+    /// tolerance from 1 cm/s to 10 m/s. Outside them a model is refused
+    /// (CITRA_STATUS_MODEL_MISMATCH naming the field).
+    pub const BOUNDS: [(&'static str, f64, f64, &'static str); 3] =
+        [("dt", 0.01, 1.0, "s"), ("waypoint_radius", 0.1, 20.0, "m"), ("target_speed_tolerance", 0.01, 10.0, "m/s")];
+
+    /// The rules of a metadata object, checked against [`StepRules::BOUNDS`].
+    fn from_spec(j: &SpecJson, source: &str) -> Result<StepRules> {
+        let tolerance = j.target_speed_tolerance.unwrap_or(TARGET_SPEED_TOLERANCE);
+        for ((name, lo, hi, unit), v) in Self::BOUNDS.iter().zip([j.dt, j.waypoint_radius, tolerance]) {
+            if !(v.is_finite() && *lo <= v && v <= *hi) {
+                return Err(mismatch(source, format!("metadata field '{name}' is {v} {unit}, the runtime accepts {lo} to {hi} {unit}")));
+            }
+        }
+        Ok(StepRules { dt: j.dt, waypoint_radius: j.waypoint_radius, target_speed_tolerance: tolerance })
+    }
+}
+
+impl Default for StepRules {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
 /// The metadata key that carries [`SpecJson`].
 pub const METADATA_KEY: &str = "citra.spec";
 pub const FORMAT: &str = "citra-model";
@@ -44,8 +93,13 @@ pub struct SpecJson {
     pub format: String,
     pub version: u32,
     pub raster: RasterJson,
+    /// Seconds per step (see [`StepRules::BOUNDS`]).
     pub dt: f64,
+    /// Metres (see [`StepRules::BOUNDS`]).
     pub waypoint_radius: f64,
+    /// m/s; optional (absent: [`TARGET_SPEED_TOLERANCE`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_speed_tolerance: Option<f64>,
     pub kinematics: KinematicsJson,
     pub recurrent_size: usize,
     pub latent_size: usize,
@@ -86,6 +140,8 @@ pub struct KinematicsJson {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelSpec {
     pub raster: RasterSpec,
+    /// dt, waypoint radius and target-speed tolerance: what its scenes apply.
+    pub rules: StepRules,
     pub limits: Limits,
     pub recurrent_size: usize,
     pub latent_size: usize,
@@ -109,15 +165,7 @@ impl ModelSpec {
         if j.version != FORMAT_VERSION {
             return Err(mismatch(source, format!("metadata field 'version' is {}, this runtime reads version {FORMAT_VERSION}", j.version)));
         }
-        if (j.dt - DT).abs() > 1e-9 {
-            return Err(mismatch(source, format!("metadata field 'dt' is {}, the runtime steps at {DT} s", j.dt)));
-        }
-        if (j.waypoint_radius - WAYPOINT_RADIUS).abs() > 1e-9 {
-            return Err(mismatch(
-                source,
-                format!("metadata field 'waypoint_radius' is {}, the runtime draws and checks waypoints at {WAYPOINT_RADIUS} m", j.waypoint_radius),
-            ));
-        }
+        let rules = StepRules::from_spec(&j, source)?;
         let r = &j.raster;
         let raster = RasterSpec::new(r.width, r.height, r.meters_per_pixel, r.ego_col, r.ego_row, &r.channels)
             .map_err(|e| mismatch(source, format!("metadata field 'raster': {}", e.message)))?;
@@ -147,6 +195,7 @@ impl ModelSpec {
         }
         Ok(ModelSpec {
             raster,
+            rules,
             limits: Limits {
                 max_acceleration: k.max_acceleration,
                 max_deceleration: k.max_deceleration,
@@ -178,7 +227,9 @@ impl ModelSpec {
 /// source the training and evaluation pipelines read (through
 /// `citra_contract_json`) instead of keeping their own copies. Every value
 /// here is what the runtime applies; a model must match the raster it
-/// declares, dt and the waypoint radius.
+/// declares. dt, waypoint_radius and target_speed_tolerance are the
+/// defaults (scenes without a model apply them); a model's metadata sets its
+/// own within `model_step_rule_bounds`.
 pub fn contract_json() -> String {
     let r = RasterSpec::standard();
     let names: Vec<&str> = crate::render::Channel::ALL.iter().map(|c| c.name()).collect();
@@ -197,14 +248,18 @@ pub fn contract_json() -> String {
             })
             .collect()
     };
+    let bounds: serde_json::Map<String, serde_json::Value> =
+        StepRules::BOUNDS.iter().map(|(name, lo, hi, _)| (name.to_string(), serde_json::json!([lo, hi]))).collect();
     serde_json::json!({
         "format": FORMAT,
         "version": FORMAT_VERSION,
         "metadata_key": METADATA_KEY,
         "dt": DT,
         "waypoint_radius": WAYPOINT_RADIUS,
-        "target_speed_tolerance": crate::scene::TARGET_SPEED_TOLERANCE,
+        "target_speed_tolerance": TARGET_SPEED_TOLERANCE,
+        "model_step_rule_bounds": bounds,
         "condition_rules": {
+            "step": "a scene with a model steps by the model's dt and applies its waypoint_radius and target_speed_tolerance (metadata 'dt', 'waypoint_radius', optional 'target_speed_tolerance', each within model_step_rule_bounds); a scene without a model applies the defaults above",
             "waypoints": "after each step every waypoint within waypoint_radius of the box centre is passed, several in one step if they lie close; the next one is drawn; none after the last",
             "target_speed": "fed with mask 1 until the host clears it; reached within target_speed_tolerance (flags only, it keeps holding)"
         },

@@ -1,5 +1,6 @@
 //! A scene: agents on a map, their controls, the traffic lights, and the
-//! 10 Hz step that renders, runs the model, moves agents and checks them.
+//! step (the model's dt, 0.1 s by default) that renders, runs the model,
+//! moves agents and checks them.
 
 pub mod agent;
 pub mod infractions;
@@ -12,15 +13,16 @@ use crate::error::{check_finite, Error, ErrorKind, Result};
 use crate::geometry::{OrientedBox, Vec2};
 use crate::kinematics::{self, Action, State};
 use crate::map::{LightState, Map};
-use crate::model::spec::{DT, WAYPOINT_RADIUS};
+use crate::model::spec::StepRules;
 use crate::model::{Model, StepInputs};
 use crate::render::topdown::{render_topdown, AgentStyle, TopdownAgent, TopdownView};
 use crate::render::tiles::TileCache;
 use crate::render::{render_birdview, BirdviewInput, RasterSpec};
 pub use agent::{Agent, AgentConfig, ControlMode, InfractionTotals, Infractions};
 
-/// A target speed counts as reached within this many m/s.
-pub const TARGET_SPEED_TOLERANCE: f64 = 1.0;
+/// A target speed counts as reached within this many m/s (the default; a
+/// model's metadata may set its own, see [`StepRules`]).
+pub use crate::model::spec::TARGET_SPEED_TOLERANCE;
 /// The most waypoints one agent may hold.
 pub const MAX_WAYPOINTS: usize = 100_000;
 /// The most agents one scene may hold.
@@ -42,6 +44,8 @@ pub struct Scene {
     tiles: Arc<TileCache>,
     model: Option<Arc<Model>>,
     raster: RasterSpec,
+    /// dt, waypoint radius, target-speed tolerance: the model's, or the defaults.
+    rules: StepRules,
     config: SceneConfig,
     agents: BTreeMap<u64, Agent>,
     next_id: u64,
@@ -72,22 +76,25 @@ pub struct StepTimings {
 }
 
 impl Scene {
-    /// A scene stepped by `model`. Its birdviews follow the model's raster spec.
+    /// A scene stepped by `model`. Its birdviews follow the model's raster
+    /// spec; it steps by the model's dt and applies its waypoint radius and
+    /// target-speed tolerance.
     pub fn new(map: Arc<Map>, model: Arc<Model>, config: SceneConfig) -> Scene {
-        let raster = model.spec.raster.clone();
-        Self::build(map, Some(model), raster, config)
+        let (raster, rules) = (model.spec.raster.clone(), model.spec.rules);
+        Self::build(map, Some(model), raster, rules, config)
     }
 
     /// A scene without a model: it renders birdviews of `raster` (for the
-    /// training pipeline) but refuses to step model-driven agents.
+    /// training pipeline) but refuses to step model-driven agents. It applies
+    /// the contract's default dt, waypoint radius and tolerance.
     pub fn without_model(map: Arc<Map>, raster: RasterSpec, config: SceneConfig) -> Scene {
-        Self::build(map, None, raster, config)
+        Self::build(map, None, raster, StepRules::DEFAULT, config)
     }
 
-    fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, config: SceneConfig) -> Scene {
+    fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, rules: StepRules, config: SceneConfig) -> Scene {
         let lights = vec![LightState::Off; map.light_ids.len()];
         let tiles = TileCache::for_map(&map);
-        Scene { map, tiles, model, raster, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default() }
+        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default() }
     }
 
     pub fn map(&self) -> &Arc<Map> {
@@ -99,6 +106,10 @@ impl Scene {
     pub fn raster(&self) -> &RasterSpec {
         &self.raster
     }
+    /// The step length and condition rules this scene applies.
+    pub fn rules(&self) -> StepRules {
+        self.rules
+    }
     /// Map tiles rendered so far (shared by every scene on this map).
     pub fn tiles_cached(&self) -> usize {
         self.tiles.len()
@@ -107,9 +118,9 @@ impl Scene {
     pub fn steps(&self) -> u64 {
         self.steps
     }
-    /// Scene time in seconds.
+    /// Scene time in seconds (steps times dt).
     pub fn time(&self) -> f64 {
-        self.steps as f64 * DT
+        self.steps as f64 * self.rules.dt
     }
     pub fn agent(&self, id: u64) -> Result<&Agent> {
         self.agents.get(&id).ok_or_else(|| Error::not_found(format!("no agent with id {id}")))
@@ -298,7 +309,7 @@ impl Scene {
             ego: a.shape(),
             others: &others,
             waypoint: a.current_waypoint(),
-            waypoint_radius: WAYPOINT_RADIUS,
+            waypoint_radius: self.rules.waypoint_radius,
             light_states: &self.lights,
         };
         render_birdview(&self.raster, &input, out);
@@ -323,7 +334,7 @@ impl Scene {
         }
     }
 
-    /// Advances the scene by one step of 0.1 s. On error nothing changes.
+    /// Advances the scene by one step of `rules().dt` seconds. On error nothing changes.
     pub fn step(&mut self) -> Result<StepTimings> {
         let mut timings = StepTimings::default();
         let saved_lights = self.lights.clone();
@@ -342,8 +353,9 @@ impl Scene {
         self.steps += 1;
         let map = self.map.clone();
         let lights = self.lights.clone();
+        let rules = self.rules;
         for a in self.agents.values_mut() {
-            advance_conditions(a);
+            advance_conditions(a, &rules);
         }
         let mut all: Vec<&mut Agent> = self.agents.values_mut().collect();
         infractions::check_all(&map, &lights, &mut all);
@@ -376,7 +388,7 @@ impl Scene {
                 ego: a.shape(),
                 others: &s.others,
                 waypoint: a.current_waypoint(),
-                waypoint_radius: WAYPOINT_RADIUS,
+                waypoint_radius: self.rules.waypoint_radius,
                 light_states: &self.lights,
             };
             render_birdview(&self.raster, &input, &mut s.birdview[k * px..(k + 1) * px]);
@@ -405,7 +417,7 @@ impl Scene {
         for (k, id) in driven.iter().enumerate() {
             let a = self.agents.get_mut(id).expect("driven ids come from the map");
             let action = limits.clamp(Action { acceleration: out.action[2 * k] as f64, steering: out.action[2 * k + 1] as f64 });
-            a.state = kinematics::step(a.state, action, a.config.rear_axle_offset, DT, limits.max_speed);
+            a.state = kinematics::step(a.state, action, a.config.rear_axle_offset, self.rules.dt, limits.max_speed);
             a.recurrent.copy_from_slice(&out.next_recurrent_state[k * r..(k + 1) * r]);
         }
         timings.kinematics_and_checks = t2.elapsed().as_secs_f64();
@@ -434,17 +446,17 @@ impl Scene {
 }
 
 /// Moves on to the next waypoint(s) when reached and updates the target-speed flags.
-fn advance_conditions(a: &mut Agent) {
+fn advance_conditions(a: &mut Agent, rules: &StepRules) {
     let pos = Vec2::new(a.state.x, a.state.y);
     while let Some(w) = a.current_waypoint() {
-        if (w - pos).norm() <= WAYPOINT_RADIUS {
+        if (w - pos).norm() <= rules.waypoint_radius {
             a.waypoint_index += 1;
         } else {
             break;
         }
     }
     if let Some(t) = a.target_speed {
-        a.target_speed_reached = (a.state.speed - t).abs() <= TARGET_SPEED_TOLERANCE;
+        a.target_speed_reached = (a.state.speed - t).abs() <= rules.target_speed_tolerance;
         a.target_speed_ever_reached |= a.target_speed_reached;
     }
 }
