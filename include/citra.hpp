@@ -194,7 +194,8 @@ inline citra_agent_config default_agent_config() {
   return c;
 }
 
-/// A scene: agents on a map, stepped by a model at 10 Hz. One thread at a time.
+/// A scene: agents on a map, stepped by a model at its dt (10 Hz for the
+/// shipped models; citra_scene_get_step_rules). One thread at a time.
 class Scene : public detail::Handle<citra_scene, citra_scene_free> {
  public:
   using Handle::Handle;
@@ -256,7 +257,7 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
   void run_light_programs(bool on) {
     check(citra_scene_run_light_programs(get(), on), "citra_scene_run_light_programs");
   }
-  /// One 0.1 s step; returns how long its parts took.
+  /// One step of dt (0.1 s by default); returns how long its parts took.
   citra_step_timings step() {
     citra_step_timings t{};
     check(citra_scene_step(get(), &t), "citra_scene_step");

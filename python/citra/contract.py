@@ -24,7 +24,8 @@ def contract() -> dict[str, Any]:
     """The contract as a dict (a fresh copy each call; the library is asked once).
 
     Keys: format, version, metadata_key, dt, waypoint_radius,
-    target_speed_tolerance, condition_rules, standard_raster (width, height,
+    target_speed_tolerance (the defaults: a model's metadata may set its own
+    within model_step_rule_bounds, see Scene.step_rules), condition_rules, standard_raster (width, height,
     meters_per_pixel, ego_col, ego_row, channels), channels, max_coordinate,
     inputs and outputs (each a list of {name, shape, dtype}).
     """
