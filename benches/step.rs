@@ -3,10 +3,15 @@
 //! plus checks; peak memory; and memory over a long run.
 //!
 //!   cargo bench --bench step -- [--map FILE] [--model FILE] [--steps N] [--long N]
+//!                               [--intra-threads N] [--no-spinning]
 //!
 //! FILE ending in .net.xml is read as SUMO, .osm as Lanelet2 (CARLA towns:
-//! add --left-handed), .json as our format. Runs on one thread, as the targets
-//! are stated per core.
+//! add --left-handed), .json as our format. Steps on one thread, as the
+//! targets are stated per core; `--intra-threads` gives ONNX Runtime more
+//! (the model's citra_model_options). The per-part figures are the
+//! stepping thread's CPU time (the step's own timings), robust to other
+//! load on the machine; "model wall" is the model call's wall time, which
+//! is what extra intra-op threads shorten (their CPU is not the thread's).
 
 #[path = "support/mod.rs"]
 mod support;
@@ -28,10 +33,11 @@ struct Args {
     steps: usize,
     long: usize,
     sizes: Vec<usize>,
+    session: citra::model::SessionOptions,
 }
 
 fn args() -> Args {
-    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500] };
+    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500], session: Default::default() };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         match k.as_str() {
@@ -40,6 +46,8 @@ fn args() -> Args {
             "--left-handed" => a.left_handed = true,
             "--steps" => a.steps = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.steps),
             "--long" => a.long = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.long),
+            "--intra-threads" => a.session.intra_op_threads = it.next().and_then(|v| v.parse().ok()).unwrap_or(1),
+            "--no-spinning" => a.session.allow_spinning = false,
             "--sizes" => a.sizes = it.next().map(|v| v.split(',').filter_map(|s| s.parse().ok()).collect()).unwrap_or(a.sizes),
             _ => {} // cargo bench passes --bench
         }
@@ -51,15 +59,6 @@ fn load_map(a: &Args) -> Arc<Map> {
     support::load_map(a.map.as_deref(), a.left_handed)
 }
 
-/// CPU time of this thread, seconds: robust to other processes sharing the
-/// machine (wall time is not, on a 2-core box running other jobs).
-fn thread_cpu() -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes the timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-}
-
 fn rss_kib(field: &str) -> u64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     s.lines().find(|l| l.starts_with(field)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0)
@@ -69,14 +68,14 @@ fn main() {
     let a = args();
     let map = load_map(&a);
     let model = Arc::new(match &a.model {
-        Some(p) => Model::from_file(p).unwrap_or_else(|e| panic!("{e}")),
-        None => Model::default_model().unwrap(),
+        Some(p) => Model::from_file_with(p, &a.session).unwrap_or_else(|e| panic!("{e}")),
+        None => Model::default_model_with(&a.session).unwrap(),
     });
     println!("map: {} ({} polygons, {:.0} x {:.0} m)", map.source, map.drivable.len(), map.bounds.max.x - map.bounds.min.x, map.bounds.max.y - map.bounds.min.y);
-    println!("model: {} (raster {}x{}x{})", model.spec.variant, model.spec.raster.channels.len(), model.spec.raster.height, model.spec.raster.width);
+    println!("model: {} (raster {}x{}x{}), ONNX Runtime {:?}", model.spec.variant, model.spec.raster.channels.len(), model.spec.raster.height, model.spec.raster.width, model.options);
     println!();
-    println!("| agents | render us/agent | model us/agent | kinematics+checks us/agent | total us/agent | step ms (CPU) | non-model share | peak RSS MiB |");
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| agents | render us/agent | model us/agent | model wall us/agent | kinematics+checks us/agent | total us/agent | step ms (CPU) | non-model share | peak RSS MiB |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &a.sizes {
         let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 });
         for st in support::spawn(&map, n, n as u64) {
@@ -87,28 +86,24 @@ fn main() {
         for _ in 0..5 {
             scene.step().unwrap();
         }
-        let (mut r, mut m, mut k) = (0.0, 0.0, 0.0);
-        let c0 = thread_cpu();
+        let (mut r, mut m, mut mw, mut k) = (0.0, 0.0, 0.0, 0.0);
         for _ in 0..a.steps {
             let t = scene.step().unwrap();
-            r += t.render;
-            m += t.model;
-            k += t.kinematics_and_checks;
+            r += t.render_cpu;
+            m += t.model_cpu;
+            mw += t.model;
+            k += t.kinematics_and_checks_cpu;
         }
-        // The parts are timed by wall clock inside the step; scale them to the
-        // thread's CPU time so that other load on the machine does not count.
-        let cpu = thread_cpu() - c0;
-        let scale = cpu / (r + m + k).max(1e-12);
-        let (r, m, k) = (r * scale, m * scale, k * scale);
-        let wall = cpu;
+        let cpu = r + m + k;
         let per = |v: f64| v / (a.steps * n) as f64 * 1e6;
         println!(
-            "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}% | {:.0} |",
+            "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}% | {:.0} |",
             per(r),
             per(m),
+            per(mw),
             per(k),
-            per(wall),
-            wall / a.steps as f64 * 1e3,
+            per(cpu),
+            cpu / a.steps as f64 * 1e3,
             (r + k) / (r + m + k) * 100.0,
             rss_kib("VmHWM:") as f64 / 1024.0
         );

@@ -853,6 +853,61 @@ typedef struct {
 } citra_step_rules;
 
 /**
+ * Seconds the last successful step spent in each part, wall clock and
+ * CPU time of the thread that stepped (CLOCK_THREAD_CPUTIME_ID). CPU time
+ * well below wall time means the thread waited (for a core, on a busy
+ * machine). ONNX Runtime's own pool threads (intra_op_threads > 1) are
+ * not in the CPU times. This struct may grow in later versions: set
+ * `size = sizeof(citra_step_profile)` before the call.
+ */
+typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_step_profile).
+   */
+  size_t size;
+  /**
+   * The scene's step count after that step (0: no step yet, all times 0).
+   */
+  uint64_t step;
+  /**
+   * Model-driven agents in the step's batch.
+   */
+  size_t model_agents;
+  /**
+   * Rendering the birdviews, wall clock.
+   */
+  double render;
+  /**
+   * The model call, wall clock.
+   */
+  double model;
+  /**
+   * Kinematics, conditions and infraction checks, wall clock.
+   */
+  double kinematics_and_checks;
+  /**
+   * The three parts, wall clock.
+   */
+  double total;
+  /**
+   * Rendering, the thread's CPU time.
+   */
+  double render_cpu;
+  /**
+   * The model call, the thread's CPU time.
+   */
+  double model_cpu;
+  /**
+   * Kinematics, conditions and checks, the thread's CPU time.
+   */
+  double kinematics_and_checks_cpu;
+  /**
+   * The three parts, the thread's CPU time.
+   */
+  double total_cpu;
+} citra_step_profile;
+
+/**
  * What citra_map_sample_spawns places. This struct may grow in later
  * versions: set `size = sizeof(citra_spawn_options)`, then fill it with
  * citra_spawn_options_default and change what you need.
@@ -1751,6 +1806,17 @@ const char *citra_last_error_message(void);
  * `buf` must point to `capacity` writable bytes (or be NULL with capacity 0).
  */
 citra_status citra_last_error(char *buf, size_t capacity, size_t *out_len);
+
+/**
+ * Fills `*out` with the timings of the scene's last successful
+ * citra_scene_step (a failed step leaves them as they were). Set
+ * `out->size = sizeof *out` first; an older, shorter struct gets the
+ * fields it has.
+ *
+ * # Safety
+ * `scene` is live; `out` points to a citra_step_profile whose `size` is set.
+ */
+citra_status citra_scene_last_step_profile(const citra_scene *scene_ptr, citra_step_profile *out);
 
 /**
  * Fills `*out` with the defaults. Set `out->size = sizeof *out` first.

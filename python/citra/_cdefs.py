@@ -139,11 +139,19 @@ class citra_model_options(C.Structure):
                 ("parallel_execution", C.c_bool), ("optimization_level", C.c_uint32), ("allow_spinning", C.c_bool)]
 
 
+class citra_step_profile(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("step", C.c_uint64), ("model_agents", C.c_size_t), ("render", C.c_double),
+                ("model", C.c_double), ("kinematics_and_checks", C.c_double), ("total", C.c_double),
+                ("render_cpu", C.c_double), ("model_cpu", C.c_double), ("kinematics_and_checks_cpu", C.c_double),
+                ("total_cpu", C.c_double)]
+
+
 STRUCTS = {cls.__name__: cls for cls in (
     citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
     citra_agent_state, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
-    citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules)}
+    citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules,
+    citra_step_profile)}
 
 
 def _p(t):
@@ -225,6 +233,7 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_set_light_state": (_S, [_H, _str, _u32]),
     "citra_scene_run_light_programs": (_S, [_H, C.c_bool]),
     "citra_scene_step": (_S, [_H, _p(citra_step_timings)]),
+    "citra_scene_last_step_profile": (_S, [_H, _p(citra_step_profile)]),
     "citra_scene_counts": (_S, [_H, _p(_u64), _p(_sz)]),
     "citra_scene_get_step_rules": (_S, [_H, _p(citra_step_rules)]),
     "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),

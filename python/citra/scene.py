@@ -12,7 +12,7 @@ from ._handle import Handle
 from .errors import CitraError, Status
 from .map import Map, _point_ptr, _points
 from .model import Model
-from .types import (REPORT_DTYPE, AgentReport, ControlMode, LightState, Raster, StepRules, StepTimings,
+from .types import (REPORT_DTYPE, AgentReport, ControlMode, LightState, Raster, StepProfile, StepRules, StepTimings,
                     agent_config_c, agent_state_c)
 
 _U64 = C.POINTER(C.c_uint64)
@@ -165,6 +165,12 @@ class Scene(Handle):
         t = _cdefs.citra_step_timings()
         _library.check(self._lib.citra_scene_step(self._handle, C.byref(t)), "step")
         return StepTimings(t.render, t.model, t.kinematics_and_checks)
+
+    def last_step_profile(self) -> StepProfile:
+        """The last successful step's timings, wall clock and thread CPU time."""
+        p = _cdefs.citra_step_profile(C.sizeof(_cdefs.citra_step_profile))
+        _library.check(self._lib.citra_scene_last_step_profile(self._handle, C.byref(p)), "step profile")
+        return StepProfile(*(getattr(p, f) for f in StepProfile._fields))
 
     def _counts(self) -> tuple[int, int]:
         steps, agents = C.c_uint64(), C.c_size_t()

@@ -118,6 +118,23 @@ class StepRules(NamedTuple):
     target_speed_tolerance: float
 
 
+class StepProfile(NamedTuple):
+    """The last step's parts in seconds, wall clock and the stepping thread's
+    CPU time (citra_step_profile, without its size): CPU time well below wall
+    time means the thread waited for a core."""
+
+    step: int
+    model_agents: int
+    render: float
+    model: float
+    kinematics_and_checks: float
+    total: float
+    render_cpu: float
+    model_cpu: float
+    kinematics_and_checks_cpu: float
+    total_cpu: float
+
+
 class StopLine(NamedTuple):
     """A stop line from `a` to `b`, crossed along `direction`, governed by light `light_id`."""
 

@@ -153,6 +153,10 @@ def test_model_options_mirror_their_struct():
     assert ["size"] + [f.name for f in dataclasses.fields(citra.ModelOptions)] == c_fields
 
 
+def test_step_profile_mirrors_its_struct():
+    assert ["size"] + list(citra.StepProfile._fields) == [f[0] for f in _cdefs.citra_step_profile._fields_]
+
+
 def test_agent_report_mirrors_its_struct():
     c_fields = [f[0] for f in _cdefs.citra_agent_report._fields_]
     assert [f.name for f in dataclasses.fields(citra.AgentReport)] == c_fields

@@ -216,3 +216,14 @@ def test_scenes_run_on_several_threads_at_once(junction, fixture_model):
     serial = [run(s) for s in range(4)]
     with ThreadPoolExecutor(4) as pool:
         assert list(pool.map(run, range(4))) == serial
+
+
+def test_the_last_step_profile_has_wall_and_cpu_times(scene):
+    assert scene.last_step_profile().step == 0
+    scene.add_agent(EAST)
+    scene.step()
+    scene.step()
+    p = scene.last_step_profile()
+    assert isinstance(p, citra.StepProfile) and p.step == 2 and p.model_agents == 1
+    assert p.total > 0 and 0 < p.total_cpu <= p.total + 2e-3
+    assert p.total == pytest.approx(p.render + p.model + p.kinematics_and_checks)

@@ -26,4 +26,5 @@ pub mod runtime;
 pub mod scene;
 pub mod sized;
 pub mod status;
+pub mod step_profile;
 pub mod traffic;

@@ -5,6 +5,7 @@
 pub mod agent;
 pub mod infractions;
 pub mod noise;
+pub mod timing;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -54,6 +55,8 @@ pub struct Scene {
     run_programs: bool,
     /// Reused per-step buffers for the large arrays (birdviews, model inputs).
     scratch: Scratch,
+    /// The last successful step's timings (for hosts that read them later).
+    last_timings: StepTimings,
 }
 
 #[derive(Default)]
@@ -67,13 +70,8 @@ struct Scratch {
     others: Vec<OrientedBox>,
 }
 
-/// How long each part of the last step took, in seconds.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct StepTimings {
-    pub render: f64,
-    pub model: f64,
-    pub kinematics_and_checks: f64,
-}
+pub use timing::StepTimings;
+use timing::Stopwatch;
 
 impl Scene {
     /// A scene stepped by `model`. Its birdviews follow the model's raster
@@ -94,7 +92,7 @@ impl Scene {
     fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, rules: StepRules, config: SceneConfig) -> Scene {
         let lights = vec![LightState::Off; map.light_ids.len()];
         let tiles = TileCache::for_map(&map);
-        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default() }
+        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default(), last_timings: StepTimings::default() }
     }
 
     pub fn map(&self) -> &Arc<Map> {
@@ -349,7 +347,7 @@ impl Scene {
                 return Err(e);
             }
         }
-        let t0 = std::time::Instant::now();
+        let t0 = Stopwatch::start();
         self.steps += 1;
         let map = self.map.clone();
         let lights = self.lights.clone();
@@ -359,8 +357,16 @@ impl Scene {
         }
         let mut all: Vec<&mut Agent> = self.agents.values_mut().collect();
         infractions::check_all(&map, &lights, &mut all);
-        timings.kinematics_and_checks += t0.elapsed().as_secs_f64();
+        let (wall, cpu) = t0.elapsed();
+        timings.kinematics_and_checks += wall;
+        timings.kinematics_and_checks_cpu += cpu;
+        self.last_timings = timings;
         Ok(timings)
+    }
+
+    /// The timings of the last successful step (zeros before the first).
+    pub fn last_step_timings(&self) -> StepTimings {
+        self.last_timings
     }
 
     /// Renders, runs the model and moves the model-driven agents.
@@ -371,7 +377,8 @@ impl Scene {
         let spec = &model.spec;
         let n = driven.len();
         let (px, r, z) = (self.raster.len(), spec.recurrent_size, spec.latent_size);
-        let t0 = std::time::Instant::now();
+        timings.model_agents = n;
+        let t0 = Stopwatch::start();
         let mut s = std::mem::take(&mut self.scratch);
         s.birdview.resize(n * px, 0.0);
         s.recurrent.resize(n * r, 0.0);
@@ -398,8 +405,8 @@ impl Scene {
             s.target[k] = a.target_speed.unwrap_or(0.0) as f32;
             s.mask[k] = a.target_speed.is_some() as u8 as f32;
         }
-        timings.render = t0.elapsed().as_secs_f64();
-        let t1 = std::time::Instant::now();
+        (timings.render, timings.render_cpu) = t0.elapsed();
+        let t1 = Stopwatch::start();
         let result = model.run(&StepInputs {
             n,
             birdview: &s.birdview,
@@ -409,10 +416,10 @@ impl Scene {
             target_speed: &s.target,
             target_speed_mask: &s.mask,
         });
-        timings.model = t1.elapsed().as_secs_f64();
+        (timings.model, timings.model_cpu) = t1.elapsed();
         self.scratch = s;
         let out = result?;
-        let t2 = std::time::Instant::now();
+        let t2 = Stopwatch::start();
         let limits = spec.limits;
         for (k, id) in driven.iter().enumerate() {
             let a = self.agents.get_mut(id).expect("driven ids come from the map");
@@ -420,7 +427,7 @@ impl Scene {
             a.state = kinematics::step(a.state, action, a.config.rear_axle_offset, self.rules.dt, limits.max_speed);
             a.recurrent.copy_from_slice(&out.next_recurrent_state[k * r..(k + 1) * r]);
         }
-        timings.kinematics_and_checks = t2.elapsed().as_secs_f64();
+        (timings.kinematics_and_checks, timings.kinematics_and_checks_cpu) = t2.elapsed();
         Ok(())
     }
 

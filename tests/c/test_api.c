@@ -265,6 +265,13 @@ int main(int argc, char **argv) {
     EXPECT_STATUS(citra_scene_set_agent_state(scene, b, &moved), CITRA_STATUS_OK);
     EXPECT_STATUS(citra_scene_step(scene, NULL), CITRA_STATUS_OK);
   }
+  /* The last step's timings: wall clock and the thread's CPU time. */
+  citra_step_profile prof = {.size = sizeof prof};
+  EXPECT_STATUS(citra_scene_last_step_profile(scene, &prof), CITRA_STATUS_OK);
+  EXPECT(prof.size == sizeof prof && prof.step == 100 && prof.model_agents == 1);
+  EXPECT(prof.total > 0 && prof.total_cpu > 0 && prof.total_cpu <= prof.total + 2e-3);
+  citra_step_profile unsized_prof = {.size = 0};
+  EXPECT_STATUS(citra_scene_last_step_profile(scene, &unsized_prof), CITRA_STATUS_INVALID_ARGUMENT);
   citra_agent_report r;
   EXPECT_STATUS(citra_scene_get_agent(scene, a, &r), CITRA_STATUS_OK);
   if (r.waypoints_reached != 2) fprintf(stderr, "agent at (%.2f, %.2f) heading %.2f v %.2f reached %llu\n", r.state.x, r.state.y, r.state.heading, r.state.speed, (unsigned long long)r.waypoints_reached);
