@@ -9,11 +9,15 @@ CFLAGS_TEST := -std=c11 -Wall -Wextra -Werror -fsanitize=address,undefined -fno-
 LDFLAGS_CITRA := -L$(RELEASE) -lcitra -Wl,-rpath,$(CURDIR)/$(RELEASE) -lm
 BUILD := build
 
-.PHONY: all ort lib demo test test-rust test-c test-python header clean
+.PHONY: all ort lib demo test test-rust test-c test-python header clean lanelet2-reference
 PYENV := $(BUILD)/pyenv
 # The quick dataset the Rust, data, training and evaluation tests read through $$CITRA_DATA.
 QUICK_DATA := $(BUILD)/dataset-quick
 QUICK_LOCATIONS := gen_grid_4x4_1lane_tls gen_roundabout_r18_4arm sumo_cross carla_Town01
+# CARLA Town03 as the PyPI lanelet2 package projects it (torchdrivesim's .osm,
+# fetched into this cache): the reference of the Rust test
+# map::lanelet2::tests::town03_nodes_match_lanelet2, which fails without it.
+LANELET2_REF := $(BUILD)/lanelet2-reference
 
 all: lib
 
@@ -37,8 +41,8 @@ demo: $(BUILD)/minimal
 test: test-rust test-c test-python
 
 # Benches are built, not run (harness = false binaries would run in full).
-test-rust: ort $(QUICK_DATA)/manifest.json
-	CITRA_DATA=$(CURDIR)/$(QUICK_DATA) $(CARGO) test
+test-rust: ort $(QUICK_DATA)/manifest.json $(LANELET2_REF)/town03_nodes.json
+	CITRA_DATA=$(CURDIR)/$(QUICK_DATA) CITRA_TOWN03_NODES=$(CURDIR)/$(LANELET2_REF)/town03_nodes.json $(CARGO) test
 	$(CARGO) build --release --benches
 
 # C examples and C tests under AddressSanitizer + UBSan; the header as C++ too.
@@ -67,6 +71,11 @@ $(QUICK_DATA)/manifest.json: $(PYENV)/.installed onnx/citra_data/*.py
 	rm -rf $(QUICK_DATA)
 	PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/python onnx/scripts/make_dataset.py --quick --procs 2 \
 	  --out $(CURDIR)/$(QUICK_DATA) --only $(QUICK_LOCATIONS)
+
+$(LANELET2_REF)/town03_nodes.json: $(PYENV)/.installed scripts/lanelet2_town03_reference.py onnx/citra_eval/towns.py
+	$(PYENV)/bin/python scripts/lanelet2_town03_reference.py --out $(CURDIR)/$(LANELET2_REF)
+
+lanelet2-reference: $(LANELET2_REF)/town03_nodes.json
 
 # Every Python test must run here: a skip fails (onnx/tests/conftest.py,
 # python/tests/conftest.py).

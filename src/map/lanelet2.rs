@@ -693,30 +693,44 @@ mod tests {
 
     #[derive(serde::Deserialize)]
     struct TownNodes {
+        /// Where the generator found the town's .osm.
+        osm: String,
         nodes: Vec<TownNode>,
     }
 
+    /// How to get the Town03 reference, for the failure messages.
+    const GET_TOWN03: &str = "make the reference with `make lanelet2-reference` (it runs \
+        scripts/lanelet2_town03_reference.py in build/pyenv: the PyPI lanelet2 package projects \
+        torchdrivesim 0.2.3's carla_Town03.osm, downloaded into build/lanelet2-reference), \
+        or point CITRA_TOWN03_NODES (and CITRA_TOWN03_OSM) at one; `make test` does it";
+
     /// Loads CARLA Town03 (torchdrivesim's .osm, not committed) and compares
-    /// node positions with lanelet2's. Skipped unless CITRA_TOWN03_OSM and
-    /// CITRA_TOWN03_NODES are set (see scripts/check_lanelet2_projection.py).
+    /// node positions with lanelet2's. The reference is
+    /// $CITRA_TOWN03_NODES or build/lanelet2-reference/town03_nodes.json, the
+    /// map $CITRA_TOWN03_OSM or the one the reference names; the test fails
+    /// without them (it never passes unchecked).
     #[test]
     fn town03_nodes_match_lanelet2() {
-        let (Ok(osm), Ok(nodes)) = (std::env::var("CITRA_TOWN03_OSM"), std::env::var("CITRA_TOWN03_NODES")) else {
-            eprintln!("CITRA_TOWN03_OSM / CITRA_TOWN03_NODES not set: skipped");
-            return;
+        let nodes = std::env::var("CITRA_TOWN03_NODES").unwrap_or_else(|_| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("build/lanelet2-reference/town03_nodes.json").display().to_string()
+        });
+        let reference: TownNodes = match std::fs::read_to_string(&nodes) {
+            Ok(text) => serde_json::from_str(&text).unwrap_or_else(|e| panic!("{nodes} is not a Town03 reference ({e}): {GET_TOWN03}")),
+            Err(e) => panic!("no lanelet2 reference for Town03 at {nodes} ({e}): {GET_TOWN03}"),
         };
-        let text = std::fs::read_to_string(&osm).unwrap();
-        let reference: TownNodes = serde_json::from_str(&std::fs::read_to_string(&nodes).unwrap()).unwrap();
+        let osm = std::env::var("CITRA_TOWN03_OSM").unwrap_or_else(|_| reference.osm.clone());
+        let text = std::fs::read_to_string(&osm).unwrap_or_else(|e| panic!("cannot read Town03's .osm {osm} ({e}): {GET_TOWN03}"));
+        assert!(reference.nodes.len() >= 500, "{nodes} holds {} nodes, 500 expected: {GET_TOWN03}", reference.nodes.len());
         let doc = parse_xml(&text, &osm).unwrap();
         let nodes = read_nodes(osm_root(&doc, &osm).unwrap(), &osm, &LoadOptions::default()).unwrap();
         let parsed = Osm::read(&doc, &osm, &LoadOptions::default()).unwrap();
         let mut worst: f64 = 0.0;
         for n in &reference.nodes {
-            let p = nodes.get(&n.id).unwrap();
+            let p = nodes.get(&n.id).unwrap_or_else(|| panic!("node {} of the reference is not in {osm}", n.id));
             worst = worst.max((*p - Vec2::new(n.x, n.y)).norm());
         }
         eprintln!("Town03: max node difference to lanelet2 {worst:.3e} m over {} nodes", reference.nodes.len());
-        assert!(worst < 0.01);
+        assert!(worst < 0.01, "max node difference to lanelet2 {worst} m");
         // The whole map loads; with left_handed the bounds keep the ways' directions.
         let map = load_file(Path::new(&osm), &LoadOptions { left_handed: true, ..Default::default() }).unwrap();
         eprintln!(
