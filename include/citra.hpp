@@ -235,6 +235,23 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
   void set_control_mode(uint64_t id, citra_control_mode mode) {
     check(citra_scene_set_control_mode(get(), id, static_cast<uint32_t>(mode)), "citra_scene_set_control_mode");
   }
+  /// A CITRA_CONTROL_MODE_HOST_ACTION agent's action for the next steps (held until set again).
+  void set_action(uint64_t id, const citra_agent_action& a) {
+    check(citra_scene_set_agent_action(get(), id, &a), "citra_scene_set_agent_action");
+  }
+  void set_actions(const std::vector<uint64_t>& ids, const std::vector<citra_agent_action>& actions) {
+    if (ids.size() != actions.size())
+      throw Error(CITRA_STATUS_INVALID_ARGUMENT, "Scene::set_actions: ids and actions differ in length");
+    check(citra_scene_set_agent_actions(get(), ids.empty() ? nullptr : ids.data(),
+                                        actions.empty() ? nullptr : actions.data(), ids.size()),
+          "citra_scene_set_agent_actions");
+  }
+  /// The action the next step applies (clamped into the model's limits).
+  citra_agent_action action(uint64_t id) const {
+    citra_agent_action a{};
+    check(citra_scene_get_agent_action(get(), id, &a), "citra_scene_get_agent_action");
+    return a;
+  }
   void set_waypoints(uint64_t id, const std::vector<citra_point>& pts) {
     check(citra_scene_set_waypoints(get(), id, pts.empty() ? nullptr : pts.data(), pts.size()),
           "citra_scene_set_waypoints");

@@ -45,6 +45,11 @@ pub struct Limits {
 }
 
 impl Limits {
+    /// The limits models are trained with by default
+    /// (`onnx/citra_train/model.py`, `ModelConfig`); a scene without a model
+    /// applies them to host-action agents.
+    pub const DEFAULT: Limits = Limits { max_acceleration: 4.0, max_deceleration: 8.0, max_steering: 0.5, max_speed: 40.0 };
+
     /// Clamps an action into the limits.
     pub fn clamp(&self, a: Action) -> Action {
         Action {

@@ -38,6 +38,7 @@ def main():
     real.add_argument("--location", help="location name for the shards")
     real.add_argument("--val-every", type=int, default=5, help="every N-th recording goes to val (0: none)")
     a = ap.parse_args()
+    a.out = a.out.resolve()     # the SUMO runs work in other directories: a relative path would not reach the maps
     if os.environ.get("VIRTUAL_ENV") is None:
         venv = HERE.parent / ".venv" / "bin"
         if venv.exists():

@@ -82,6 +82,10 @@ class citra_agent_state(C.Structure):
     _fields_ = [("x", C.c_double), ("y", C.c_double), ("heading", C.c_double), ("speed", C.c_double)]
 
 
+class citra_agent_action(C.Structure):
+    _fields_ = [("acceleration", C.c_double), ("steering", C.c_double)]
+
+
 class citra_step_timings(C.Structure):
     _fields_ = [("render", C.c_double), ("model", C.c_double), ("kinematics_and_checks", C.c_double)]
 
@@ -149,7 +153,7 @@ class citra_step_profile(C.Structure):
 STRUCTS = {cls.__name__: cls for cls in (
     citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
-    citra_agent_state, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
+    citra_agent_state, citra_agent_action, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
     citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules,
     citra_step_profile)}
 
@@ -239,6 +243,9 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),
     "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _p(_sz)]),
     "citra_scene_get_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
+    "citra_scene_set_agent_action": (_S, [_H, _u64, _p(citra_agent_action)]),
+    "citra_scene_set_agent_actions": (_S, [_H, _p(_u64), _p(citra_agent_action), _sz]),
+    "citra_scene_get_agent_action": (_S, [_H, _u64, _p(citra_agent_action)]),
     "citra_scene_set_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
     "citra_status_str": (_str, [_u32]),
     "citra_last_error_message": (_str, []),

@@ -109,8 +109,41 @@ class Scene(Handle):
             "set agent states")
 
     def set_control_mode(self, agent_id: int, mode: ControlMode) -> None:
+        """Switches who drives an agent; one entering HOST_ACTION starts with the zero action."""
         _library.check(self._lib.citra_scene_set_control_mode(self._handle, int(agent_id), int(mode)),
                        f"set control mode of agent {agent_id}")
+
+    # -- host actions ------------------------------------------------------
+
+    def set_action(self, agent_id: int, acceleration: float, steering: float) -> None:
+        """Sets the action the next steps apply to a HOST_ACTION agent:
+        acceleration (m/s^2) and steering (the slip angle at the box centre,
+        radians, positive to the left), as the model outputs them. The step
+        clamps it into the model's limits (ModelInfo.max_*) and integrates it
+        with the library's kinematic bicycle; it is held until set again."""
+        a = _cdefs.citra_agent_action(float(acceleration), float(steering))
+        _library.check(self._lib.citra_scene_set_agent_action(self._handle, int(agent_id), C.byref(a)),
+                       f"set action of agent {agent_id}")
+
+    def set_actions(self, ids, actions) -> None:
+        """Sets `actions` [n, 2] (acceleration, steering; float64) of HOST_ACTION
+        agents `ids` [n]. All are checked first: on error none changes."""
+        ids = _ids(ids)
+        act = np.ascontiguousarray(actions, dtype=np.float64)
+        if act.shape != (len(ids), 2):
+            raise CitraError(Status.INVALID_ARGUMENT, f"{len(ids)} ids need actions of shape ({len(ids)}, 2), "
+                             f"got {act.shape}", "set agent actions")
+        _library.check(self._lib.citra_scene_set_agent_actions(
+            self._handle, ids.ctypes.data_as(_U64), act.ctypes.data_as(C.POINTER(_cdefs.citra_agent_action)),
+            len(ids)), "set agent actions")
+
+    def action(self, agent_id: int) -> tuple[float, float]:
+        """(acceleration, steering) the next step applies to a HOST_ACTION
+        agent: the one set, clamped into the limits."""
+        a = _cdefs.citra_agent_action()
+        _library.check(self._lib.citra_scene_get_agent_action(self._handle, int(agent_id), C.byref(a)),
+                       f"action of agent {agent_id}")
+        return a.acceleration, a.steering
 
     # -- conditions --------------------------------------------------------
 

@@ -17,6 +17,9 @@ class ControlMode(enum.IntEnum):
 
     MODEL = 0
     HOST = 1
+    #: The host sets acceleration and steering (Scene.set_action); the step
+    #: moves the agent with the library's kinematics and the model's limits.
+    HOST_ACTION = 2
 
 
 class LightState(enum.IntEnum):

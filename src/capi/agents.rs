@@ -1,10 +1,10 @@
-//! Agents: adding and removing them, their bodies, states, control modes
-//! and recurrent states.
+//! Agents: adding and removing them, their bodies, states, control modes,
+//! host actions and recurrent states.
 
 use super::ffi::{boundary, non_null, read_in, slice, slice_mut, write_out};
 use super::scene::{citra_scene, scene};
 use super::status::{citra_status, CError};
-use crate::kinematics::State;
+use crate::kinematics::{Action, State};
 use crate::scene::{AgentConfig, ControlMode};
 
 /// An agent's kinematic state: box centre, heading, speed.
@@ -41,9 +41,33 @@ pub enum citra_control_mode {
     Model = 0,
     /// The host sets its state every step; model agents still see it.
     Host = 1,
+    /// The host sets its action (citra_scene_set_agent_action) and the step
+    /// moves it with the library's kinematics and the model's limits, as it
+    /// moves model-driven agents: a player's car, an RL policy. Model agents
+    /// see it.
+    HostAction = 2,
 }
 
-c_enum!(citra_control_mode <=> ControlMode { Model => "model", Host => "host" });
+c_enum!(citra_control_mode <=> ControlMode { Model => "model", Host => "host", HostAction => "host action" });
+
+/// An action of the kinematic bicycle, as the model outputs it: what the
+/// step applies to a CITRA_CONTROL_MODE_HOST_ACTION agent.
+///
+/// One step of dt (citra_model_info's limits apply, see below):
+/// `v' = clamp(v + acceleration dt, 0, max_speed)`,
+/// `x' = x + v' cos(heading + steering) dt`, `y' = y + v' sin(heading + steering) dt`,
+/// `heading' = heading + v' / rear_axle_offset * sin(steering) dt`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default)]
+pub struct citra_agent_action {
+    /// m/s^2; positive speeds up. Clamped into
+    /// [-max_deceleration, max_acceleration] by the step.
+    pub acceleration: f64,
+    /// Radians: the slip angle of the velocity at the box centre, positive
+    /// to the left (counter-clockwise). Clamped into
+    /// [-max_steering, max_steering] by the step.
+    pub steering: f64,
+}
 
 fn state(s: &citra_agent_state) -> State {
     State { x: s.x, y: s.y, heading: s.heading, speed: s.speed }
@@ -125,7 +149,8 @@ pub unsafe extern "C" fn citra_scene_set_agent_states(scene: *mut citra_scene, i
     })
 }
 
-/// Switches who drives an agent (`mode` is a citra_control_mode).
+/// Switches who drives an agent (`mode` is a citra_control_mode). An agent
+/// switched into CITRA_CONTROL_MODE_HOST_ACTION starts with the zero action.
 ///
 /// # Safety
 /// `scene` is live.
@@ -134,6 +159,63 @@ pub unsafe extern "C" fn citra_scene_set_control_mode(scene: *mut citra_scene, i
     boundary(|| {
         let m: ControlMode = citra_control_mode::parse(mode_value, "mode")?.into();
         Ok(self::scene(scene)?.set_mode(id, m)?)
+    })
+}
+
+/// Sets the action the next steps apply to host-action agent `id`
+/// (CITRA_CONTROL_MODE_HOST_ACTION): the step integrates it with the
+/// library's kinematic bicycle and clamps it into the model's limits
+/// (citra_model_info: max_acceleration, max_deceleration, max_steering,
+/// max_speed; a render-only scene applies the defaults 4, 8, 0.5 rad and
+/// 40 m/s), exactly as it does the model's actions. The action is held: each
+/// step applies the last one set until another is set; an agent entering the
+/// mode starts with the zero action (keeps its speed, drives straight).
+/// Host-action agents move in the same step as model agents, from the same
+/// instant: model agents see them where they were before the step.
+///
+/// Errors: CITRA_STATUS_INVALID_ARGUMENT for a NaN or infinite value or an
+/// agent in another control mode, CITRA_STATUS_NOT_FOUND for an unknown id;
+/// on error the held action is unchanged.
+///
+/// # Safety
+/// `scene` is live; `action` readable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_agent_action(scene: *mut citra_scene, id: u64, action: *const citra_agent_action) -> citra_status {
+    boundary(|| {
+        let a = read_in(action, "action")?;
+        Ok(self::scene(scene)?.set_action(id, Action { acceleration: a.acceleration, steering: a.steering })?)
+    })
+}
+
+/// Sets the actions of `count` host-action agents at once (`ids[k]` gets
+/// `actions[k]`), as citra_scene_set_agent_action does for one. All are
+/// checked first: on error no action changes.
+///
+/// # Safety
+/// `scene` is live; `ids` and `actions` hold `count` elements (NULL when 0).
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_agent_actions(scene: *mut citra_scene, ids: *const u64, actions: *const citra_agent_action, count: usize) -> citra_status {
+    boundary(|| {
+        let ids = slice(ids, count, "ids")?;
+        let acts: Vec<Action> =
+            slice(actions, count, "actions")?.iter().map(|a| Action { acceleration: a.acceleration, steering: a.steering }).collect();
+        Ok(self::scene(scene)?.set_actions(ids, &acts)?)
+    })
+}
+
+/// Writes the action the next step applies to host-action agent `id` into
+/// `*out`: the one last set, clamped into the limits (what the step will
+/// integrate). CITRA_STATUS_INVALID_ARGUMENT for an agent in another control
+/// mode; on error `*out` is unchanged.
+///
+/// # Safety
+/// `scene` is live; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_get_agent_action(scene: *const citra_scene, id: u64, out: *mut citra_agent_action) -> citra_status {
+    boundary(|| {
+        non_null(out, "out")?;
+        let a = self::scene(scene)?.action(id)?;
+        write_out(out, citra_agent_action { acceleration: a.acceleration, steering: a.steering }, "out")
     })
 }
 

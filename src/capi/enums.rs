@@ -127,7 +127,7 @@ mod tests {
         let e = citra_light_state::parse(4, "state").unwrap_err();
         assert_eq!(e.status, citra_status::InvalidArgument);
         assert_eq!(e.message, "state 4 is not a citra_light_state");
-        assert!(citra_control_mode::parse(2, "mode").is_err());
+        assert!(citra_control_mode::parse(3, "mode").is_err());
         assert!(citra_boundary_kind::from_value(4).is_none());
     }
 }

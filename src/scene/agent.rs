@@ -1,7 +1,7 @@
 //! One agent: its body, state, controls and what happened to it.
 
 use crate::geometry::{OrientedBox, Vec2};
-use crate::kinematics::State;
+use crate::kinematics::{Action, State};
 
 /// Who moves an agent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -10,6 +10,10 @@ pub enum ControlMode {
     Model,
     /// The host sets its state each step; the model's agents still see it.
     Host,
+    /// The host sets its action (acceleration, steering) and the step moves
+    /// it with the scene's kinematics and limits, as it moves model-driven
+    /// agents (a player's car, an RL policy); the model's agents see it.
+    HostAction,
 }
 
 /// The body of an agent.
@@ -66,6 +70,10 @@ pub struct Agent {
     pub target_speed_reached: bool,
     /// The target has been reached at some step since it was set.
     pub target_speed_ever_reached: bool,
+    /// The action the next step applies to a [`ControlMode::HostAction`]
+    /// agent, as the host gave it (the step clamps it into the limits); held
+    /// until the host sets another, zero when the agent enters the mode.
+    pub host_action: Action,
     /// The model's recurrent state h (zeros at spawn).
     pub recurrent: Vec<f32>,
     pub infractions: Infractions,

@@ -3,6 +3,7 @@
 //! moves agents and checks them.
 
 pub mod agent;
+mod host_action;
 pub mod infractions;
 pub mod noise;
 pub mod timing;
@@ -156,6 +157,7 @@ impl Scene {
             target_speed: None,
             target_speed_reached: false,
             target_speed_ever_reached: false,
+            host_action: Action::default(),
             recurrent: vec![0.0; self.recurrent_size()],
             infractions: Infractions::default(),
             totals: InfractionTotals::default(),
@@ -192,8 +194,14 @@ impl Scene {
         Ok(())
     }
 
+    /// Switches who drives an agent; one entering [`ControlMode::HostAction`]
+    /// starts with the zero action.
     pub fn set_mode(&mut self, id: u64, mode: ControlMode) -> Result<()> {
-        self.agent_mut(id)?.mode = mode;
+        let a = self.agent_mut(id)?;
+        if mode == ControlMode::HostAction && a.mode != mode {
+            a.host_action = Action::default();
+        }
+        a.mode = mode;
         Ok(())
     }
 
@@ -343,6 +351,7 @@ impl Scene {
         if !driven.is_empty() {
             let result = self.drive(&driven, &mut timings);
             if let Err(e) = result {
+        self.move_host_action_agents();
                 self.lights = saved_lights;
                 return Err(e);
             }

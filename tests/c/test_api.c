@@ -181,6 +181,67 @@ static void gzipped(const char *root) {
   EXPECT(bad == NULL && strstr(citra_last_error_message(), "bad_truncated.net.xml.gz") != NULL);
 }
 
+/* Host-action agents: the host gives acceleration and steering, the step
+ * integrates them with the library's bicycle and the model's limits. */
+static void host_actions(citra_model *model, citra_map *map, const citra_model_info *info) {
+  citra_scene_config cfg = {.seed = 9};
+  citra_scene *scene = NULL;
+  EXPECT_STATUS(citra_scene_new(model, map, &cfg, &scene), CITRA_STATUS_OK);
+  citra_agent_config body = {4.6, 1.9, 1.5};
+  citra_agent_state s0 = {-150, -4, 0, 5};
+  uint64_t car = 0, other = 0;
+  EXPECT_STATUS(citra_scene_add_agent(scene, &body, &s0, CITRA_CONTROL_MODE_HOST_ACTION, &car), CITRA_STATUS_OK);
+  citra_agent_state s1 = {-100, -4, 0, 5};
+  EXPECT_STATUS(citra_scene_add_agent(scene, NULL, &s1, CITRA_CONTROL_MODE_MODEL, &other), CITRA_STATUS_OK);
+
+  citra_agent_action held = {9, 9};
+  EXPECT_STATUS(citra_scene_get_agent_action(scene, car, &held), CITRA_STATUS_OK);
+  EXPECT(held.acceleration == 0 && held.steering == 0); /* the zero action on entry */
+  citra_agent_action act = {100, 0.05};                 /* beyond max_acceleration: clamped */
+  EXPECT_STATUS(citra_scene_set_agent_action(scene, car, &act), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_get_agent_action(scene, car, &held), CITRA_STATUS_OK);
+  EXPECT(held.acceleration == info->max_acceleration && held.steering == 0.05);
+
+  /* Errors leave the held action as it was. */
+  citra_agent_action nan_act = {NAN, 0};
+  EXPECT_STATUS(citra_scene_set_agent_action(scene, car, &nan_act), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT_STATUS(citra_scene_set_agent_action(scene, car, NULL), CITRA_STATUS_NULL_POINTER);
+  EXPECT_STATUS(citra_scene_set_agent_action(scene, other, &act), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(strstr(citra_last_error_message(), "model-driven") != NULL);
+  EXPECT_STATUS(citra_scene_set_agent_action(scene, 4242, &act), CITRA_STATUS_NOT_FOUND);
+  EXPECT_STATUS(citra_scene_get_agent_action(scene, other, &held), CITRA_STATUS_INVALID_ARGUMENT);
+  uint64_t both[2] = {car, other};
+  citra_agent_action two[2] = {{0, 0}, {0, 0}};
+  EXPECT_STATUS(citra_scene_set_agent_actions(scene, both, two, 2), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT_STATUS(citra_scene_get_agent_action(scene, car, &held), CITRA_STATUS_OK);
+  EXPECT(held.acceleration == info->max_acceleration);
+
+  /* Ten steps of the held action, integrated here the same way. */
+  double x = s0.x, y = s0.y, psi = s0.heading, v = s0.speed;
+  for (int i = 0; i < 10; i++) {
+    EXPECT_STATUS(citra_scene_step(scene, NULL), CITRA_STATUS_OK);
+    v = fmin(fmax(v + held.acceleration * 0.1, 0), info->max_speed);
+    x += v * cos(psi + held.steering) * 0.1;
+    y += v * sin(psi + held.steering) * 0.1;
+    psi += v / body.rear_axle_offset * sin(held.steering) * 0.1;
+  }
+  citra_agent_report r;
+  EXPECT_STATUS(citra_scene_get_agent(scene, car, &r), CITRA_STATUS_OK);
+  EXPECT(r.mode == CITRA_CONTROL_MODE_HOST_ACTION);
+  EXPECT(fabs(r.state.x - x) < 1e-9 && fabs(r.state.y - y) < 1e-9 && fabs(r.state.heading - psi) < 1e-9 &&
+         fabs(r.state.speed - v) < 1e-9);
+
+  /* Back to host-driven and in again: the zero action. */
+  uint64_t one[1] = {car};
+  citra_agent_action brake[1] = {{-3, 0}};
+  EXPECT_STATUS(citra_scene_set_agent_actions(scene, one, brake, 1), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_set_control_mode(scene, car, CITRA_CONTROL_MODE_HOST), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_set_control_mode(scene, car, CITRA_CONTROL_MODE_HOST_ACTION), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_get_agent_action(scene, car, &held), CITRA_STATUS_OK);
+  EXPECT(held.acceleration == 0 && held.steering == 0);
+  EXPECT_STATUS(citra_scene_free(scene), CITRA_STATUS_OK);
+}
+
 int main(int argc, char **argv) {
   if (argc < 2) {
     fprintf(stderr, "usage: test_api REPO_ROOT\n");
@@ -239,6 +300,7 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_map_light_id(map, 1, id_buf, sizeof id_buf, NULL), CITRA_STATUS_INVALID_ARGUMENT);
   lanes(argv[1], map);
   gzipped(argv[1]);
+  host_actions(model, map, &info);
 
   citra_scene_config cfg = {.seed = 5};
   citra_scene *scene = NULL;
