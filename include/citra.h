@@ -148,7 +148,11 @@ typedef enum {
  */
 typedef enum {
   /**
-   * Dark / not in operation.
+   * Dark / not in operation: not drawn in birdviews or pictures, never a
+   * red-light violation. Every light of a new scene is OFF until the host
+   * sets it or the map's programs run (citra_scene_run_light_programs); a
+   * light that no program controls stays OFF (Lanelet2 and geometry maps
+   * have no programs until citra_map_load_light_programs gives them some).
    */
   CITRA_LIGHT_STATE_OFF = 0,
   /**
@@ -209,6 +213,21 @@ typedef enum {
    */
   CITRA_OPTIMIZATION_LEVEL_ALL = 3,
 } citra_optimization_level;
+
+/**
+ * Kinds of light-program files (values of citra_light_program_options.format).
+ */
+typedef enum {
+  /**
+   * Our JSON light-program file (docs/map-json.md, "Light-program files").
+   */
+  CITRA_LIGHT_PROGRAM_FORMAT_CITRA = 0,
+  /**
+   * torchdrivesim's `carla_TownXX_traffic_light_controller.json`, matched
+   * to the map's lights through its `carla_TownXX_stoplines.json`.
+   */
+  CITRA_LIGHT_PROGRAM_FORMAT_TORCHDRIVESIM = 1,
+} citra_light_program_format;
 
 /**
  * A loaded map. Immutable and thread-safe: any number of scenes on any
@@ -445,6 +464,59 @@ typedef struct {
    */
   citra_point direction;
 } citra_light_stop_line;
+
+/**
+ * How citra_map_load_light_programs reads a file. This struct may grow in
+ * later versions: set `size = sizeof(citra_light_program_options)`, fill
+ * it with citra_light_program_options_default, then change what you need.
+ */
+typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_light_program_options).
+   */
+  size_t size;
+  /**
+   * A citra_light_program_format (default CITRA_LIGHT_PROGRAM_FORMAT_CITRA).
+   */
+  uint32_t format;
+  /**
+   * torchdrivesim: the stop-line file (NUL-terminated, borrowed for the
+   * call); NULL (the default): the controller's sibling,
+   * `X_traffic_light_controller.json` -> `X_stoplines.json`.
+   */
+  const char *stop_lines_path;
+  /**
+   * torchdrivesim: the map was loaded with citra_map_options.left_handed
+   * (CARLA's towns are): mirror the file's y the same way (default false).
+   */
+  bool left_handed;
+  /**
+   * torchdrivesim: a map light plays the controller light whose stop
+   * line is nearest its own stop lines' mean middle point, if within
+   * this many metres (default 3); farther, it is in no program.
+   */
+  double match_radius;
+  /**
+   * NULL (the default) or `offset_count` seconds, one per program in
+   * file order: the time into each program's cycle at scene time 0
+   * (replacing the file's offsets and random_start).
+   */
+  const double *offsets;
+  /**
+   * Number of offsets (must equal the file's program count when given).
+   */
+  size_t offset_count;
+  /**
+   * Start each program at the beginning of a phase drawn from `seed`,
+   * as torchdrivesim's state machines do on reset (default false: the
+   * file's offsets; torchdrivesim's machines start at their lowest state).
+   */
+  bool random_start;
+  /**
+   * Seeds random_start: the same seed, the same starts.
+   */
+  uint64_t seed;
+} citra_light_program_options;
 
 /**
  * Options for every map loader.
@@ -1286,6 +1358,89 @@ citra_status citra_map_light_stop_lines(const citra_map *map,
 citra_status citra_map_light_position(const citra_map *map, size_t light, citra_point *out);
 
 /**
+ * Fills `*out` with the defaults. Set `out->size = sizeof *out` first.
+ *
+ * # Safety
+ * `out` points to a citra_light_program_options whose `size` is set.
+ */
+citra_status citra_light_program_options_default(citra_light_program_options *out);
+
+/**
+ * Loads the light programs of `path` onto `map` and gives a new map, the
+ * same in all else, whose programs are the file's (the map's own, such as
+ * a SUMO net's, are replaced). `map` is unchanged (maps are immutable) and
+ * may be freed at once. Then citra_scene_run_light_programs on a scene of
+ * the new map runs them, on a Lanelet2, JSON or geometry map as on a SUMO
+ * net. `opts` NULL: the defaults (our JSON format). Files may be gzipped.
+ *
+ * Lights that no program controls show CITRA_LIGHT_STATE_OFF (not drawn,
+ * never run) unless the host sets them; so does every light of a map
+ * without programs (Lanelet2, geometry) until the host sets it.
+ *
+ * Errors, `*out` unchanged: CITRA_STATUS_IO (a file missing or unreadable),
+ * CITRA_STATUS_MAP_FORMAT (a malformed file, a program naming a light the
+ * map lacks, a phase of zero duration; the message names the file and the
+ * fault), CITRA_STATUS_INVALID_ARGUMENT (bad options, an offset count that
+ * is not the program count, a torchdrivesim controller whose stop-line
+ * file cannot be found by name). The caller owns `*out` (citra_map_free).
+ *
+ * # Safety
+ * `map` is live; `path` is NUL-terminated; `opts` is NULL or a readable
+ * citra_light_program_options with `size` set (its pointers valid for the
+ * call); `out` is writable.
+ */
+citra_status citra_map_load_light_programs(const citra_map *map,
+                                           const char *path,
+                                           const citra_light_program_options *opts,
+                                           citra_map **out);
+
+/**
+ * The number of light programs of the map (a SUMO net's tlLogics, a
+ * loaded program file's programs; 0 for Lanelet2 and geometry maps).
+ *
+ * # Safety
+ * `map` is live; `out` is writable.
+ */
+citra_status citra_map_light_program_count(const citra_map *map, size_t *out);
+
+/**
+ * The program (0-based, in load order) that sets light `light` when the
+ * programs run: the last one that lists it. CITRA_STATUS_NOT_FOUND for a
+ * light no program controls (it shows what the host sets, OFF until then);
+ * CITRA_STATUS_INVALID_ARGUMENT for a light index out of range.
+ *
+ * # Safety
+ * `map` is live; `out` is writable.
+ */
+citra_status citra_map_light_program_of(const citra_map *map, size_t light, size_t *out);
+
+/**
+ * Writes into `states` (`count` = the map's light count) the
+ * citra_light_state each light shows at scene time `time` (seconds) when
+ * the map's programs run: what a scene with citra_scene_run_light_programs
+ * on shows during the step that starts then (step k starts at k x dt).
+ * Lights no program controls get CITRA_LIGHT_STATE_OFF. A host can draw
+ * or log lights with it without a scene.
+ *
+ * # Safety
+ * `map` is live; `states` holds `count` writable values.
+ */
+citra_status citra_map_light_states_at(const citra_map *map,
+                                       double time,
+                                       uint32_t *states,
+                                       size_t count);
+
+/**
+ * Saves the map's light programs as our light-program file (JSON), for
+ * any map: a SUMO net's tlLogics or torchdrivesim's controller become a
+ * file that citra_map_load_light_programs loads onto the same map again.
+ *
+ * # Safety
+ * `map` is live; `path` is NUL-terminated.
+ */
+citra_status citra_map_save_light_programs(const citra_map *map, const char *path);
+
+/**
  * Sets one traffic light (`state` is a citra_light_state). Setting any
  * light hands all lights to the host (stops the map's programs).
  * CITRA_STATUS_NOT_FOUND when the map has no such light.
@@ -1324,7 +1479,9 @@ citra_status citra_scene_run_light_programs(citra_scene *scene, bool on);
  * them; others are projected from lat/lon like lanelet2's UtmProjector with
  * the origin in `opts` (NULL = defaults: origin 0,0, right-handed).
  * Lanelet2 has no light timing: the lights show CITRA_LIGHT_STATE_OFF (not
- * drawn, never run) until the host sets them.
+ * drawn, never run) until the host sets them or light programs are loaded
+ * onto the map (citra_map_load_light_programs: torchdrivesim's CARLA
+ * controllers or our program file).
  *
  * Every file loader reads gzipped files too (`.osm.gz`, `.net.xml.gz`,
  * `.json.gz`; found by the gzip magic bytes, whatever the name), with the

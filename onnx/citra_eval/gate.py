@@ -212,7 +212,7 @@ def town_env(town):
         tf = towns.town_files(town)
         m = lib.load_map(tf.osm, left_handed=True)
         lanes = towns.Lanes(tf.osm)
-        _ENV[town] = (lib, m, lanes, towns.LightProgram(lanes, tf.stoplines, tf.controller, m.light_ids))
+        _ENV[town] = (lib, m, lanes, towns.LightProgram(m, tf.stoplines, tf.controller))
     return _ENV[town]
 
 

@@ -61,9 +61,9 @@ TorchDriveEnv's without our deviations (`make_init_lanelet2`):
   on lane centre lines within 120 m of the ego (towns.spawn_cars: >= 10 m
   from every other car, speed U(0, 8) m/s). All traffic is driven by our
   model, unconditioned;
-- lights: torchdrivesim's controller (towns.LightProgram, a random initial
-  phase per state machine as torchdrivesim's reset), set every step with
-  citra_scene_set_light_states.
+- lights: torchdrivesim's controller (towns.LightProgram: the library's
+  citra_map_load_light_programs, a random initial phase per state machine
+  as torchdrivesim's reset), set every step with citra_scene_set_light_states.
 """
 from __future__ import annotations
 
@@ -295,7 +295,7 @@ def load_env(lib, job, town):
         tf = towns.town_files(town)
         m = lib.load_map(tf.osm, left_handed=True)
         lanes = towns.Lanes(tf.osm)
-        return m, lanes, towns.LightProgram(lanes, tf.stoplines, tf.controller, m.light_ids)
+        return m, lanes, towns.LightProgram(m, tf.stoplines, tf.controller)
     towns.check_town(town)
     net = Path(job["maps_root"]) / f"carla_{town}.net.xml"
     return lib.load_map(net), LaneIndex(net), None

@@ -402,60 +402,57 @@ def spawn_cars(lanes: Lanes, n: int, rng, min_gap=10.0, route_len=200.0, waypoin
 
 # --- lights ---------------------------------------------------------------------------
 
-TDS_STATE = {"red": 1, "yellow": 2, "green": 3}      # -> capi.LIGHT_*; anything else (none) OFF
-
-
 class LightProgram:
-    """torchdrivesim's traffic-light controller for one town, played back on
-    the map's lights. Each map light (regulatory element) takes the state of
-    the torchdrivesim traffic-light actor whose stop-line box is nearest to
-    its ref_line's midpoint. As torchdrivesim's TrafficLightStateMachine.reset,
-    every state machine starts in a random phase (drawn from `rng`) with that
-    phase's full duration. A map light with no torchdrivesim stop line within
-    MATCH_RADIUS stays OFF (one light of Town03 has its nearest 25 m away)."""
+    """torchdrivesim's traffic-light controller for one town, played by the
+    library (citra_map_load_light_programs, format torchdrivesim): each map
+    light (regulatory element) takes the state of the torchdrivesim
+    traffic-light actor whose stop-line box is nearest to its ref_lines'
+    mean midpoint, within MATCH_RADIUS (one light of Town03 has its nearest
+    25 m away and stays OFF), and each state machine is a light program.
+    `states` draws every machine's initial phase from `rng` and starts it
+    there with its full duration, as torchdrivesim's
+    TrafficLightStateMachine.reset; the library plays the rest. This gives
+    exactly the states of the Python playback it replaced
+    (onnx/tests/test_eval_gate.py keeps that one as the reference)."""
 
     MATCH_RADIUS = 3.0
 
-    def __init__(self, lanes: Lanes, stoplines_path, controller_path, map_light_ids):
-        tl = [s for s in json.loads(Path(stoplines_path).read_text()) if s["agent_type"] == "traffic_light"]
-        pos = np.array([[s["x"], s["y"]] for s in tl])
-        mids = {}
-        for s in lanes.stop_lines:
-            mids.setdefault(s.light_id, []).append(s.mid_source)
-        self.actor = []            # per map light: torchdrivesim actor id (str) or None
-        self.match_distance = []
-        for lid in map_light_ids:
-            if lid not in mids or not len(pos):
-                self.actor.append(None)
-                self.match_distance.append(math.inf)
-                continue
-            m = np.mean(mids[lid], axis=0)
-            d = np.linalg.norm(pos - m, axis=1)
-            j = int(np.argmin(d))
-            self.actor.append(str(tl[j]["actor_id"]) if d[j] <= self.MATCH_RADIUS else None)
-            self.match_distance.append(float(d[j]))
-        self.machines = json.loads(Path(controller_path).read_text())
+    def __init__(self, m, stoplines_path, controller_path):
+        self.map = m                                  # the town's citra.Map (left-handed, as town_env loads it)
+        self.stoplines, self.controller = Path(stoplines_path), Path(controller_path)
+        self.machines = json.loads(self.controller.read_text())
+        lit = self.programs(None)
+        self.program_of = [lit.light_program_of(j) for j in range(len(m.light_ids))]   # per map light, or None
+        self.unmatched = [j for j, p in enumerate(self.program_of) if p is None]
+
+    def programs(self, offsets):
+        """The town's map with the controller's programs, each `offsets[k]`
+        seconds into its cycle at time 0 (None: every machine at its lowest state)."""
+        return self.map.load_light_programs(self.controller, format="torchdrivesim", stop_lines=self.stoplines,
+                                            left_handed=True, match_radius=self.MATCH_RADIUS, offsets=offsets)
+
+    def offsets(self, rng) -> list[float]:
+        """Per machine, the start of a phase drawn from rng (one integer per
+        machine, in file order, as the Python playback drew them): the
+        durations of the phases before it on the cycle from the lowest state,
+        the order the library plays them in."""
+        out = []
+        for fsm in self.machines:
+            by_state = {int(p["state"]): p for p in fsm}
+            cur = sorted(by_state)[int(rng.integers(len(fsm)))]
+            s, t = min(by_state), 0.0
+            while s != cur:
+                t += float(by_state[s]["duration"])
+                s = int(by_state[s]["next_state"])
+            out.append(t)
+        return out
 
     def states(self, steps, rng, dt=0.1) -> np.ndarray:
         """uint32 [steps, map lights]: the light states shown during each step."""
-        out = np.zeros((steps, len(self.actor)), dtype=np.uint32)
-        col = {}
-        for j, a in enumerate(self.actor):
-            if a is not None:
-                col.setdefault(a, []).append(j)
-        for fsm in self.machines:
-            by_state = {int(p["state"]): p for p in fsm}
-            cur = int(rng.integers(len(fsm)))
-            cur = sorted(by_state)[cur]
-            remaining = float(by_state[cur]["duration"])
-            for t in range(steps):
-                for actor, st in by_state[cur]["actor_states"].items():
-                    for j in col.get(str(actor), ()):
-                        out[t, j] = TDS_STATE.get(st, 0)
-                remaining -= dt
-                while remaining <= 1e-9:      # the next phase (durations are whole seconds)
-                    cur = int(by_state[cur]["next_state"])
-                    remaining += float(by_state[cur]["duration"])
+        lit = self.programs(self.offsets(rng))
+        out = np.zeros((steps, len(self.program_of)), dtype=np.uint32)
+        for t in range(steps):
+            out[t] = lit.light_states_at(t * dt)
         return out
 
 

@@ -138,31 +138,93 @@ def test_successors_continue_the_centre_line(town):
     assert np.linalg.norm(np.diff(r, axis=0), axis=1).max() < 10.0     # no jumps
 
 
+TDS_STATE = {"red": 1, "yellow": 2, "green": 3}      # -> capi.LIGHT_*; anything else (none) OFF
+
+
+class PythonLightPlayback:
+    """The Python playback towns.LightProgram used before the library loaded
+    torchdrivesim's controllers (kept as the reference the library must
+    match): each map light takes the actor whose stop-line box is nearest its
+    ref_lines' mean midpoint (CARLA frame), within 3 m; every machine starts
+    in a phase drawn from rng with its full duration and ticks by dt."""
+
+    def __init__(self, lanes, stoplines_path, controller_path, map_light_ids):
+        tl = [s for s in json.loads(Path(stoplines_path).read_text()) if s["agent_type"] == "traffic_light"]
+        pos = np.array([[s["x"], s["y"]] for s in tl])
+        mids = {}
+        for s in lanes.stop_lines:
+            mids.setdefault(s.light_id, []).append(s.mid_source)
+        self.actor = []
+        for lid in map_light_ids:
+            if lid not in mids or not len(pos):
+                self.actor.append(None)
+                continue
+            d = np.linalg.norm(pos - np.mean(mids[lid], axis=0), axis=1)
+            j = int(np.argmin(d))
+            self.actor.append(str(tl[j]["actor_id"]) if d[j] <= 3.0 else None)
+        self.machines = json.loads(Path(controller_path).read_text())
+
+    def states(self, steps, rng, dt=0.1):
+        out = np.zeros((steps, len(self.actor)), dtype=np.uint32)
+        col = {}
+        for j, a in enumerate(self.actor):
+            if a is not None:
+                col.setdefault(a, []).append(j)
+        for fsm in self.machines:
+            by_state = {int(p["state"]): p for p in fsm}
+            cur = sorted(by_state)[int(rng.integers(len(fsm)))]
+            remaining = float(by_state[cur]["duration"])
+            for t in range(steps):
+                for actor, st in by_state[cur]["actor_states"].items():
+                    for j in col.get(str(actor), ()):
+                        out[t, j] = TDS_STATE.get(st, 0)
+                remaining -= dt
+                while remaining <= 1e-9:
+                    cur = int(by_state[cur]["next_state"])
+                    remaining += float(by_state[cur]["duration"])
+        return out
+
+
+def test_light_program_is_the_python_playback(town):
+    """The library's playback of torchdrivesim's controller
+    (citra_map_load_light_programs) matches the same lights and shows the
+    same states at every step as the Python playback it replaced, for the
+    same random initial phases (checked once on 40 seeds x 600 steps per
+    town; here 5 x 400)."""
+    name, tf, m, lanes = town
+    prog = towns.LightProgram(m, tf.stoplines, tf.controller)
+    ref = PythonLightPlayback(lanes, tf.stoplines, tf.controller, m.light_ids)
+    assert [p is None for p in prog.program_of] == [a is None for a in ref.actor], name
+    for seed in range(5):
+        assert np.array_equal(prog.states(400, np.random.default_rng(seed)), ref.states(400, np.random.default_rng(seed))), \
+            (name, seed)
+
+
 def test_light_program_follows_torchdrivesim_timing(town):
     """Lights are matched to torchdrivesim's stop lines within 3 m (one
     Town03 light has none and stays off), and each state machine's phases
     last their durations and repeat with the cycle."""
     name, tf, m, lanes = town
-    prog = towns.LightProgram(lanes, tf.stoplines, tf.controller, m.light_ids)
-    unmatched = prog.actor.count(None)
-    assert unmatched <= (1 if name == "Town03" else 0), (name, prog.match_distance)
+    prog = towns.LightProgram(m, tf.stoplines, tf.controller)
+    assert len(prog.unmatched) <= (1 if name == "Town03" else 0), (name, prog.unmatched)
     fsm = prog.machines[0]
     cycle = int(round(10 * sum(float(p["duration"]) for p in fsm)))
     st = prog.states(3 * cycle, np.random.default_rng(1))
-    cols = [j for j, a in enumerate(prog.actor) if a in fsm[0]["actor_states"]]
+    cols = [j for j, p in enumerate(prog.program_of) if p == 0]
     assert cols, name
     assert np.array_equal(st[:cycle, cols], st[cycle:2 * cycle, cols])
     assert set(np.unique(st[:, cols])) <= {capi.LIGHT_RED, capi.LIGHT_YELLOW, capi.LIGHT_GREEN}
-    # the share of steps each (actor, state) is shown equals the phase durations
-    actor = fsm[0]["actor_states"]
-    a = next(iter(actor))
-    j = prog.actor.index(a)
-    want = {}
-    for p in fsm:
-        s = towns.TDS_STATE[p["actor_states"][a]]
-        want[s] = want.get(s, 0) + int(round(10 * float(p["duration"])))
-    got = {int(s): int((st[:cycle, j] == s).sum()) for s in np.unique(st[:cycle, j])}
-    assert got == want
+    # the share of steps each state is shown equals the phase durations of
+    # one of the machine's actors (the one the light plays)
+    def shares(a):
+        out = {}
+        for p in fsm:
+            k = TDS_STATE[p["actor_states"][a]]
+            out[k] = out.get(k, 0) + int(round(10 * float(p["duration"])))
+        return out
+    for j in cols:
+        got = {int(s): int((st[:cycle, j] == s).sum()) for s in np.unique(st[:cycle, j])}
+        assert got in [shares(a) for a in fsm[0]["actor_states"]], (name, j, got)
 
 
 def test_pure_pursuit_stays_on_road_town03(lib):

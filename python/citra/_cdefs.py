@@ -150,12 +150,18 @@ class citra_step_profile(C.Structure):
                 ("total_cpu", C.c_double)]
 
 
+class citra_light_program_options(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("format", C.c_uint32), ("stop_lines_path", C.c_char_p),
+                ("left_handed", C.c_bool), ("match_radius", C.c_double), ("offsets", C.POINTER(C.c_double)),
+                ("offset_count", C.c_size_t), ("random_start", C.c_bool), ("seed", C.c_uint64)]
+
+
 STRUCTS = {cls.__name__: cls for cls in (
     citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
     citra_agent_state, citra_agent_action, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
     citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules,
-    citra_step_profile)}
+    citra_step_profile, citra_light_program_options)}
 
 
 def _p(t):
@@ -199,6 +205,12 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_map_route_poses": (_S, [_H, _p(citra_pose), _p(citra_pose), C.c_double, _p(citra_point), _sz, _p(_sz)]),
     "citra_map_route_random": (_S, [_H, _p(citra_pose), C.c_double, _u64, C.c_double, _p(citra_point), _sz, _p(_sz)]),
     "citra_map_fit_view": (_S, [_H, _p(citra_bounds), _u32, _u32, _u32, _p(citra_view)]),
+    "citra_light_program_options_default": (_S, [_p(citra_light_program_options)]),
+    "citra_map_load_light_programs": (_S, [_H, _str, _p(citra_light_program_options), _out_H]),
+    "citra_map_light_program_count": (_S, [_H, _p(_sz)]),
+    "citra_map_light_program_of": (_S, [_H, _sz, _p(_sz)]),
+    "citra_map_light_states_at": (_S, [_H, C.c_double, _p(_u32), _sz]),
+    "citra_map_save_light_programs": (_S, [_H, _str]),
     "citra_model_load_default": (_S, [_out_H]),
     "citra_model_load_file": (_S, [_str, _out_H]),
     "citra_model_load_bytes": (_S, [_p(C.c_uint8), _sz, _out_H]),
@@ -231,6 +243,9 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_set_agent_states": (_S, [_H, _p(_u64), _p(citra_agent_state), _sz]),
     "citra_scene_set_light_states": (_S, [_H, _p(_u32), _sz]),
     "citra_scene_set_control_mode": (_S, [_H, _u64, _u32]),
+    "citra_scene_set_agent_action": (_S, [_H, _u64, _p(citra_agent_action)]),
+    "citra_scene_set_agent_actions": (_S, [_H, _p(_u64), _p(citra_agent_action), _sz]),
+    "citra_scene_get_agent_action": (_S, [_H, _u64, _p(citra_agent_action)]),
     "citra_scene_set_waypoints": (_S, [_H, _u64, _p(citra_point), _sz]),
     "citra_scene_set_target_speed": (_S, [_H, _u64, C.c_double]),
     "citra_scene_clear_target_speed": (_S, [_H, _u64]),
@@ -243,9 +258,6 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),
     "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _p(_sz)]),
     "citra_scene_get_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
-    "citra_scene_set_agent_action": (_S, [_H, _u64, _p(citra_agent_action)]),
-    "citra_scene_set_agent_actions": (_S, [_H, _p(_u64), _p(citra_agent_action), _sz]),
-    "citra_scene_get_agent_action": (_S, [_H, _u64, _p(citra_agent_action)]),
     "citra_scene_set_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
     "citra_status_str": (_str, [_u32]),
     "citra_last_error_message": (_str, []),

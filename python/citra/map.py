@@ -133,6 +133,74 @@ class Map(Handle):
         return {"center": (v.center_x, v.center_y), "meters_per_pixel": v.meters_per_pixel,
                 "width": v.width, "height": v.height}
 
+    def load_light_programs(self, path: str | os.PathLike, *, format: str | None = None,
+                            stop_lines: str | os.PathLike | None = None, left_handed: bool = False,
+                            match_radius: float = 3.0, offsets: Sequence[float] | None = None,
+                            random_start: bool = False, seed: int = 0) -> "Map":
+        """A new map, this one with the light programs of `path` in place of
+        its own (citra_map_load_light_programs); this map is unchanged.
+        `format`: "citra" (our program file) or "torchdrivesim" (a CARLA
+        `*_traffic_light_controller.json`, matched to the map's lights through
+        `stop_lines`, by default its `*_stoplines.json` sibling; `left_handed`
+        as the map was loaded); by default from the name. `offsets`: seconds
+        into each program's cycle at time 0, one per program in file order."""
+        path = Path(path)
+        if format is None:
+            name = path.name[:-3] if path.name.endswith(".gz") else path.name
+            format = "torchdrivesim" if name.endswith("_traffic_light_controller.json") else "citra"
+        formats = {"citra": 0, "torchdrivesim": 1}
+        if format not in formats:
+            raise CitraError(Status.INVALID_ARGUMENT, f"unknown light-program format {format!r} (one of "
+                             f"{sorted(formats)})", f"loading light programs {path}")
+        lib = _library.library()
+        opts = _cdefs.citra_light_program_options(C.sizeof(_cdefs.citra_light_program_options))
+        _library.check(lib.citra_light_program_options_default(C.byref(opts)), "light-program options")
+        opts.format = formats[format]
+        stop = os.fsencode(stop_lines) if stop_lines is not None else None
+        opts.stop_lines_path = stop
+        opts.left_handed = bool(left_handed)
+        opts.match_radius = float(match_radius)
+        offs = None
+        if offsets is not None:
+            offs = np.ascontiguousarray(offsets, dtype=np.float64)
+            opts.offsets = offs.ctypes.data_as(C.POINTER(C.c_double))
+            opts.offset_count = offs.size
+        opts.random_start = bool(random_start)
+        opts.seed = int(seed)
+        out = C.c_void_p()
+        _library.check(lib.citra_map_load_light_programs(self._handle, os.fsencode(path), C.byref(opts), C.byref(out)),
+                       f"loading light programs {path}")
+        return Map(out, f"{self.path} + {path}")
+
+    @property
+    def light_program_count(self) -> int:
+        n = C.c_size_t()
+        _library.check(_library.library().citra_map_light_program_count(self._handle, C.byref(n)), "light programs")
+        return n.value
+
+    def light_program_of(self, light: int) -> int | None:
+        """The program that sets light index `light` when programs run, or
+        None when no program does (it shows what the host sets, OFF until then)."""
+        n = C.c_size_t()
+        st = _library.library().citra_map_light_program_of(self._handle, int(light), C.byref(n))
+        if st == Status.NOT_FOUND:
+            return None
+        _library.check(st, f"program of light {light}")
+        return n.value
+
+    def light_states_at(self, time: float) -> np.ndarray:
+        """uint32 [lights] (LightState values): what each light shows at scene
+        time `time` when the map's programs run; OFF where no program sets it."""
+        out = np.zeros(len(self.light_ids), dtype=np.uint32)
+        _library.check(_library.library().citra_map_light_states_at(
+            self._handle, float(time), out.ctypes.data_as(C.POINTER(C.c_uint32)), out.size), f"light states at {time}")
+        return out
+
+    def save_light_programs(self, path: str | os.PathLike) -> None:
+        """Writes the map's light programs as our light-program file."""
+        _library.check(_library.library().citra_map_save_light_programs(self._handle, os.fsencode(path)),
+                       f"saving {path}")
+
     def light_mapping(self, other_ids: Sequence) -> np.ndarray:
         """For each of this map's lights (in map order), the position of the
         same id in `other_ids` (a dataset's or a host's light list), or -1.

@@ -80,7 +80,7 @@ def test_the_header_reader_sees_the_whole_header(header):
     assert len(header.structs) == len(re.findall(r"typedef\s+struct\s*\{", text)) >= 15
     assert header.opaque == {"citra_map", "citra_model", "citra_scene"}
     assert set(header.enums) == {"citra_status", "citra_control_mode", "citra_light_state", "citra_boundary_kind",
-                                 "citra_optimization_level"}
+                                 "citra_optimization_level", "citra_light_program_format"}
 
 
 def test_every_struct_has_the_header_fields_in_order_with_their_types(header):

@@ -117,3 +117,24 @@ def test_fit_view_shows_the_whole_map_in_the_picture(lib_available):
     with pytest.raises(CitraError) as e:
         m.fit_view(100, 100, region=(1, 1, 1, 1))
     assert e.value.status == Status.INVALID_ARGUMENT and "single point" in e.value.message
+
+
+def test_light_programs_load_onto_a_lanelet2_map(lib_available, tmp_path):
+    m = citra.Map.load(MAPS / "tiny.osm", left_handed=True)
+    assert m.light_program_count == 0 and m.light_program_of(0) is None
+    assert list(m.light_states_at(0.0)) == [citra.LightState.OFF]           # Lanelet2 lights start off
+    own = m.load_light_programs(MAPS / "tiny_programs.json")
+    assert own.light_program_count == 1 and own.light_program_of(0) == 0 and m.light_program_count == 0
+    assert [int(own.light_states_at(t)[0]) for t in (0.0, 25.0, 28.0, 55.0)] == [
+        citra.LightState.GREEN, citra.LightState.YELLOW, citra.LightState.RED, citra.LightState.GREEN]
+    tds = m.load_light_programs(MAPS / "tiny_traffic_light_controller.json", left_handed=True, offsets=[2.0, 0.0])
+    assert tds.light_program_count == 2 and int(tds.light_states_at(0.0)[0]) == citra.LightState.GREEN
+    tds.save_light_programs(tmp_path / "p.json")
+    back = m.load_light_programs(tmp_path / "p.json")
+    assert all((back.light_states_at(t) == tds.light_states_at(t)).all() for t in np.arange(0.0, 60.0, 0.5))
+    with citra.Scene(tds) as sc:
+        sc.run_light_programs(True)           # runs on a Lanelet2 map now
+        sc.step()
+    with pytest.raises(CitraError) as e:
+        citra.Map.load(MAPS / "tiny.net.xml").load_light_programs(MAPS / "tiny_programs.json")
+    assert e.value.status == Status.MAP_FORMAT and "has no light '100'" in e.value.message

@@ -12,7 +12,11 @@ use crate::map::LightState;
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum citra_light_state {
-    /// Dark / not in operation.
+    /// Dark / not in operation: not drawn in birdviews or pictures, never a
+    /// red-light violation. Every light of a new scene is OFF until the host
+    /// sets it or the map's programs run (citra_scene_run_light_programs); a
+    /// light that no program controls stays OFF (Lanelet2 and geometry maps
+    /// have no programs until citra_map_load_light_programs gives them some).
     Off = 0,
     /// Stop.
     Red = 1,

@@ -154,7 +154,9 @@ fn load(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citr
 /// them; others are projected from lat/lon like lanelet2's UtmProjector with
 /// the origin in `opts` (NULL = defaults: origin 0,0, right-handed).
 /// Lanelet2 has no light timing: the lights show CITRA_LIGHT_STATE_OFF (not
-/// drawn, never run) until the host sets them.
+/// drawn, never run) until the host sets them or light programs are loaded
+/// onto the map (citra_map_load_light_programs: torchdrivesim's CARLA
+/// controllers or our program file).
 ///
 /// Every file loader reads gzipped files too (`.osm.gz`, `.net.xml.gz`,
 /// `.json.gz`; found by the gzip magic bytes, whatever the name), with the

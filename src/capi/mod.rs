@@ -15,6 +15,7 @@ pub mod agents;
 pub mod conditions;
 pub mod ffi;
 pub mod lanes;
+pub mod light_programs;
 pub mod lights;
 pub mod map;
 pub mod map_views;

@@ -72,21 +72,44 @@ struct Stop {
     light: String,
 }
 
+/// A light program as JSON (also the entries of a light-program file,
+/// see [`super::light_programs`]).
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Program {
-    name: String,
-    lights: Vec<String>,
+pub(super) struct Program {
+    pub(super) name: String,
+    pub(super) lights: Vec<String>,
     #[serde(default)]
-    offset: f64,
-    phases: Vec<Phase>,
+    pub(super) offset: f64,
+    pub(super) phases: Vec<Phase>,
 }
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Phase {
-    duration: f64,
-    states: Vec<LightState>,
+pub(super) struct Phase {
+    pub(super) duration: f64,
+    pub(super) states: Vec<LightState>,
+}
+
+impl Program {
+    /// A program as JSON, naming lights by their ids in `light_ids`.
+    pub(super) fn of(p: &LightProgram, light_ids: &[String]) -> Program {
+        let name = |i: usize| light_ids.get(i).cloned().unwrap_or_default();
+        Program {
+            name: p.name.clone(),
+            lights: p.lights.iter().map(|&l| name(l)).collect(),
+            offset: p.offset,
+            phases: p.phases.iter().map(|ph| Phase { duration: ph.duration, states: ph.states.clone() }).collect(),
+        }
+    }
+
+    /// The program with light ids resolved by `light` (id, what) -> index.
+    pub(super) fn to_program(&self, light: &dyn Fn(&str, &str) -> Result<usize>) -> Result<LightProgram> {
+        let what = format!("program '{}'", self.name);
+        let lights = self.lights.iter().map(|id| light(id, &what)).collect::<Result<Vec<_>>>()?;
+        let phases = self.phases.iter().map(|ph| LightPhase { duration: ph.duration, states: ph.states.clone() }).collect();
+        Ok(LightProgram { name: self.name.clone(), lights, phases, offset: self.offset })
+    }
 }
 
 /// Loads a citra JSON map file.
@@ -122,16 +145,7 @@ pub fn to_string(map: &Map) -> String {
             .iter()
             .map(|s| Stop { a: pt(&s.a), b: pt(&s.b), direction: pt(&s.direction), light: name(s.light) })
             .collect(),
-        programs: map
-            .programs
-            .iter()
-            .map(|p| Program {
-                name: p.name.clone(),
-                lights: p.lights.iter().map(|&l| name(l)).collect(),
-                offset: p.offset,
-                phases: p.phases.iter().map(|ph| Phase { duration: ph.duration, states: ph.states.clone() }).collect(),
-            })
-            .collect(),
+        programs: map.programs.iter().map(|p| Program::of(p, &map.light_ids)).collect(),
         lanes: map
             .lanes
             .iter()
@@ -189,13 +203,7 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         let direction = if (direction.norm() - 1.0).abs() <= 4.0 * f64::EPSILON { direction } else { direction.normalized() };
         stop_lines.push(StopLine { a: v(s.a), b: v(s.b), direction, light });
     }
-    let mut programs = Vec::with_capacity(file.programs.len());
-    for p in &file.programs {
-        let what = format!("program '{}'", p.name);
-        let lights = p.lights.iter().map(|id| light(id, &what)).collect::<Result<Vec<_>>>()?;
-        let phases = p.phases.iter().map(|ph| LightPhase { duration: ph.duration, states: ph.states.clone() }).collect();
-        programs.push(LightProgram { name: p.name.clone(), lights, phases, offset: p.offset });
-    }
+    let programs = file.programs.iter().map(|p| p.to_program(&light)).collect::<Result<Vec<_>>>()?;
     let lanes = lanes_to_parts(&file.lanes, source)?;
     Ok(MapParts {
         lanes,

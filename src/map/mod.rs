@@ -10,10 +10,12 @@
 pub mod json;
 pub mod lanelet2;
 pub mod lanes;
+pub mod light_programs;
 pub mod projection;
 pub mod route;
 pub mod spawn;
 pub mod sumo;
+pub mod torchdrivesim;
 
 mod index;
 mod interior;

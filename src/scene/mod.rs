@@ -271,13 +271,8 @@ impl Scene {
     }
 
     fn apply_programs(&mut self) {
-        let t = self.time();
-        for prog in &self.map.programs {
-            let phase = prog.phase_at(t);
-            for (k, &light) in prog.lights.iter().enumerate() {
-                self.lights[light] = phase.states[k];
-            }
-        }
+        // The map's own evaluation, so citra_map_light_states_at shows what a scene does.
+        self.map.apply_light_programs(self.time(), &mut self.lights);
     }
 
     pub fn recurrent_state(&self, id: u64) -> Result<&[f32]> {

@@ -242,6 +242,56 @@ static void host_actions(citra_model *model, citra_map *map, const citra_model_i
   EXPECT_STATUS(citra_scene_free(scene), CITRA_STATUS_OK);
 }
 
+/* Light programs onto a Lanelet2 map (issue 12 item 5): torchdrivesim's
+ * controller, matched by stop line, then run by a scene. */
+static void light_programs(const char *root) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/tests/fixtures/maps/tiny.osm", root);
+  citra_map_options mo = {.left_handed = true};
+  citra_map *base = NULL;
+  EXPECT_STATUS(citra_map_load_lanelet2(path, &mo, &base), CITRA_STATUS_OK);
+  uint32_t st[1] = {99};
+  EXPECT_STATUS(citra_map_light_states_at(base, 0, st, 1), CITRA_STATUS_OK);
+  EXPECT(st[0] == CITRA_LIGHT_STATE_OFF); /* Lanelet2 lights start off */
+
+  citra_light_program_options lo = {.size = sizeof lo};
+  EXPECT_STATUS(citra_light_program_options_default(&lo), CITRA_STATUS_OK);
+  EXPECT(lo.format == CITRA_LIGHT_PROGRAM_FORMAT_CITRA && lo.match_radius == 3.0 && lo.offsets == NULL);
+  lo.format = CITRA_LIGHT_PROGRAM_FORMAT_TORCHDRIVESIM;
+  lo.left_handed = true;
+  snprintf(path, sizeof path, "%s/tests/fixtures/maps/tiny_traffic_light_controller.json", root);
+  citra_map *lit = NULL;
+  EXPECT_STATUS(citra_map_load_light_programs(base, path, &lo, &lit), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_map_free(base), CITRA_STATUS_OK);
+  size_t n = 0, prog = 9;
+  EXPECT_STATUS(citra_map_light_program_count(lit, &n), CITRA_STATUS_OK);
+  EXPECT(n == 2);
+  EXPECT_STATUS(citra_map_light_program_of(lit, 0, &prog), CITRA_STATUS_OK);
+  EXPECT(prog == 0);
+  EXPECT_STATUS(citra_map_light_states_at(lit, 0, st, 1), CITRA_STATUS_OK);
+  EXPECT(st[0] == CITRA_LIGHT_STATE_RED);
+  EXPECT_STATUS(citra_map_light_states_at(lit, 2.0, st, 1), CITRA_STATUS_OK);
+  EXPECT(st[0] == CITRA_LIGHT_STATE_GREEN);
+  EXPECT_STATUS(citra_map_light_states_at(lit, 0, st, 0), CITRA_STATUS_BUFFER_TOO_SMALL);
+
+  /* A scene on the new map runs them as on a SUMO net. */
+  citra_raster_spec raster = {64, 64, 0.5, 32, 32, "drivable_area"};
+  citra_scene *scene = NULL;
+  EXPECT_STATUS(citra_scene_new_render_only(lit, &raster, NULL, &scene), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_run_light_programs(scene, true), CITRA_STATUS_OK);
+  for (int k = 0; k < 30; k++) EXPECT_STATUS(citra_scene_step(scene, NULL), CITRA_STATUS_OK);
+  EXPECT_STATUS(citra_scene_free(scene), CITRA_STATUS_OK);
+
+  /* Errors leave *out alone. */
+  citra_map *none = NULL;
+  lo.format = 42;
+  EXPECT_STATUS(citra_map_load_light_programs(lit, path, &lo, &none), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(none == NULL);
+  EXPECT_STATUS(citra_map_load_light_programs(lit, "/no/such/programs.json", NULL, &none), CITRA_STATUS_IO);
+  EXPECT(none == NULL);
+  EXPECT_STATUS(citra_map_free(lit), CITRA_STATUS_OK);
+}
+
 int main(int argc, char **argv) {
   if (argc < 2) {
     fprintf(stderr, "usage: test_api REPO_ROOT\n");
@@ -300,6 +350,7 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_map_light_id(map, 1, id_buf, sizeof id_buf, NULL), CITRA_STATUS_INVALID_ARGUMENT);
   lanes(argv[1], map);
   gzipped(argv[1]);
+  light_programs(argv[1]);
   host_actions(model, map, &info);
 
   citra_scene_config cfg = {.seed = 5};
