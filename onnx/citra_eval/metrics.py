@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from citra import contract
+from citra.torchdrive import TDEReward as _TDEReward
 
 MISS_THRESHOLD = 2.0
 WAYPOINT_RADIUS = contract()["waypoint_radius"]
@@ -93,44 +94,6 @@ def boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
 
 # --- TorchDriveEnv ------------------------------------------------------------
 
-class TDEReward:
-    """TorchDriveEnv's WaypointSuiteEnv reward and waypoint bookkeeping
-    (torchdriveenv 0.1.1, gym_env.py): per step
-        +distance_bonus   if the ego moved more than distance_cutoff this step
-        -heading_penalty * (1 - cos(psi - psi_prev))
-        +waypoint_bonus   when within 3 m of the current waypoint (which then
-                          advances; the first current waypoint is index 1, the
-                          ego starts between waypoints 0 and 1).
-    Defaults are the paper's (NOTES.md section 5): cutoff 0.25 m; the wheel's
-    EnvConfig default is 0.5 m."""
-
-    def __init__(self, waypoints, distance_cutoff=0.25, waypoint_bonus=100.0, heading_penalty=25.0,
-                 distance_bonus=1.0, radius=3.0, first_index=1):
-        self.waypoints = [tuple(map(float, p)) for p in waypoints]
-        self.idx = first_index
-        self.cutoff, self.wb, self.hp, self.db, self.radius = distance_cutoff, waypoint_bonus, heading_penalty, distance_bonus, radius
-        self.reached = 0
-        self.total = 0.0
-
-    @property
-    def current(self):
-        return self.waypoints[self.idx] if self.idx < len(self.waypoints) else None
-
-    def remaining(self):
-        return self.waypoints[self.idx:]
-
-    def step(self, prev, now) -> tuple[float, bool]:
-        """prev, now: (x, y, heading, ...) before and after one 0.1 s step.
-        Returns (reward, whether the current waypoint was reached)."""
-        d = math.hypot(now[0] - prev[0], now[1] - prev[1])
-        r = self.db if d > self.cutoff else 0.0
-        r -= self.hp * (1.0 - math.cos(now[2] - prev[2]))
-        hit = False
-        w = self.current
-        if w is not None and math.hypot(now[0] - w[0], now[1] - w[1]) < self.radius:
-            r += self.wb
-            self.reached += 1
-            self.idx += 1
-            hit = True
-        self.total += r
-        return r, hit
+# TorchDriveEnv's reward and waypoint bookkeeping live in the citra package
+# (citra.torchdrive.TDEReward), shared with the Gymnasium environment citra.gym.
+TDEReward = _TDEReward

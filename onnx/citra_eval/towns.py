@@ -33,7 +33,6 @@ them and nothing here ever reads their files.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import subprocess
@@ -47,22 +46,11 @@ import numpy as np
 
 ONNX = Path(__file__).resolve().parents[1]
 TDS_VERSION = "0.2.3"
-TOWNS = ("Town01", "Town03", "Town07", "Town10HD")
-# Kept for an acceptance test outside this repository: never loaded, from any source.
+# The allow-list (TOWNS, check_town) is the citra package's, shared with citra.gym:
+# anything else is refused, so the towns kept for the outside acceptance test
+# are never named here and can never be loaded.
+from citra.torchdrive import TOWNS, check_town  # noqa: E402,F401
 SUCCESSOR_TOLERANCE = 0.2     # m: end points this close are the same point
-
-
-def check_town(town: str) -> str:
-    """The canonical town name ("Town03" from "carla_Town03" or "town03");
-    refuses the reserved towns and unknown names."""
-    t = str(town).split("/")[-1].lower()
-    t = t[len("carla_"):] if t.startswith("carla_") else t
-    for k in TOWNS:
-        if t == k.lower():
-            return k
-    # an allow-list, so the towns kept for the outside acceptance test are
-    # never named here and can never be loaded
-    raise ValueError(f"town {town!r} is not allowed (unknown, or reserved for an acceptance test): one of {', '.join(TOWNS)}")
 
 
 # --- files ----------------------------------------------------------------------
@@ -402,58 +390,9 @@ def spawn_cars(lanes: Lanes, n: int, rng, min_gap=10.0, route_len=200.0, waypoin
 
 # --- lights ---------------------------------------------------------------------------
 
-class LightProgram:
-    """torchdrivesim's traffic-light controller for one town, played by the
-    library (citra_map_load_light_programs, format torchdrivesim): each map
-    light (regulatory element) takes the state of the torchdrivesim
-    traffic-light actor whose stop-line box is nearest to its ref_lines'
-    mean midpoint, within MATCH_RADIUS (one light of Town03 has its nearest
-    25 m away and stays OFF), and each state machine is a light program.
-    `states` draws every machine's initial phase from `rng` and starts it
-    there with its full duration, as torchdrivesim's
-    TrafficLightStateMachine.reset; the library plays the rest. This gives
-    exactly the states of the Python playback it replaced
-    (onnx/tests/test_eval_gate.py keeps that one as the reference)."""
-
-    MATCH_RADIUS = 3.0
-
-    def __init__(self, m, stoplines_path, controller_path):
-        self.map = m                                  # the town's citra.Map (left-handed, as town_env loads it)
-        self.stoplines, self.controller = Path(stoplines_path), Path(controller_path)
-        self.machines = json.loads(self.controller.read_text())
-        lit = self.programs(None)
-        self.program_of = [lit.light_program_of(j) for j in range(len(m.light_ids))]   # per map light, or None
-        self.unmatched = [j for j, p in enumerate(self.program_of) if p is None]
-
-    def programs(self, offsets):
-        """The town's map with the controller's programs, each `offsets[k]`
-        seconds into its cycle at time 0 (None: every machine at its lowest state)."""
-        return self.map.load_light_programs(self.controller, format="torchdrivesim", stop_lines=self.stoplines,
-                                            left_handed=True, match_radius=self.MATCH_RADIUS, offsets=offsets)
-
-    def offsets(self, rng) -> list[float]:
-        """Per machine, the start of a phase drawn from rng (one integer per
-        machine, in file order, as the Python playback drew them): the
-        durations of the phases before it on the cycle from the lowest state,
-        the order the library plays them in."""
-        out = []
-        for fsm in self.machines:
-            by_state = {int(p["state"]): p for p in fsm}
-            cur = sorted(by_state)[int(rng.integers(len(fsm)))]
-            s, t = min(by_state), 0.0
-            while s != cur:
-                t += float(by_state[s]["duration"])
-                s = int(by_state[s]["next_state"])
-            out.append(t)
-        return out
-
-    def states(self, steps, rng, dt=0.1) -> np.ndarray:
-        """uint32 [steps, map lights]: the light states shown during each step."""
-        lit = self.programs(self.offsets(rng))
-        out = np.zeros((steps, len(self.program_of)), dtype=np.uint32)
-        for t in range(steps):
-            out[t] = lit.light_states_at(t * dt)
-        return out
+# torchdrivesim's controllers played by the library: the citra package's
+# (shared with the Gymnasium environment citra.gym).
+from citra.torchdrive import LightProgram  # noqa: E402,F401
 
 
 # --- pure pursuit ---------------------------------------------------------------------
