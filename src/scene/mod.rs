@@ -346,12 +346,12 @@ impl Scene {
         if !driven.is_empty() {
             let result = self.drive(&driven, &mut timings);
             if let Err(e) = result {
-        self.move_host_action_agents();
                 self.lights = saved_lights;
                 return Err(e);
             }
         }
         let t0 = Stopwatch::start();
+        self.move_host_action_agents();
         self.steps += 1;
         let map = self.map.clone();
         let lights = self.lights.clone();
