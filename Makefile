@@ -49,9 +49,20 @@ test-rust: ort $(QUICK_DATA)/manifest.json $(LANELET2_REF)/town03_nodes.json
 test-c: lib | $(BUILD)
 	$(CC) $(CFLAGS_TEST) examples_c/minimal.c -o $(BUILD)/minimal_asan $(LDFLAGS_CITRA)
 	$(CC) $(CFLAGS_TEST) tests/c/test_api.c -o $(BUILD)/test_api_asan $(LDFLAGS_CITRA)
+	$(CC) $(CFLAGS_TEST) examples_c/traffic.c -o $(BUILD)/traffic_asan $(LDFLAGS_CITRA)
+	@# A host built against the previous layout (tests/c/old_abi/citra.h, not include/) on today's library.
+	$(CC) $(subst -Iinclude,-Itests/c/old_abi,$(CFLAGS_TEST)) tests/c/old_abi/old_host.c -o $(BUILD)/old_host_asan $(LDFLAGS_CITRA)
 	$(CXX) -std=c++17 -Wall -Wextra -Werror -Iinclude -x c++ -fsyntax-only include/citra.h
 	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/minimal_asan $(BUILD)/minimal_asan.png
 	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/test_api_asan $(CURDIR)
+	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/old_host_asan $(CURDIR)
+	@# Traffic placed and routed by the library on maps of three formats it is not told.
+	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/traffic_asan \
+	  tests/fixtures/maps/carla_Town01.net.xml --cars 30 --steps 200 --png $(BUILD)/traffic_town01.png
+	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/traffic_asan \
+	  tests/fixtures/maps/tiny.osm.gz --cars 4 --steps 50 --route 60 --png $(BUILD)/traffic_tiny_osm.png
+	ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/c/lsan.supp ./$(BUILD)/traffic_asan \
+	  tests/fixtures/maps/lanes.json.gz --cars 6 --steps 50 --route 60 --png $(BUILD)/traffic_lanes_json.png
 	# Static linking: libcitra.a plus the system libraries Rust needs.
 	$(CC) -O2 -Wall -Wextra -Werror -Iinclude tests/c/test_api.c $(RELEASE)/libcitra.a -o $(BUILD)/test_api_static -lpthread -ldl -lm -lgcc_s
 	CITRA_ONNXRUNTIME=$(CURDIR)/$(ORT_DIR)/libonnxruntime.so ./$(BUILD)/test_api_static $(CURDIR)

@@ -90,8 +90,7 @@ typedef struct {
   size_t n;
   long step;
   unsigned spawn_counter;
-  uint64_t collisions;
-  bool colliding[MAX_CARS];
+  uint64_t collisions; /* pairs of cars whose boxes began to overlap */
   int target_cars;
   double step_time_total, step_time_max;
 } sim;
@@ -144,7 +143,7 @@ static void route(int a, int turn, citra_agent_state *start, citra_point *wps, s
 static bool entry_free(const sim *s, int a) {
   citra_point p = lane_point(ARM_DIR[a], -ARM);
   for (size_t i = 0; i < s->n; i++) {
-    citra_agent_report r;
+    citra_agent_report r = {.size = sizeof r};
     CHECK(citra_scene_get_agent(s->scene, s->ids[i], &r));
     if (hypot(r.state.x - p.x, r.state.y - p.y) < 15) return false;
   }
@@ -164,7 +163,6 @@ static void spawn(sim *s) {
     CHECK(citra_scene_add_agent(s->scene, NULL, &st, CITRA_CONTROL_MODE_MODEL, &id));
     CHECK(citra_scene_set_waypoints(s->scene, id, wps, nw));
     CHECK(citra_scene_set_target_speed(s->scene, id, turn == 0 ? 9.0 : 6.5));
-    s->colliding[s->n] = false;
     s->ids[s->n++] = id;
   }
 }
@@ -189,17 +187,22 @@ static void sim_step(sim *s, snapshot *out) {
   s->step_time_total += el;
   if (el > s->step_time_max) s->step_time_max = el;
   s->step++;
-  /* Cars at their exit leave; collisions are counted as they start. */
+  /* Collisions from the step's events: each pair once, as it begins (both
+   * cars get an event; count the one of the lower id). Cars that passed
+   * their last waypoint leave. */
+  citra_event ev[MAX_CARS * (MAX_CARS + 16)]; /* every pair, every waypoint of a route: never short */
+  size_t ne = 0;
+  CHECK(citra_scene_events(s->scene, ev, sizeof ev[0], sizeof ev / sizeof ev[0], &ne));
+  for (size_t k = 0; k < ne; k++)
+    if (ev[k].kind == CITRA_EVENT_KIND_COLLISION && ev[k].agent < ev[k].other_agent) s->collisions++;
   size_t w = 0;
   for (size_t i = 0; i < s->n; i++) {
-    citra_agent_report r;
+    citra_agent_report r = {.size = sizeof r};
     CHECK(citra_scene_get_agent(s->scene, s->ids[i], &r));
-    if (r.collision && !s->colliding[i]) s->collisions++;
     if (r.waypoints_reached >= r.waypoints_total) {
       CHECK(citra_scene_remove_agent(s->scene, s->ids[i]));
       continue;
     }
-    s->colliding[w] = r.collision;
     s->ids[w++] = s->ids[i];
   }
   s->n = w;
@@ -207,7 +210,7 @@ static void sim_step(sim *s, snapshot *out) {
   out->step = s->step;
   out->n = s->n;
   for (size_t i = 0; i < s->n; i++) {
-    citra_agent_report r;
+    citra_agent_report r = {.size = sizeof r};
     CHECK(citra_scene_get_agent(s->scene, s->ids[i], &r));
     out->cars[i].id = r.id;
     out->cars[i].state = r.state;
@@ -339,7 +342,8 @@ static citra_map *make_junction(void) {
       {{-8, -7}, {-8, 0}, {1, 0}, "west"},   {{8, 0}, {8, 7}, {-1, 0}, "east"},
       {{0, -8}, {7, -8}, {0, 1}, "south"},  {{-7, 8}, {0, 8}, {0, -1}, "north"},
   };
-  citra_map_geometry g = {polys, 2, NULL, 0, lines, 4, stops, 4};
+  citra_map_geometry g = {.size = sizeof g, .polygons = polys, .polygon_count = 2, .boundaries = lines,
+                          .boundary_count = 4, .stop_lines = stops, .stop_line_count = 4};
   citra_map *map = NULL;
   CHECK(citra_map_from_geometry(&g, NULL, &map));
   return map;
@@ -374,12 +378,14 @@ int main(int argc, char **argv) {
   citra_model *model = NULL;
   CHECK(citra_model_load_default(&model));
   citra_map *map = make_junction();
-  citra_scene_config cfg = {.seed = 7};
+  citra_scene_config cfg = {.size = sizeof cfg};
+  CHECK(citra_scene_config_default(&cfg));
+  cfg.seed = 7;
   sim s = {0};
   s.target_cars = cars;
   CHECK(citra_scene_new(model, map, &cfg, &s.scene));
   /* The renderer's scene: same map, no model, host-driven copies only. */
-  citra_raster_spec raster = {64, 64, 0.5, 32, 44, "drivable_area"};
+  citra_raster_spec raster = {sizeof raster, 64, 64, 0.5, 32, 44, "drivable_area"};
   renderer r = {0};
   r.dir = dir;
   r.view = (citra_view){.center_x = 0, .center_y = 0, .meters_per_pixel = 0.5, .width = 400, .height = 400};

@@ -44,7 +44,8 @@ static citra_map *make_junction(void) {
       {{-8, -7}, {-8, 0}, {1, 0}, "west"},
       {{8, 0}, {8, 7}, {-1, 0}, "east"},
   };
-  citra_map_geometry g = {polys, 2, NULL, 0, lines, 4, stops, 2};
+  citra_map_geometry g = {.size = sizeof g, .polygons = polys, .polygon_count = 2, .boundaries = lines,
+                          .boundary_count = 4, .stop_lines = stops, .stop_line_count = 2};
   citra_map *map = NULL;
   CHECK(citra_map_from_geometry(&g, NULL, &map));
   return map;
@@ -62,14 +63,17 @@ int main(int argc, char **argv) {
   printf("model: embedded default, variant '%s'\n", variant);
 
   citra_map *map = make_junction();
-  citra_scene_config cfg = {.seed = 42};
+  /* Structs that may grow carry their size; _default fills the rest. */
+  citra_scene_config cfg = {.size = sizeof cfg};
+  CHECK(citra_scene_config_default(&cfg));
+  cfg.seed = 42;
   citra_scene *scene = NULL;
   CHECK(citra_scene_new(model, map, &cfg, &scene));
   /* The scene holds its own references: the handles can go now. */
   CHECK(citra_model_free(model));
   CHECK(citra_map_free(map));
 
-  citra_agent_config car;
+  citra_agent_config car = {.size = sizeof car};
   CHECK(citra_agent_config_default(&car));
 
   /* Agent 1: eastbound, turns left (north) through the junction. */
@@ -96,11 +100,37 @@ int main(int argc, char **argv) {
   CHECK(citra_scene_set_light_state(scene, "east", CITRA_LIGHT_STATE_RED));
 
   citra_agent_report reports[8];
+  citra_event events[32];
   size_t n = 0;
   for (int step = 1; step <= 200; step++) {
     CHECK(citra_scene_step(scene, NULL));
+    /* What happened at this step: one call, no polling of every agent. */
+    CHECK(citra_scene_events(scene, events, sizeof events[0], 32, &n));
+    for (size_t i = 0; i < n; i++) {
+      const citra_event *e = &events[i];
+      switch (e->kind) {
+        case CITRA_EVENT_KIND_COLLISION:
+          printf("  [t = %4.1f s] agent %llu collides with agent %llu\n", step * 0.1, (unsigned long long)e->agent,
+                 (unsigned long long)e->other_agent);
+          break;
+        case CITRA_EVENT_KIND_OFF_ROAD:
+          printf("  [t = %4.1f s] agent %llu leaves the road\n", step * 0.1, (unsigned long long)e->agent);
+          break;
+        case CITRA_EVENT_KIND_RED_LIGHT:
+          printf("  [t = %4.1f s] agent %llu runs red light %zu\n", step * 0.1, (unsigned long long)e->agent, e->index);
+          break;
+        case CITRA_EVENT_KIND_WAYPOINT_REACHED:
+          printf("  [t = %4.1f s] agent %llu reaches waypoint %zu\n", step * 0.1, (unsigned long long)e->agent, e->index);
+          break;
+        case CITRA_EVENT_KIND_TARGET_SPEED_REACHED:
+          printf("  [t = %4.1f s] agent %llu reaches its target speed\n", step * 0.1, (unsigned long long)e->agent);
+          break;
+        default:
+          break; /* a kind from a later version */
+      }
+    }
     if (step % 50 == 0) {
-      CHECK(citra_scene_get_agents(scene, reports, 8, &n));
+      CHECK(citra_scene_get_agents(scene, reports, sizeof reports[0], 8, &n));
       printf("t = %4.1f s\n", step * 0.1);
       for (size_t i = 0; i < n; i++) {
         const citra_agent_report *r = &reports[i];

@@ -419,7 +419,7 @@ class CoSim {
   void add_vehicle(const std::string& id) {
     Vehicle v;
     v.length = libsumo::Vehicle::getLength(id);
-    citra_agent_config body{};
+    citra_agent_config body = citra::default_agent_config();
     body.length = v.length;
     body.width = libsumo::Vehicle::getWidth(id);
     body.rear_axle_offset = 0.3 * v.length;

@@ -21,6 +21,23 @@
  * - Units: metres, seconds, radians; the map frame is x east, y north,
  *   heading counter-clockwise from +x; agent positions are box centres.
  *
+ * Structs that grow
+ * - Structs that later versions may extend (options, configs, reports,
+ *   infos, timings, events) start with `size_t size`: set it to
+ *   sizeof(the struct) as you compiled it (fill options and configs with
+ *   their _default function, which needs `size` set too). The library
+ *   reads or writes only the first min(size, its own sizeof) bytes: fields
+ *   an older host does not know keep their defaults (inputs) or are not
+ *   written (outputs), and an output's `size` comes back as the bytes
+ *   written. Arrays of such structs take the element size as an argument
+ *   (citra_scene_get_agents, citra_scene_events). A size below the
+ *   struct's first layout is CITRA_STATUS_INVALID_ARGUMENT. New fields
+ *   only ever go at the end; new enum values (statuses, event kinds) may
+ *   appear, so handle unknown ones.
+ * - Structs without a size are fixed for good: points, poses, states,
+ *   actions, boxes, bounds, views, polygons, polylines, stop lines, lane
+ *   positions.
+ *
  * Thread safety
  * - citra_model and citra_map are immutable after loading: share them
  *   between any number of scenes and threads.
@@ -230,6 +247,42 @@ typedef enum {
 } citra_light_program_format;
 
 /**
+ * Kinds of step events (values of citra_event.kind; bit `1u << kind` of
+ * citra_scene_config.event_mask). Later versions may add kinds: a host
+ * skips events of kinds it does not know.
+ */
+typedef enum {
+  /**
+   * The agent's box began to overlap another agent's (`other_agent`):
+   * one event for each of the two, at the first step of the overlap only.
+   */
+  CITRA_EVENT_KIND_COLLISION = 0,
+  /**
+   * The agent's box left the drivable area by more than 0.5 m, at the
+   * first step off road only.
+   */
+  CITRA_EVENT_KIND_OFF_ROAD = 1,
+  /**
+   * The agent entered a stop line of light `index` (map order,
+   * citra_map_light_id) while the light was red, heading through it.
+   * Stop lines lying on one another count once, under the lowest light
+   * index: a SUMO lane has a light per outgoing link, all with the same
+   * stop line at the lane's end, and entering it on red is one event.
+   */
+  CITRA_EVENT_KIND_RED_LIGHT = 2,
+  /**
+   * The agent passed waypoint `index` of its list (several in one step
+   * when they lie within the waypoint radius together).
+   */
+  CITRA_EVENT_KIND_WAYPOINT_REACHED = 3,
+  /**
+   * The agent's speed came within the tolerance of its target speed
+   * (again after it had left the tolerance, or after a new target).
+   */
+  CITRA_EVENT_KIND_TARGET_SPEED_REACHED = 4,
+} citra_event_kind;
+
+/**
  * A loaded map. Immutable and thread-safe: any number of scenes on any
  * threads may share it. Scenes keep it alive, so it may be freed while
  * scenes use it.
@@ -253,9 +306,16 @@ typedef struct citra_model citra_model;
 typedef struct citra_scene citra_scene;
 
 /**
- * An agent's body.
+ * An agent's body. This struct may grow in later versions: set
+ * `size = sizeof(citra_agent_config)` and fill it with
+ * citra_agent_config_default before changing what you need; fields past
+ * an older host's `size` keep their defaults.
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_agent_config).
+   */
+  size_t size;
   /**
    * Box length, metres.
    */
@@ -328,6 +388,40 @@ typedef struct {
    */
   double y;
 } citra_point;
+
+/**
+ * One thing that happened to an agent at a step. This struct may grow in
+ * later versions: citra_scene_events takes the caller's sizeof and writes
+ * that much of each event.
+ */
+typedef struct {
+  /**
+   * Set by the library to the bytes it wrote (the caller's sizeof, or less from an older library).
+   */
+  size_t size;
+  /**
+   * The scene's step count after the step it happened at (1 for the first step; citra_scene_counts).
+   */
+  uint64_t step;
+  /**
+   * The agent it happened to.
+   */
+  uint64_t agent;
+  /**
+   * A citra_event_kind value.
+   */
+  uint32_t kind;
+  /**
+   * CITRA_EVENT_KIND_COLLISION: the other agent's id; 0 for other kinds.
+   */
+  uint64_t other_agent;
+  /**
+   * CITRA_EVENT_KIND_RED_LIGHT: the light's index (map order);
+   * CITRA_EVENT_KIND_WAYPOINT_REACHED: the waypoint's index in the
+   * agent's list; 0 for other kinds.
+   */
+  size_t index;
+} citra_event;
 
 /**
  * Facts about one lane, filled by citra_map_lane_info. This struct may
@@ -519,9 +613,16 @@ typedef struct {
 } citra_light_program_options;
 
 /**
- * Options for every map loader.
+ * Options for every map loader (NULL: the defaults). This struct may
+ * grow in later versions: set `size = sizeof(citra_map_options)`, fill it
+ * with citra_map_options_default, then change what you need; fields past
+ * an older host's `size` keep their defaults.
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_map_options).
+   */
+  size_t size;
   /**
    * The source is left-handed (CARLA: y south): mirror y. The host then
    * mirrors its own states the same way (y -> -y, heading -> -heading).
@@ -593,9 +694,17 @@ typedef struct {
 
 /**
  * Map geometry handed over by a host (a game engine, say). Arrays are
- * borrowed for the call only; NULL is fine where the count is 0.
+ * borrowed for the call only; NULL is fine where the count is 0. This
+ * struct may grow in later versions (lanes, say): set
+ * `size = sizeof(citra_map_geometry)` and zero what you do not use
+ * (`citra_map_geometry g = {sizeof g}`); parts past an older host's
+ * `size` are empty.
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_map_geometry).
+   */
+  size_t size;
   /**
    * Drivable polygons.
    */
@@ -679,9 +788,16 @@ typedef struct {
 } citra_view;
 
 /**
- * What a model expects and produces.
+ * What a model expects and produces (its step rules: citra_scene_get_step_rules).
+ * This struct may grow in later versions: set
+ * `size = sizeof(citra_model_info)` before citra_model_get_info; the
+ * library fills only the fields that fit in `size` bytes.
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_model_info).
+   */
+  size_t size;
   /**
    * Birdview width in pixels.
    */
@@ -771,9 +887,19 @@ typedef struct {
 } citra_model_options;
 
 /**
- * Everything about one agent after the last step.
+ * Everything about one agent after the last step. This struct grows when
+ * the library learns new conditions or infraction kinds: set
+ * `size = sizeof(citra_agent_report)` before citra_scene_get_agent (and
+ * pass that size to citra_scene_get_agents); the library writes only the
+ * fields that fit and sets `size` to the bytes written. The first layout
+ * ended at `red_light_violations`; `collision_events` and `off_road_events`
+ * came with step events (citra_scene_events).
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_agent_report); the library sets it to the bytes written.
+   */
+  size_t size;
   /**
    * The agent's id.
    */
@@ -838,22 +964,51 @@ typedef struct {
    * Red lights run since it was added.
    */
   uint64_t red_light_violations;
+  /**
+   * Collisions begun since it was added: one per other agent each time
+   * their boxes begin to overlap (its CITRA_EVENT_KIND_COLLISION events).
+   */
+  uint64_t collision_events;
+  /**
+   * Times it left the road since it was added (its CITRA_EVENT_KIND_OFF_ROAD events).
+   */
+  uint64_t off_road_events;
 } citra_agent_report;
 
 /**
- * Scene settings.
+ * Scene settings. This struct may grow in later versions: set
+ * `size = sizeof(citra_scene_config)`, fill it with
+ * citra_scene_config_default, then change what you need; fields past an
+ * older host's `size` keep their defaults. The first layout ended at
+ * `seed`; `event_mask` came with step events.
  */
 typedef struct {
   /**
-   * Seeds the model's latent noise: the same seed and calls repeat a run bit for bit.
+   * Set by the caller to sizeof(citra_scene_config).
+   */
+  size_t size;
+  /**
+   * Seeds the model's latent noise: the same seed and calls repeat a run bit for bit (default 0).
    */
   uint64_t seed;
+  /**
+   * The step events the scene records (citra_scene_events): bit
+   * `1u << k` for citra_event_kind k. Default 0xFFFFFFFF: every kind,
+   * kinds added in later versions too; 0 records none.
+   */
+  uint32_t event_mask;
 } citra_scene_config;
 
 /**
- * A raster spec for scenes without a model (rendering only).
+ * A raster spec for scenes without a model (rendering only). This struct
+ * may grow in later versions: set `size = sizeof(citra_raster_spec)`;
+ * fields past an older host's `size` get their defaults.
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_raster_spec).
+   */
+  size_t size;
   /**
    * Pixels across.
    */
@@ -881,9 +1036,16 @@ typedef struct {
 } citra_raster_spec;
 
 /**
- * How long the last step's parts took, seconds.
+ * How long the step's parts took, seconds (wall clock; the thread's CPU
+ * time too: citra_scene_last_step_profile). This struct may grow in later
+ * versions: set `size = sizeof(citra_step_timings)` before the step; the
+ * library fills only the fields that fit in `size` bytes.
  */
 typedef struct {
+  /**
+   * Set by the caller to sizeof(citra_step_timings).
+   */
+  size_t size;
   /**
    * Rendering the birdviews.
    */
@@ -1034,21 +1196,24 @@ extern "C" {
 #endif // __cplusplus
 
 /**
- * Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the centre.
+ * Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the
+ * centre. Set `out->size = sizeof *out` first.
  *
  * # Safety
- * `out` is writable.
+ * `out` points to a citra_agent_config whose `size` is set.
  */
 citra_status citra_agent_config_default(citra_agent_config *out);
 
 /**
- * Adds an agent with body `config` (NULL = default car), initial `state`
+ * Adds an agent with body `config` (NULL = default car; else its `size`
+ * set), initial `state`
  * and control `mode` (a citra_control_mode). `*out_id` receives its id;
  * ids start at 1 and are never reused in a scene. Its recurrent state
  * starts at zero; it has no waypoints and no target speed.
  *
  * # Safety
- * `scene` is live; `config` NULL or readable; `state` readable; `out_id` writable.
+ * `scene` is live; `config` NULL or a readable citra_agent_config with
+ * `size` set; `state` readable; `out_id` writable.
  */
 citra_status citra_scene_add_agent(citra_scene *scene,
                                    const citra_agent_config *config,
@@ -1201,6 +1366,37 @@ citra_status citra_scene_set_target_speed(citra_scene *scene, uint64_t id, doubl
  * `scene` is live.
  */
 citra_status citra_scene_clear_target_speed(citra_scene *scene, uint64_t id);
+
+/**
+ * The events of the scene's last successful citra_scene_step (none
+ * before the first step; a failed step keeps the previous ones), in
+ * ascending agent id, then kind, then `other_agent` / `index` order. Each
+ * step replaces them, so read them after every step you care about; the
+ * call itself changes nothing and may be repeated. Agents removed since
+ * the step keep their events until the next one. Infractions give an
+ * event at their first step only: a collision per pair of agents when
+ * their boxes begin to overlap (not again until they have been apart for
+ * a step), off road when the box leaves the road, a red light each time a
+ * stop line is entered on red; the report's `collision`, `off_road` and
+ * `red_light` flags say what holds at the last step.
+ *
+ * Pass `event_size = sizeof(citra_event)`: the library writes that many
+ * bytes of each event (an older host's shorter struct gets the fields it
+ * knows), `event_size` bytes apart; a size below the first layout is
+ * CITRA_STATUS_INVALID_ARGUMENT. `*out_len` gets the number of events; with
+ * `capacity` below it, CITRA_STATUS_BUFFER_TOO_SMALL and `out` unchanged
+ * (call with `out` NULL and capacity 0 to learn the number). Only the kinds
+ * in the scene's citra_scene_config.event_mask are recorded.
+ *
+ * # Safety
+ * `scene` is live; `out` holds `capacity` elements of `event_size` writable
+ * bytes (NULL when capacity is 0); `out_len` NULL or writable.
+ */
+citra_status citra_scene_events(const citra_scene *scene_ptr,
+                                citra_event *out,
+                                size_t event_size,
+                                size_t capacity,
+                                size_t *out_len);
 
 /**
  * The number of lanes (0 for maps from host geometry, which has none).
@@ -1473,6 +1669,15 @@ citra_status citra_scene_set_light_states(citra_scene *scene, const uint32_t *st
 citra_status citra_scene_run_light_programs(citra_scene *scene, bool on);
 
 /**
+ * Fills `*out` with the loaders' defaults (right-handed, projection
+ * origin 0, 0). Set `out->size = sizeof *out` first.
+ *
+ * # Safety
+ * `out` points to a citra_map_options whose `size` is set.
+ */
+citra_status citra_map_options_default(citra_map_options *out);
+
+/**
  * Loads a Lanelet2 `.osm` map: lanelets become lane polygons (drivable area
  * = their union), their bounds lane boundaries, traffic-light regulatory
  * elements lights with stop lines. Nodes with `local_x`/`local_y` tags use
@@ -1494,7 +1699,7 @@ citra_status citra_scene_run_light_programs(citra_scene *scene, bool on);
  * and `*out` is unchanged.
  *
  * # Safety
- * `path` is NUL-terminated; `opts` is NULL or readable; `out` is writable.
+ * `path` is NUL-terminated; `opts` is NULL or a readable citra_map_options with `size` set; `out` is writable.
  */
 citra_status citra_map_load_lanelet2(const char *path,
                                      const citra_map_options *opts,
@@ -1530,8 +1735,8 @@ citra_status citra_map_load_json(const char *path, const citra_map_options *opts
  * element. Ownership as citra_map_load_lanelet2.
  *
  * # Safety
- * `geometry` is readable and its arrays hold the counts they claim; `opts`
- * is NULL or readable; `out` is writable.
+ * `geometry` is readable with `size` set and its arrays hold the counts
+ * they claim; `opts` is NULL or readable with `size` set; `out` is writable.
  */
 citra_status citra_map_from_geometry(const citra_map_geometry *geometry,
                                      const citra_map_options *opts,
@@ -1644,10 +1849,11 @@ citra_status citra_model_load_bytes(const uint8_t *bytes, size_t len, citra_mode
 citra_status citra_model_free(citra_model *model);
 
 /**
- * Describes a model's raster, state sizes and limits.
+ * Describes a model's raster, state sizes and limits. Set
+ * `out->size = sizeof *out` first.
  *
  * # Safety
- * `model` is a live model; `out` is writable.
+ * `model` is a live model; `out` points to a citra_model_info whose `size` is set.
  */
 citra_status citra_model_get_info(const citra_model *model, citra_model_info *out);
 
@@ -1795,23 +2001,31 @@ citra_status citra_scene_write_png(const citra_scene *scene_ptr,
                                    const char *path);
 
 /**
- * One agent's report.
+ * One agent's report. Set `out->size = sizeof *out` first; a size below
+ * the first layout is CITRA_STATUS_INVALID_ARGUMENT. CITRA_STATUS_NOT_FOUND
+ * for an id the scene does not hold (`*out` unchanged).
  *
  * # Safety
- * `scene` is live; `out` writable.
+ * `scene` is live; `out` points to a citra_agent_report (at least
+ * `out->size` bytes) whose `size` is set.
  */
 citra_status citra_scene_get_agent(const citra_scene *scene, uint64_t id, citra_agent_report *out);
 
 /**
- * Reports of all agents in ascending id order into `out` (room for
- * `capacity`); `*out_len` receives the number of agents. With too little
- * room: CITRA_STATUS_BUFFER_TOO_SMALL, `*out_len` set, `out` unchanged.
+ * Reports of all agents in ascending id order into `out`, an array of
+ * `capacity` reports of `report_size` bytes each (pass
+ * `sizeof(citra_agent_report)`; each report gets that many bytes, `size`
+ * set); `*out_len` receives the number of agents. With too little room:
+ * CITRA_STATUS_BUFFER_TOO_SMALL, `*out_len` set, `out` unchanged (call
+ * with `out` NULL and capacity 0 to learn the number).
  *
  * # Safety
- * `scene` is live; `out` holds `capacity` reports; `out_len` writable.
+ * `scene` is live; `out` holds `capacity` elements of `report_size`
+ * writable bytes (NULL when capacity is 0); `out_len` writable.
  */
 citra_status citra_scene_get_agents(const citra_scene *scene,
                                     citra_agent_report *out,
+                                    size_t report_size,
                                     size_t capacity,
                                     size_t *out_len);
 
@@ -1859,21 +2073,26 @@ citra_status citra_runtime_path(char *buf, size_t capacity, size_t *out_len);
 citra_status citra_contract_json(char *buf, size_t capacity, size_t *out_len);
 
 /**
- * Default scene settings (seed 0).
+ * Default scene settings (seed 0, every event kind recorded). Set
+ * `out->size = sizeof *out` first; an older, shorter struct gets the
+ * fields it has.
  *
  * # Safety
- * `out` is writable.
+ * `out` points to a citra_scene_config whose `size` is set.
  */
 citra_status citra_scene_config_default(citra_scene_config *out);
 
 /**
  * Makes a scene on `map`, stepped by `model`, with `config` (NULL =
- * defaults). The scene keeps its own references to the map and model.
+ * defaults; else its `size` set, and a size below the first layout is
+ * CITRA_STATUS_INVALID_ARGUMENT). The scene keeps its own references to
+ * the map and model.
  * On success the caller owns `*out` and must release it with
  * citra_scene_free; on error `*out` is unchanged.
  *
  * # Safety
- * `model` and `map` are live; `config` NULL or readable; `out` writable.
+ * `model` and `map` are live; `config` NULL or a readable
+ * citra_scene_config with `size` set; `out` writable.
  */
 citra_status citra_scene_new(const citra_model *model,
                              const citra_map *map,
@@ -1887,7 +2106,8 @@ citra_status citra_scene_new(const citra_model *model,
  * citra_scene_new.
  *
  * # Safety
- * `map` is live; `raster` readable with a NUL-terminated `channels`; `out` writable.
+ * `map` is live; `raster` a readable citra_raster_spec with `size` set
+ * and a NUL-terminated `channels`; `config` as citra_scene_new; `out` writable.
  */
 citra_status citra_scene_new_render_only(const citra_map *map,
                                          const citra_raster_spec *raster,
@@ -1909,11 +2129,13 @@ citra_status citra_scene_free(citra_scene *scene);
  * citra_scene_get_step_rules): renders every model-driven agent's
  * birdview, runs the model once for all of them, moves them with the
  * kinematic bicycle model, advances waypoints and target speeds, and checks
- * every agent for infractions. `timings` may be NULL. On any error the
- * scene is left exactly as it was.
+ * every agent for infractions; what happened is in citra_scene_events
+ * until the next step. `timings` may be NULL; else set its `size` first
+ * (a size below the first layout is CITRA_STATUS_INVALID_ARGUMENT, found
+ * before the step runs). On any error the scene is left exactly as it was.
  *
  * # Safety
- * `scene` is live; `timings` NULL or writable.
+ * `scene` is live; `timings` NULL or a citra_step_timings whose `size` is set.
  */
 citra_status citra_scene_step(citra_scene *scene, citra_step_timings *timings);
 

@@ -6,6 +6,8 @@
 //   - exceptions: every failed call throws citra::Error, carrying the
 //     citra_status and the library's message (citra_last_error_message);
 //   - std::string / std::vector in place of (buffer, capacity) pairs;
+//   - sized structs made ready (citra::sized<T>(), the _default functions):
+//     every struct with a leading `size` gets it set to this build's sizeof;
 //   - citra::sumo: conversions between SUMO's vehicle frame (front bumper,
 //     navigational degrees) and control-itra's (box centre, radians
 //     counter-clockwise from +x). Pure arithmetic, no SUMO dependency.
@@ -97,6 +99,16 @@ class Handle {
 inline std::string version() { return citra_version(); }
 
 /// Loads ONNX Runtime from `path` (empty: the default search, see citra.h).
+/// A zeroed struct with its leading `size` set: what every sized struct
+/// (citra_scene_config, citra_agent_report, citra_map_geometry, ...) needs
+/// before a call.
+template <typename T>
+T sized() {
+  T v{};
+  v.size = sizeof(T);
+  return v;
+}
+
 inline void runtime_init(const std::string& path = {}) {
   check(citra_runtime_init(path.empty() ? nullptr : path.c_str()), "citra_runtime_init");
 }
@@ -124,7 +136,7 @@ class Model : public detail::Handle<citra_model, citra_model_free> {
     return Model(p);
   }
   citra_model_info info() const {
-    citra_model_info i{};
+    citra_model_info i = sized<citra_model_info>();
     check(citra_model_get_info(get(), &i), "citra_model_get_info");
     return i;
   }
@@ -134,6 +146,13 @@ class Model : public detail::Handle<citra_model, citra_model_free> {
         "citra_model_variant");
   }
 };
+
+/// The map loaders' default options (size set), to change before a load.
+inline citra_map_options default_map_options() {
+  citra_map_options o = sized<citra_map_options>();
+  check(citra_map_options_default(&o), "citra_map_options_default");
+  return o;
+}
 
 /// A loaded map (immutable; share it between scenes and threads).
 class Map : public detail::Handle<citra_map, citra_map_free> {
@@ -189,7 +208,7 @@ class Map : public detail::Handle<citra_map, citra_map_free> {
 
 /// The default car body (4.5 m x 1.9 m).
 inline citra_agent_config default_agent_config() {
-  citra_agent_config c{};
+  citra_agent_config c = sized<citra_agent_config>();
   check(citra_agent_config_default(&c), "citra_agent_config_default");
   return c;
 }
@@ -199,17 +218,23 @@ inline citra_agent_config default_agent_config() {
 class Scene : public detail::Handle<citra_scene, citra_scene_free> {
  public:
   using Handle::Handle;
-  Scene(const Model& model, const Map& map, uint64_t seed = 0) {
-    citra_scene_config cfg{};
-    cfg.seed = seed;
+  Scene(const Model& model, const Map& map, uint64_t seed = 0) : Scene(model, map, default_config(seed)) {}
+  /// With every setting (citra::Scene::default_config, then change what you need).
+  Scene(const Model& model, const Map& map, const citra_scene_config& cfg) {
     citra_scene* p = nullptr;
     check(citra_scene_new(model.get(), map.get(), &cfg, &p), "citra_scene_new");
     *this = Scene(p);
   }
-  /// A scene without a model (host-driven agents only; rendering).
-  static Scene render_only(const Map& map, const citra_raster_spec& raster, uint64_t seed = 0) {
-    citra_scene_config cfg{};
+  /// The default settings (every event kind recorded) with `seed`.
+  static citra_scene_config default_config(uint64_t seed = 0) {
+    citra_scene_config cfg = sized<citra_scene_config>();
+    check(citra_scene_config_default(&cfg), "citra_scene_config_default");
     cfg.seed = seed;
+    return cfg;
+  }
+  /// A scene without a model (host-driven agents only; rendering); `raster.size` set.
+  static Scene render_only(const Map& map, const citra_raster_spec& raster, uint64_t seed = 0) {
+    citra_scene_config cfg = default_config(seed);
     citra_scene* p = nullptr;
     check(citra_scene_new_render_only(map.get(), &raster, &cfg, &p), "citra_scene_new_render_only");
     return Scene(p);
@@ -276,7 +301,7 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
   }
   /// One step of dt (0.1 s by default); returns how long its parts took.
   citra_step_timings step() {
-    citra_step_timings t{};
+    citra_step_timings t = sized<citra_step_timings>();
     check(citra_scene_step(get(), &t), "citra_scene_step");
     return t;
   }
@@ -291,7 +316,7 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
     return n;
   }
   citra_agent_report agent(uint64_t id) const {
-    citra_agent_report r{};
+    citra_agent_report r = sized<citra_agent_report>();
     check(citra_scene_get_agent(get(), id, &r), "citra_scene_get_agent");
     return r;
   }
@@ -299,10 +324,10 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
   void agents(std::vector<citra_agent_report>& out) const {
     size_t n = 0;
     out.resize(out.capacity() > 0 ? out.capacity() : 16);
-    citra_status s = citra_scene_get_agents(get(), out.data(), out.size(), &n);
+    citra_status s = citra_scene_get_agents(get(), out.data(), sizeof(citra_agent_report), out.size(), &n);
     if (s == CITRA_STATUS_BUFFER_TOO_SMALL) {
       out.resize(n);
-      s = citra_scene_get_agents(get(), out.data(), out.size(), &n);
+      s = citra_scene_get_agents(get(), out.data(), sizeof(citra_agent_report), out.size(), &n);
     }
     check(s, "citra_scene_get_agents");
     out.resize(n);
@@ -310,6 +335,25 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
   std::vector<citra_agent_report> agents() const {
     std::vector<citra_agent_report> out;
     agents(out);
+    return out;
+  }
+  /// What happened at the last step (collisions begun, off road, red
+  /// lights, waypoints and target speeds reached), by agent id; replaced by
+  /// each step. Reuses `out`'s storage.
+  void events(std::vector<citra_event>& out) const {
+    size_t n = 0;
+    out.resize(out.capacity() > 0 ? out.capacity() : 16);
+    citra_status s = citra_scene_events(get(), out.data(), sizeof(citra_event), out.size(), &n);
+    if (s == CITRA_STATUS_BUFFER_TOO_SMALL) {
+      out.resize(n);
+      s = citra_scene_events(get(), out.data(), sizeof(citra_event), out.size(), &n);
+    }
+    check(s, "citra_scene_events");
+    out.resize(n);
+  }
+  std::vector<citra_event> events() const {
+    std::vector<citra_event> out;
+    events(out);
     return out;
   }
   /// A top-down RGBA picture, rows of 4 * view.width bytes.

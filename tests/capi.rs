@@ -14,12 +14,20 @@ fn last_error() -> String {
     unsafe { CStr::from_ptr(citra_last_error_message()) }.to_string_lossy().into_owned()
 }
 
+/// A zeroed C struct with its leading `size` set to the struct's size.
+fn sized<T>() -> T {
+    // SAFETY: the C API's sized structs are plain data whose first field is a usize.
+    let mut v: T = unsafe { std::mem::zeroed() };
+    unsafe { (&mut v as *mut T as *mut usize).write(std::mem::size_of::<T>()) };
+    v
+}
+
 fn square_map() -> *mut citra_map {
     let pts = [citra_point { x: -100.0, y: -10.0 }, citra_point { x: 100.0, y: -10.0 }, citra_point { x: 100.0, y: 10.0 }, citra_point { x: -100.0, y: 10.0 }];
     let polys = [citra_polygon { points: pts.as_ptr(), len: 4 }];
     let id = CString::new("L1").unwrap();
     let stops = [citra_stop_line { a: citra_point { x: 0.0, y: -10.0 }, b: citra_point { x: 0.0, y: 0.0 }, direction: citra_point { x: 1.0, y: 0.0 }, light_id: id.as_ptr() }];
-    let g = citra_map_geometry { polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1 };
+    let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1 };
     let mut map = null_mut();
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::Ok);
     map
@@ -71,7 +79,7 @@ fn null_pointers_are_refused() {
         assert_eq!(citra_map_from_geometry(null(), null(), null_mut()), citra_status::NullPointer);
         assert_eq!(citra_scene_new(null(), null(), null(), null_mut()), citra_status::NullPointer);
         assert_eq!(citra_scene_step(null_mut(), null_mut()), citra_status::NullPointer);
-        assert_eq!(citra_scene_get_agents(null(), null_mut(), 0, null_mut()), citra_status::NullPointer);
+        assert_eq!(citra_scene_get_agents(null(), null_mut(), std::mem::size_of::<citra_agent_report>(), 0, null_mut()), citra_status::NullPointer);
         // _free(NULL) is a no-op.
         assert_eq!(citra_scene_free(null_mut()), citra_status::Ok);
         assert_eq!(citra_map_free(null_mut()), citra_status::Ok);
@@ -121,20 +129,20 @@ fn scene_calls_check_everything() {
         assert_eq!(citra_scene_render_birdviews(scene, ids2.as_ptr(), 2, two.as_mut_ptr(), 2 * len), citra_status::Ok);
         assert_eq!(citra_scene_render_birdview(scene, id, bv.as_mut_ptr(), len), citra_status::Ok);
         assert!(bv.iter().any(|v| *v > 0.0));
-        let mut info = std::mem::zeroed::<citra_model_info>();
+        let mut info = sized::<citra_model_info>();
         assert_eq!(citra_model_get_info(model, &mut info), citra_status::Ok);
         let mut h = vec![0.0f32; info.recurrent_size + 1];
         assert_eq!(citra_scene_get_recurrent_state(scene, id, h.as_mut_ptr(), h.len()), citra_status::InvalidArgument);
         assert_eq!(citra_scene_get_recurrent_state(scene, id, h.as_mut_ptr(), info.recurrent_size), citra_status::Ok);
         // Reports: too small a buffer reports the count and writes nothing.
-        let mut reports = vec![std::mem::zeroed::<citra_agent_report>(); 1];
+        let mut reports = vec![sized::<citra_agent_report>(); 1];
         let mut n = 0usize;
-        assert_eq!(citra_scene_get_agents(scene, reports.as_mut_ptr(), 0, &mut n), citra_status::BufferTooSmall);
+        assert_eq!(citra_scene_get_agents(scene, reports.as_mut_ptr(), std::mem::size_of::<citra_agent_report>(), 0, &mut n), citra_status::BufferTooSmall);
         assert_eq!(n, 1);
-        let mut timings = citra_step_timings::default();
+        let mut timings = sized::<citra_step_timings>();
         assert_eq!(citra_scene_step(scene, &mut timings), citra_status::Ok);
         assert!(timings.model > 0.0);
-        assert_eq!(citra_scene_get_agents(scene, reports.as_mut_ptr(), 1, &mut n), citra_status::Ok);
+        assert_eq!(citra_scene_get_agents(scene, reports.as_mut_ptr(), std::mem::size_of::<citra_agent_report>(), 1, &mut n), citra_status::Ok);
         assert_eq!(reports[0].id, id);
         assert!(reports[0].state.x > -50.0);
         // Pictures.
@@ -167,18 +175,18 @@ fn scene_calls_check_everything() {
 fn geometry_errors_name_the_element() {
     let pts = [citra_point { x: 0.0, y: 0.0 }, citra_point { x: 1.0, y: 0.0 }];
     let polys = [citra_polygon { points: pts.as_ptr(), len: 2 }];
-    let g = citra_map_geometry { polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
+    let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
     let mut map = null_mut();
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::InvalidArgument);
     assert!(last_error().contains("polygon 0"));
     let tri = [citra_point { x: 0.0, y: 0.0 }, citra_point { x: f64::NAN, y: 0.0 }, citra_point { x: 0.0, y: 1.0 }];
-    let g = citra_map_geometry { polygons: null(), polygon_count: 0, triangles: tri.as_ptr(), triangle_count: 1, ..g };
+    let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: null(), polygon_count: 0, triangles: tri.as_ptr(), triangle_count: 1, ..g };
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::MapFormat);
     assert!(map.is_null());
     let g = citra_map_geometry { triangle_count: 0, triangles: null(), ..g };
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::MapFormat);
     assert!(last_error().contains("no drivable area"));
-    let opts = citra_map_options { left_handed: false, origin_lat: f64::NAN, origin_lon: 0.0 };
+    let opts = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: false, origin_lat: f64::NAN, origin_lon: 0.0 };
     assert_eq!(unsafe { citra_map_from_geometry(&g, &opts, &mut map) }, citra_status::InvalidArgument);
 }
 
@@ -187,7 +195,7 @@ fn render_only_scenes_parse_their_channels() {
     let map = square_map();
     let mut scene = null_mut();
     let ch = CString::new("drivable_area, ego,waypoint").unwrap();
-    let spec = citra_raster_spec { width: 32, height: 32, meters_per_pixel: 0.5, ego_col: 16.0, ego_row: 16.0, channels: ch.as_ptr() };
+    let spec = citra_raster_spec { size: std::mem::size_of::<citra_raster_spec>(), width: 32, height: 32, meters_per_pixel: 0.5, ego_col: 16.0, ego_row: 16.0, channels: ch.as_ptr() };
     unsafe {
         assert_eq!(citra_scene_new_render_only(map, &spec, null(), &mut scene), citra_status::Ok);
         let mut len = 0;
@@ -227,14 +235,14 @@ fn a_stale_handle_never_aliases_a_new_one() {
             assert_eq!(citra_scene_new(model, map, null(), &mut new), citra_status::Ok);
             assert_ne!(old, new);
             let mut id = 0u64;
-            let cfg = citra_agent_config { length: 4.5, width: 2.0, rear_axle_offset: 1.4 };
+            let cfg = citra_agent_config { size: std::mem::size_of::<citra_agent_config>(), length: 4.5, width: 2.0, rear_axle_offset: 1.4 };
             let st = state(0.0);
             assert_eq!(citra_scene_add_agent(old, &cfg, &st, 0, &mut id), citra_status::InvalidHandle);
             assert_eq!(citra_scene_step(old, null_mut()), citra_status::InvalidHandle);
             assert_eq!(citra_scene_free(old), citra_status::InvalidHandle);
-            let mut reports = [std::mem::zeroed::<citra_agent_report>(); 1];
+            let mut reports = [sized::<citra_agent_report>(); 1];
             let mut n = 7usize;
-            assert_eq!(citra_scene_get_agents(new, reports.as_mut_ptr(), 1, &mut n), citra_status::Ok);
+            assert_eq!(citra_scene_get_agents(new, reports.as_mut_ptr(), std::mem::size_of::<citra_agent_report>(), 1, &mut n), citra_status::Ok);
             assert_eq!(n, 0, "the stale handle acted on the new scene");
             assert_eq!(citra_scene_free(new), citra_status::Ok);
         }

@@ -16,6 +16,14 @@ use citra::capi::{agents::*, lights::*, reports::*, scene::*};
 use citra::capi::status::*;
 use fuzz_logic::MapKind;
 
+/// A zeroed C struct with its leading `size` set to the struct's size.
+fn sized<T>() -> T {
+    // SAFETY: the C API's sized structs are plain data whose first field is a usize.
+    let mut v: T = unsafe { std::mem::zeroed() };
+    unsafe { (&mut v as *mut T as *mut usize).write(std::mem::size_of::<T>()) };
+    v
+}
+
 fn corpus(target: &str) -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz").join(target);
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())).map(|e| e.unwrap().path()).filter(|p| p.is_file()).collect();
@@ -152,13 +160,13 @@ fn bad_models_through_the_c_api() {
     assert_eq!(unsafe { citra_scene_add_agent(scene, std::ptr::null(), &host, 1, &mut ids[1]) }, citra_status::Ok);
     assert_eq!(unsafe { citra_scene_run_light_programs(scene, true) }, citra_status::Ok);
     let report = |id: u64| {
-        let mut r = unsafe { std::mem::zeroed::<citra_agent_report>() };
+        let mut r = sized::<citra_agent_report>();
         assert_eq!(unsafe { citra_scene_get_agent(scene, id, &mut r) }, citra_status::Ok);
         (r.state.x.to_bits(), r.state.y.to_bits(), r.state.heading.to_bits(), r.state.speed.to_bits(), r.collision_steps, r.off_road_steps)
     };
     let before = (report(ids[0]), report(ids[1]));
     for _ in 0..3 {
-        let mut t = citra_step_timings { render: -1.0, model: -1.0, kinematics_and_checks: -1.0 };
+        let mut t = citra_step_timings { size: std::mem::size_of::<citra_step_timings>(), render: -1.0, model: -1.0, kinematics_and_checks: -1.0 };
         assert_eq!(unsafe { citra_scene_step(scene, &mut t) }, citra_status::NonFiniteOutput);
         assert!(last_error().contains("not finite"), "{}", last_error());
         assert_eq!(t.render, -1.0, "timings are an out-param: untouched on error");

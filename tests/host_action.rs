@@ -170,14 +170,14 @@ fn c_api_sets_and_reads_actions_with_every_check() {
         let path = CString::new(concat!(env!("CARGO_MANIFEST_DIR"), "/onnx/models/fixture.onnx")).unwrap();
         let mut model = null_mut();
         assert_eq!(citra_model_load_file(path.as_ptr(), &mut model), citra_status::Ok, "{}", last_error());
-        let mut info = std::mem::zeroed::<citra_model_info>();
+        let mut info = common::sized::<citra_model_info>();
         assert_eq!(citra_model_get_info(model, &mut info), citra_status::Ok);
         let pts = [citra_point { x: -100.0, y: -10.0 }, citra_point { x: 100.0, y: -10.0 }, citra_point { x: 100.0, y: 10.0 }, citra_point { x: -100.0, y: 10.0 }];
         let polys = [citra_polygon { points: pts.as_ptr(), len: 4 }];
-        let g = citra_map_geometry { polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
+        let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
         let mut map = null_mut();
         assert_eq!(citra_map_from_geometry(&g, null(), &mut map), citra_status::Ok);
-        let cfg = citra_scene_config { seed: 1 };
+        let cfg = citra_scene_config { seed: 1, ..common::sized() };
         let mut scene = null_mut();
         assert_eq!(citra_scene_new(model, map, &cfg, &mut scene), citra_status::Ok);
         let st = citra_agent_state { x: -50.0, y: -5.0, heading: 0.0, speed: 5.0 };
@@ -222,7 +222,7 @@ fn c_api_sets_and_reads_actions_with_every_check() {
         assert_eq!(got.acceleration, 1.0);
         // The step moves them; the report says host action.
         assert_eq!(citra_scene_step(scene, null_mut()), citra_status::Ok, "{}", last_error());
-        let mut r = std::mem::zeroed::<citra_agent_report>();
+        let mut r = common::sized::<citra_agent_report>();
         assert_eq!(citra_scene_get_agent(scene, b, &mut r), citra_status::Ok);
         assert_eq!(r.mode, ha);
         assert!((r.state.speed - 5.1).abs() < 1e-9 && (r.state.x - (-20.0 + 0.51)).abs() < 1e-9, "{:?}", r.state);

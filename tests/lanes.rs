@@ -424,7 +424,7 @@ fn c_lane_queries() {
 fn c_queries_on_a_map_without_lanes() {
     let pts = [citra_point { x: 0.0, y: 0.0 }, citra_point { x: 10.0, y: 0.0 }, citra_point { x: 10.0, y: 10.0 }];
     let polys = [citra_polygon { points: pts.as_ptr(), len: 3 }];
-    let g = citra_map_geometry { polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
+    let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
     let mut map = null_mut();
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::Ok);
     let mut n = 7usize;

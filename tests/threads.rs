@@ -101,7 +101,7 @@ fn c_handles() -> Handles {
 /// The same through the C API: one citra_model handle, a scene per thread.
 fn run_c(h: &Handles, seed: u64) -> Vec<u64> {
     let mut scene = null_mut();
-    let cfg = citra_scene_config { seed };
+    let cfg = citra_scene_config { seed, ..common::sized() };
     assert_eq!(unsafe { citra_scene_new(h.model as *const _, h.map as *const _, &cfg, &mut scene) }, citra_status::Ok);
     for k in 0..5 {
         let st = citra_agent_state { x: -45.0 + 8.0 * k as f64, y: -1.75, heading: 0.0, speed: 5.0 };
@@ -114,11 +114,11 @@ fn run_c(h: &Handles, seed: u64) -> Vec<u64> {
     }
     assert_eq!(unsafe { citra_scene_run_light_programs(scene, true) }, citra_status::Ok);
     let mut out = Vec::new();
-    let mut reports = vec![unsafe { std::mem::zeroed::<citra_agent_report>() }; 5];
+    let mut reports = vec![common::sized::<citra_agent_report>(); 5];
     for _ in 0..STEPS {
         assert_eq!(unsafe { citra_scene_step(scene, null_mut()) }, citra_status::Ok, "{}", last_error());
         let mut n = 0;
-        assert_eq!(unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), reports.len(), &mut n) }, citra_status::Ok);
+        assert_eq!(unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), std::mem::size_of::<citra_agent_report>(), reports.len(), &mut n) }, citra_status::Ok);
         for r in &reports[..n] {
             out.extend([r.id, r.state.x.to_bits(), r.state.y.to_bits(), r.state.heading.to_bits(), r.state.speed.to_bits(), r.red_light_violations]);
         }

@@ -18,7 +18,7 @@ use citra::capi::map::*;
 use citra::capi::model::*;
 use citra::capi::render::*;
 use citra::capi::runtime::*;
-use citra::capi::{agents::*, conditions::*, lights::*, reports::*, scene::*};
+use citra::capi::{agents::*, conditions::*, events::*, lights::*, reports::*, scene::*};
 use citra::capi::status::*;
 use citra::error::ErrorKind;
 use citra::kinematics::State;
@@ -174,7 +174,7 @@ fn handles() -> &'static Handles {
         let polys = [citra_polygon { points: pts.as_ptr(), len: 4 }];
         let id = CString::new("L1").unwrap();
         let stops = [citra_stop_line { a: citra_point { x: 0.0, y: -10.0 }, b: citra_point { x: 0.0, y: 0.0 }, direction: citra_point { x: 1.0, y: 0.0 }, light_id: id.as_ptr() }];
-        let g = citra_map_geometry { polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1 };
+        let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1 };
         let mut geo = null_mut();
         assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut geo) }, citra_status::Ok, "{}", last_error());
         Handles {
@@ -310,10 +310,19 @@ fn snapshot(scene: *const citra_scene, recurrent: usize) -> Option<Vec<u64>> {
     }
     let mut reports = vec![empty_report(); n];
     let mut len = 0usize;
-    let s = unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), n, &mut len) };
+    let s = unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), REPORT, n, &mut len) };
     assert_eq!(s, S::Ok, "get_agents: {}", last_error());
     assert_eq!(len, n);
     let mut out = vec![steps, n as u64];
+    // The last step's events are part of what a failed call must not change.
+    let mut count = 0usize;
+    assert_eq!(unsafe { citra_scene_events(scene, null_mut(), EVENT, 0, &mut count) }, S::Ok, "events: {}", last_error());
+    let mut events = vec![empty_event(); count];
+    assert_eq!(unsafe { citra_scene_events(scene, events.as_mut_ptr(), EVENT, count, &mut count) }, S::Ok);
+    for e in &events {
+        assert_eq!(e.step, steps, "events belong to the last step");
+        out.extend([e.size as u64, e.step, e.agent, e.kind as u64, e.other_agent, e.index as u64]);
+    }
     let mut h = vec![0f32; recurrent];
     for r in &reports {
         out.extend(report_bits(r));
@@ -326,8 +335,16 @@ fn snapshot(scene: *const citra_scene, recurrent: usize) -> Option<Vec<u64>> {
     Some(out)
 }
 
+const REPORT: usize = std::mem::size_of::<citra_agent_report>();
+const EVENT: usize = std::mem::size_of::<citra_event>();
+
+fn empty_event() -> citra_event {
+    citra_event { size: 0, step: 0, agent: 0, kind: 0, other_agent: 0, index: 0 }
+}
+
 fn empty_report() -> citra_agent_report {
     citra_agent_report {
+        size: REPORT,
         id: 0,
         state: citra_agent_state::default(),
         mode: 0,
@@ -344,6 +361,8 @@ fn empty_report() -> citra_agent_report {
         collision_steps: 0,
         off_road_steps: 0,
         red_light_violations: 0,
+        collision_events: 0,
+        off_road_events: 0,
     }
 }
 
@@ -368,6 +387,8 @@ fn report_bits(r: &citra_agent_report) -> Vec<u64> {
         r.collision_steps,
         r.off_road_steps,
         r.red_light_violations,
+        r.collision_events,
+        r.off_road_events,
     ]
 }
 
@@ -378,7 +399,7 @@ fn check_finite_states(scene: *const citra_scene) {
     }
     let mut reports = vec![empty_report(); n];
     let mut len = 0;
-    assert_eq!(unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), n, &mut len) }, S::Ok);
+    assert_eq!(unsafe { citra_scene_get_agents(scene, reports.as_mut_ptr(), REPORT, n, &mut len) }, S::Ok);
     for r in &reports {
         let s = r.state;
         assert!(s.x.is_finite() && s.y.is_finite() && s.heading.is_finite() && s.speed.is_finite(), "agent {} state {s:?}", r.id);
@@ -397,8 +418,9 @@ pub fn capi_target(data: &[u8]) {
     let map = h.maps[(head >> 1) as usize & 1] as *const citra_map;
     let map_has_programs = (head >> 1) & 1 == 0;
     let light_names: &[&str] = if map_has_programs { &["west", "north"] } else { &["L1"] };
-    let cfg = citra_scene_config { seed: b.u64() };
+    let cfg = citra_scene_config { size: std::mem::size_of::<citra_scene_config>(), seed: b.u64(), event_mask: u32::MAX };
     let mut info = citra_model_info {
+        size: std::mem::size_of::<citra_model_info>(),
         raster_width: 0,
         raster_height: 0,
         raster_channels: 0,
@@ -452,8 +474,9 @@ pub fn capi_target(data: &[u8]) {
         match op {
             0 | 1 | 2 => {
                 what = "add_agent";
-                let cfg = citra_agent_config { length: b.f64(), width: b.f64(), rear_axle_offset: b.f64() };
-                let plain = citra_agent_config { length: 4.0 + (b.u8() % 8) as f64 * 0.5, width: 1.8, rear_axle_offset: 1.3 };
+                let size = std::mem::size_of::<citra_agent_config>();
+                let cfg = citra_agent_config { size, length: b.f64(), width: b.f64(), rear_axle_offset: b.f64() };
+                let plain = citra_agent_config { size, length: 4.0 + (b.u8() % 8) as f64 * 0.5, width: 1.8, rear_axle_offset: 1.3 };
                 let st = citra_agent_state { x: b.f64(), y: b.f64(), heading: b.f64(), speed: b.f64() };
                 let mode = match b.u8() % 8 {
                     0 => b.u32(),
@@ -596,7 +619,7 @@ pub fn capi_target(data: &[u8]) {
                     continue;
                 }
                 steps += 1;
-                let mut t = citra_step_timings::default();
+                let mut t = citra_step_timings { size: std::mem::size_of::<citra_step_timings>(), ..Default::default() };
                 let tp: *mut citra_step_timings = if b.u8() % 2 == 0 { null_mut() } else { &mut t };
                 status = unsafe { citra_scene_step(target, tp) };
                 let mut extra = vec![];
@@ -640,8 +663,17 @@ pub fn capi_target(data: &[u8]) {
                 let cap = if p.is_null() { cap } else { cap.min(64) };
                 let mut len = usize::MAX;
                 let lp: *mut usize = if b.u8() % 16 == 0 { null_mut() } else { &mut len };
-                status = unsafe { citra_scene_get_agents(target, p, cap, lp) };
-                expect(status, &allowed(&[S::BufferTooSmall, S::NullPointer]), what);
+                // Now and then an element size below the first layout (refused) or a shorter one.
+                // (never a longer one: the buffer's stride is REPORT).
+                let first_layout = std::mem::offset_of!(citra_agent_report, collision_events);
+                let size = match b.u8() % 16 {
+                    0 => b.u8() as usize % first_layout,
+                    1 => first_layout,
+                    _ => REPORT,
+                };
+                status = unsafe { citra_scene_get_agents(target, p, size, cap, lp) };
+                expect(status, &allowed(&[S::BufferTooSmall, S::NullPointer, S::InvalidArgument]), what);
+                assert!(status != S::InvalidArgument || size < first_layout);
                 if live && status == S::Ok {
                     assert_eq!(len, ids.len());
                 }
@@ -749,7 +781,7 @@ pub fn capi_target(data: &[u8]) {
                             _ => CString::new("drivable_area,lane_boundaries,other_agents,agent_fronts,ego,waypoint,light_red,light_yellow,light_green").unwrap(),
                         };
                         let side = |b: &mut Bytes| if b.u8() % 8 == 0 { b.u32() } else { 1 + b.u8() as u32 % 64 };
-                        let r = citra_raster_spec { width: side(&mut b), height: side(&mut b), meters_per_pixel: b.f64(), ego_col: b.f64(), ego_row: b.f64(), channels: names.as_ptr() };
+                        let r = citra_raster_spec { size: std::mem::size_of::<citra_raster_spec>(), width: side(&mut b), height: side(&mut b), meters_per_pixel: b.f64(), ego_col: b.f64(), ego_row: b.f64(), channels: names.as_ptr() };
                         status = unsafe { citra_scene_new_render_only(map, &r, &cfg, &mut scene) };
                         expect(status, &[S::InvalidArgument], "scene_new_render_only");
                         assert_eq!(status == S::Ok, !scene.is_null(), "scene_new_render_only wrote its out-param on error");

@@ -21,8 +21,12 @@ status_t = C.c_uint32
 handle_t = C.c_void_p
 
 
+# Structs with a leading `size` (the ones that may grow): the caller sets it
+# to ctypes.sizeof(...) (sized() below does); arrays of them are passed with
+# their element size.
 class citra_map_options(C.Structure):
-    _fields_ = [("left_handed", C.c_bool), ("origin_lat", C.c_double), ("origin_lon", C.c_double)]
+    _fields_ = [("size", C.c_size_t), ("left_handed", C.c_bool), ("origin_lat", C.c_double),
+                ("origin_lon", C.c_double)]
 
 
 class citra_point(C.Structure):
@@ -42,7 +46,7 @@ class citra_stop_line(C.Structure):
 
 
 class citra_map_geometry(C.Structure):
-    _fields_ = [("polygons", C.POINTER(citra_polygon)), ("polygon_count", C.c_size_t),
+    _fields_ = [("size", C.c_size_t), ("polygons", C.POINTER(citra_polygon)), ("polygon_count", C.c_size_t),
                 ("triangles", C.POINTER(citra_point)), ("triangle_count", C.c_size_t),
                 ("boundaries", C.POINTER(citra_polyline)), ("boundary_count", C.c_size_t),
                 ("stop_lines", C.POINTER(citra_stop_line)), ("stop_line_count", C.c_size_t)]
@@ -53,7 +57,7 @@ class citra_bounds(C.Structure):
 
 
 class citra_model_info(C.Structure):
-    _fields_ = [("raster_width", C.c_uint32), ("raster_height", C.c_uint32), ("raster_channels", C.c_uint32),
+    _fields_ = [("size", C.c_size_t), ("raster_width", C.c_uint32), ("raster_height", C.c_uint32), ("raster_channels", C.c_uint32),
                 ("meters_per_pixel", C.c_double), ("ego_col", C.c_double), ("ego_row", C.c_double),
                 ("recurrent_size", C.c_size_t), ("latent_size", C.c_size_t),
                 ("max_acceleration", C.c_double), ("max_deceleration", C.c_double),
@@ -66,15 +70,16 @@ class citra_view(C.Structure):
 
 
 class citra_scene_config(C.Structure):
-    _fields_ = [("seed", C.c_uint64)]
+    _fields_ = [("size", C.c_size_t), ("seed", C.c_uint64), ("event_mask", C.c_uint32)]
 
 
 class citra_agent_config(C.Structure):
-    _fields_ = [("length", C.c_double), ("width", C.c_double), ("rear_axle_offset", C.c_double)]
+    _fields_ = [("size", C.c_size_t), ("length", C.c_double), ("width", C.c_double),
+                ("rear_axle_offset", C.c_double)]
 
 
 class citra_raster_spec(C.Structure):
-    _fields_ = [("width", C.c_uint32), ("height", C.c_uint32), ("meters_per_pixel", C.c_double),
+    _fields_ = [("size", C.c_size_t), ("width", C.c_uint32), ("height", C.c_uint32), ("meters_per_pixel", C.c_double),
                 ("ego_col", C.c_double), ("ego_row", C.c_double), ("channels", C.c_char_p)]
 
 
@@ -87,7 +92,7 @@ class citra_agent_action(C.Structure):
 
 
 class citra_step_timings(C.Structure):
-    _fields_ = [("render", C.c_double), ("model", C.c_double), ("kinematics_and_checks", C.c_double)]
+    _fields_ = [("size", C.c_size_t), ("render", C.c_double), ("model", C.c_double), ("kinematics_and_checks", C.c_double)]
 
 
 # A leading `size`: set it to ctypes.sizeof(citra_step_rules).
@@ -97,13 +102,19 @@ class citra_step_rules(C.Structure):
 
 
 class citra_agent_report(C.Structure):
-    _fields_ = [("id", C.c_uint64), ("state", citra_agent_state), ("mode", C.c_uint32),
+    _fields_ = [("size", C.c_size_t), ("id", C.c_uint64), ("state", citra_agent_state), ("mode", C.c_uint32),
                 ("waypoints_total", C.c_uint64), ("waypoints_reached", C.c_uint64),
                 ("has_target_speed", C.c_bool), ("target_speed", C.c_double),
                 ("target_speed_reached", C.c_bool), ("target_speed_ever_reached", C.c_bool),
                 ("collision", C.c_bool), ("collided_with", C.c_uint64), ("off_road", C.c_bool),
                 ("red_light", C.c_bool), ("collision_steps", C.c_uint64), ("off_road_steps", C.c_uint64),
-                ("red_light_violations", C.c_uint64)]
+                ("red_light_violations", C.c_uint64), ("collision_events", C.c_uint64),
+                ("off_road_events", C.c_uint64)]
+
+
+class citra_event(C.Structure):
+    _fields_ = [("size", C.c_size_t), ("step", C.c_uint64), ("agent", C.c_uint64), ("kind", C.c_uint32),
+                ("other_agent", C.c_uint64), ("index", C.c_size_t)]
 
 
 # Lanes, locations, spawns and routes (issue 12). Structs that carry a
@@ -161,7 +172,12 @@ STRUCTS = {cls.__name__: cls for cls in (
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
     citra_agent_state, citra_agent_action, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
     citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules,
-    citra_step_profile, citra_light_program_options)}
+    citra_step_profile, citra_light_program_options, citra_event)}
+
+
+def sized(cls, **fields):
+    """A `cls` (a struct with a leading size) with `size` set and `fields` given."""
+    return cls(size=C.sizeof(cls), **fields)
 
 
 def _p(t):
@@ -177,6 +193,7 @@ _S = status_t
 
 # name: (return type, argument types), in the header's order.
 FUNCTIONS: dict[str, tuple[object, list]] = {
+    "citra_map_options_default": (_S, [_p(citra_map_options)]),
     "citra_map_load_lanelet2": (_S, [_str, _p(citra_map_options), _out_H]),
     "citra_map_load_sumo": (_S, [_str, _p(citra_map_options), _out_H]),
     "citra_map_load_json": (_S, [_str, _p(citra_map_options), _out_H]),
@@ -256,7 +273,8 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_counts": (_S, [_H, _p(_u64), _p(_sz)]),
     "citra_scene_get_step_rules": (_S, [_H, _p(citra_step_rules)]),
     "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),
-    "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _p(_sz)]),
+    "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _sz, _p(_sz)]),
+    "citra_scene_events": (_S, [_H, _p(citra_event), _sz, _sz, _p(_sz)]),
     "citra_scene_get_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
     "citra_scene_set_recurrent_state": (_S, [_H, _u64, _p(C.c_float), _sz]),
     "citra_status_str": (_str, [_u32]),

@@ -40,6 +40,14 @@ def _point_ptr(arr: np.ndarray):
     return arr.ctypes.data_as(C.POINTER(_cdefs.citra_point))
 
 
+def _map_options(left_handed: bool, origin_lat: float, origin_lon: float) -> _cdefs.citra_map_options:
+    """The loaders' defaults (citra_map_options_default) with these set."""
+    opts = _cdefs.sized(_cdefs.citra_map_options)
+    _library.check(_library.library().citra_map_options_default(C.byref(opts)), "map options")
+    opts.left_handed, opts.origin_lat, opts.origin_lon = bool(left_handed), float(origin_lat), float(origin_lon)
+    return opts
+
+
 class Map(Handle):
     """A loaded map: immutable, shareable between scenes and threads.
 
@@ -79,7 +87,7 @@ class Map(Handle):
                              f"loading map {path}")
         lib = _library.library()
         loader = getattr(lib, f"citra_map_load_{fmt}")
-        opts = _cdefs.citra_map_options(bool(left_handed), float(origin_lat), float(origin_lon))
+        opts = _map_options(left_handed, origin_lat, origin_lon)
         out = C.c_void_p()
         _library.check(loader(os.fsencode(path), C.byref(opts), C.byref(out)), f"loading map {path}")
         return cls(out, str(path))
@@ -107,9 +115,11 @@ class Map(Handle):
         c_stops = (_cdefs.citra_stop_line * len(stops))(
             *[_cdefs.citra_stop_line(_cdefs.citra_point(*s.a), _cdefs.citra_point(*s.b),
                                      _cdefs.citra_point(*s.direction), s.light_id.encode()) for s in stops])
-        geometry = _cdefs.citra_map_geometry(c_polys, len(polys), _point_ptr(tri) if len(tri) else None, len(tri) // 3,
-                                             c_lines, len(lines), c_stops, len(stops))
-        opts = _cdefs.citra_map_options(bool(left_handed), 0.0, 0.0)
+        geometry = _cdefs.sized(_cdefs.citra_map_geometry, polygons=c_polys, polygon_count=len(polys),
+                                triangles=_point_ptr(tri) if len(tri) else None, triangle_count=len(tri) // 3,
+                                boundaries=c_lines, boundary_count=len(lines), stop_lines=c_stops,
+                                stop_line_count=len(stops))
+        opts = _map_options(left_handed, 0.0, 0.0)
         out = C.c_void_p()
         _library.check(_library.library().citra_map_from_geometry(C.byref(geometry), C.byref(opts), C.byref(out)),
                        "map from geometry")

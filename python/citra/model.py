@@ -28,7 +28,7 @@ class Model(Handle):
         super().__init__(ptr, f"model {source}")
         self.source = source
         lib = _library.library()
-        info = _cdefs.citra_model_info()
+        info = _cdefs.sized(_cdefs.citra_model_info)
         _library.check(lib.citra_model_get_info(ptr, C.byref(info)), f"{source}: info")
         channels = tuple(_library.read_string(lib.citra_model_channel_name, ptr, i, context=f"{source}: channel {i}")
                          for i in range(info.raster_channels))

@@ -12,8 +12,8 @@ from ._handle import Handle
 from .errors import CitraError, Status
 from .map import Map, _point_ptr, _points
 from .model import Model
-from .types import (REPORT_DTYPE, AgentReport, ControlMode, LightState, Raster, StepProfile, StepRules, StepTimings,
-                    agent_config_c, agent_state_c)
+from .types import (REPORT_DTYPE, AgentReport, ControlMode, Event, EventKind, LightState, Raster, StepProfile,
+                    StepRules, StepTimings, agent_config_c, agent_state_c)
 
 _U64 = C.POINTER(C.c_uint64)
 _F32 = C.POINTER(C.c_float)
@@ -43,17 +43,24 @@ class Scene(Handle):
     A render-only scene (the training pipeline's) renders birdviews of
     `raster` (default: the runtime's standard raster); its agents must be
     host-driven. One thread at a time may use a scene (others get BUSY).
+    `record_events`: the EventKinds its steps record (Scene.events); None
+    (the default) records every kind.
     """
 
     _free_function = "citra_scene_free"
 
-    def __init__(self, map: Map, model: Model | None = None, *, raster: Raster | None = None, seed: int = 0):
+    def __init__(self, map: Map, model: Model | None = None, *, raster: Raster | None = None, seed: int = 0,
+                 record_events: Sequence[EventKind] | None = None):
         if not 0 <= int(seed) < 2 ** 64:
             raise CitraError(Status.INVALID_ARGUMENT, f"seed {seed} is not an unsigned 64-bit integer", "new scene")
         if model is not None and raster is not None:
             raise CitraError(Status.INVALID_ARGUMENT, "a scene with a model renders the model's raster", "new scene")
         lib = _library.library()
-        cfg = _cdefs.citra_scene_config(int(seed))
+        cfg = _cdefs.sized(_cdefs.citra_scene_config)
+        _library.check(lib.citra_scene_config_default(C.byref(cfg)), "scene config")
+        cfg.seed = int(seed)
+        if record_events is not None:
+            cfg.event_mask = sum(1 << int(EventKind(k)) for k in set(record_events))
         out = C.c_void_p()
         if model is not None:
             _library.check(lib.citra_scene_new(model._handle, map._handle, C.byref(cfg), C.byref(out)),
@@ -195,9 +202,24 @@ class Scene(Handle):
     def step(self) -> StepTimings:
         """Advances one step of `step_rules.dt` seconds (the model's dt; 0.1 s, the
         contract's, for the shipped models). On any error the scene is unchanged."""
-        t = _cdefs.citra_step_timings()
+        t = _cdefs.sized(_cdefs.citra_step_timings)
         _library.check(self._lib.citra_scene_step(self._handle, C.byref(t)), "step")
         return StepTimings(t.render, t.model, t.kinematics_and_checks)
+
+    def events(self) -> list[Event]:
+        """What happened at the last step: collisions begun (one event per
+        agent of each pair, at the first step of the overlap), agents leaving
+        the road, red lights run, waypoints and target speeds reached; by
+        agent id, then kind. Each step replaces them (none before the first)."""
+        size = C.sizeof(_cdefs.citra_event)
+        n = C.c_size_t()
+        st = self._lib.citra_scene_events(self._handle, None, size, 0, C.byref(n))
+        if st != Status.BUFFER_TOO_SMALL:
+            _library.check(st, "events")
+            return []
+        arr = (_cdefs.citra_event * n.value)()
+        _library.check(self._lib.citra_scene_events(self._handle, arr, size, n.value, C.byref(n)), "events")
+        return [Event.from_c(e) for e in arr[:n.value]]
 
     def last_step_profile(self) -> StepProfile:
         """The last successful step's timings, wall clock and thread CPU time."""
@@ -221,7 +243,7 @@ class Scene(Handle):
 
     def agent(self, agent_id: int) -> AgentReport:
         """One agent's report after the last step."""
-        r = _cdefs.citra_agent_report()
+        r = _cdefs.sized(_cdefs.citra_agent_report)
         _library.check(self._lib.citra_scene_get_agent(self._handle, int(agent_id), C.byref(r)),
                        f"report of agent {agent_id}")
         return AgentReport.from_c(r)
@@ -231,7 +253,8 @@ class Scene(Handle):
         n = self.agent_count
         arr = (_cdefs.citra_agent_report * n)()
         got = C.c_size_t()
-        _library.check(self._lib.citra_scene_get_agents(self._handle, arr, n, C.byref(got)), "agent reports")
+        _library.check(self._lib.citra_scene_get_agents(self._handle, arr, C.sizeof(_cdefs.citra_agent_report), n,
+                                                        C.byref(got)), "agent reports")
         return [AgentReport.from_c(r) for r in arr[:got.value]]
 
     def agent_reports(self, out: np.ndarray | None = None) -> np.ndarray:
@@ -243,7 +266,8 @@ class Scene(Handle):
         _out_array(out, REPORT_DTYPE, "agent reports")
         got = C.c_size_t()
         _library.check(self._lib.citra_scene_get_agents(
-            self._handle, out.ctypes.data_as(C.POINTER(_cdefs.citra_agent_report)), len(out), C.byref(got)),
+            self._handle, out.ctypes.data_as(C.POINTER(_cdefs.citra_agent_report)), REPORT_DTYPE.itemsize, len(out),
+            C.byref(got)),
             "agent reports")
         return out[:got.value]
 

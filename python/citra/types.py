@@ -40,6 +40,21 @@ class BoundaryKind(enum.IntEnum):
     VIRTUAL = 3
 
 
+class EventKind(enum.IntEnum):
+    """What a step event says happened (citra_event_kind)."""
+
+    #: The agent's box began to overlap `other_agent`'s (each of the two gets one).
+    COLLISION = 0
+    #: The agent's box left the drivable area (its first step off road).
+    OFF_ROAD = 1
+    #: The agent entered a stop line of light `index` (map order) on red.
+    RED_LIGHT = 2
+    #: The agent passed waypoint `index` of its list.
+    WAYPOINT_REACHED = 3
+    #: The agent's speed came within the tolerance of its target speed.
+    TARGET_SPEED_REACHED = 4
+
+
 class OptimizationLevel(enum.IntEnum):
     """ONNX Runtime's graph optimisation level (citra_optimization_level)."""
 
@@ -90,7 +105,7 @@ class AgentBody(NamedTuple):
     @classmethod
     def default(cls) -> "AgentBody":
         """The library's default car (what add_agent uses without a body)."""
-        out = _cdefs.citra_agent_config()
+        out = _cdefs.sized(_cdefs.citra_agent_config)
         _library.check(_library.library().citra_agent_config_default(C.byref(out)), "default agent body")
         return cls(out.length, out.width, out.rear_axle_offset)
 
@@ -170,8 +185,9 @@ class Raster:
         return (len(self.channels), self.height, self.width)
 
     def to_c(self) -> _cdefs.citra_raster_spec:
-        return _cdefs.citra_raster_spec(self.width, self.height, self.meters_per_pixel, self.ego_col, self.ego_row,
-                                        ",".join(self.channels).encode())
+        return _cdefs.sized(_cdefs.citra_raster_spec, width=self.width, height=self.height,
+                            meters_per_pixel=self.meters_per_pixel, ego_col=self.ego_col, ego_row=self.ego_row,
+                            channels=",".join(self.channels).encode())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,6 +223,10 @@ class AgentReport:
     collision_steps: int
     off_road_steps: int
     red_light_violations: int
+    #: Collisions begun since it was added (one per other agent per overlap).
+    collision_events: int
+    #: Times it left the road since it was added.
+    off_road_events: int
 
     @classmethod
     def from_c(cls, r: _cdefs.citra_agent_report) -> "AgentReport":
@@ -214,11 +234,35 @@ class AgentReport:
         return cls(r.id, AgentState(s.x, s.y, s.heading, s.speed), ControlMode(r.mode), r.waypoints_total,
                    r.waypoints_reached, r.has_target_speed, r.target_speed, r.target_speed_reached,
                    r.target_speed_ever_reached, r.collision, r.collided_with, r.off_road, r.red_light,
-                   r.collision_steps, r.off_road_steps, r.red_light_violations)
+                   r.collision_steps, r.off_road_steps, r.red_light_violations, r.collision_events,
+                   r.off_road_events)
 
 
-# citra_agent_report as a numpy structured dtype (same offsets and size), for
-# reading all agents into one array: Scene.agent_reports().
+class Event(NamedTuple):
+    """One thing that happened to an agent at a step (citra_event, without
+    its size). `other_agent`: the other agent of a COLLISION (0 otherwise);
+    `index`: the light of a RED_LIGHT (map order, Map.light_ids) or the
+    waypoint of a WAYPOINT_REACHED (0 otherwise). `kind` is an EventKind, or
+    the plain number of a kind this binding does not know (a newer library)."""
+
+    step: int
+    agent: int
+    kind: EventKind | int
+    other_agent: int
+    index: int
+
+    @classmethod
+    def from_c(cls, e: _cdefs.citra_event) -> "Event":
+        try:
+            kind: EventKind | int = EventKind(e.kind)
+        except ValueError:
+            kind = int(e.kind)
+        return cls(e.step, e.agent, kind, e.other_agent, e.index)
+
+
+# citra_agent_report as a numpy structured dtype (same offsets and size, the
+# leading `size` included), for reading all agents into one array:
+# Scene.agent_reports().
 REPORT_DTYPE = np.dtype(_cdefs.citra_agent_report)
 
 
@@ -231,4 +275,5 @@ def agent_config_c(body: Sequence[float] | None) -> _cdefs.citra_agent_config | 
     if body is None:
         return None
     length, width, rear_axle_offset = body
-    return _cdefs.citra_agent_config(float(length), float(width), float(rear_axle_offset))
+    return _cdefs.sized(_cdefs.citra_agent_config, length=float(length), width=float(width),
+                        rear_axle_offset=float(rear_axle_offset))

@@ -80,7 +80,7 @@ def test_the_header_reader_sees_the_whole_header(header):
     assert len(header.structs) == len(re.findall(r"typedef\s+struct\s*\{", text)) >= 15
     assert header.opaque == {"citra_map", "citra_model", "citra_scene"}
     assert set(header.enums) == {"citra_status", "citra_control_mode", "citra_light_state", "citra_boundary_kind",
-                                 "citra_optimization_level", "citra_light_program_format"}
+                                 "citra_optimization_level", "citra_light_program_format", "citra_event_kind"}
 
 
 def test_every_struct_has_the_header_fields_in_order_with_their_types(header):
@@ -135,6 +135,7 @@ def test_every_function_is_declared_with_the_header_signature(header):
     (citra.LightState, "citra_light_state", "CITRA_LIGHT_STATE_"),
     (citra.BoundaryKind, "citra_boundary_kind", "CITRA_BOUNDARY_KIND_"),
     (citra.OptimizationLevel, "citra_optimization_level", "CITRA_OPTIMIZATION_LEVEL_"),
+    (citra.EventKind, "citra_event_kind", "CITRA_EVENT_KIND_"),
 ])
 def test_enums_have_the_header_values(header, enum, c_name, prefix):
     assert {k.removeprefix(prefix): v for k, v in header.enums[c_name].items()} == {e.name: e.value for e in enum}
@@ -145,7 +146,23 @@ def test_enums_have_the_header_values(header, enum, c_name, prefix):
     (citra.Bounds, "citra_bounds"), (citra.StepTimings, "citra_step_timings"),
 ])
 def test_value_types_mirror_their_structs(ours, c_name):
-    assert list(ours._fields) == [f[0] for f in _cdefs.STRUCTS[c_name]._fields_]
+    c_fields = [f[0] for f in _cdefs.STRUCTS[c_name]._fields_]
+    assert list(ours._fields) == [f for f in c_fields if f != "size"]
+
+
+def test_event_mirrors_its_struct():
+    assert ["size"] + list(citra.Event._fields) == [f[0] for f in _cdefs.citra_event._fields_]
+
+
+def test_every_growable_struct_leads_with_its_size(header):
+    # The structs that may grow (options, configs, reports, infos, timings,
+    # events) start with size_t size; the fixed ones (geometry) do not.
+    fixed = {"citra_agent_state", "citra_agent_action", "citra_point", "citra_pose", "citra_lane_position", "citra_box",
+             "citra_light_stop_line", "citra_polygon", "citra_polyline", "citra_stop_line", "citra_bounds", "citra_view"}
+    for name, fields in header.structs.items():
+        leads = fields[0][3] == "size" and fields[0][0] == "size_t"
+        assert leads != (name in fixed), f"{name}: {'has' if leads else 'lacks'} a leading size"
+
 
 
 def test_model_options_mirror_their_struct():
@@ -159,7 +176,7 @@ def test_step_profile_mirrors_its_struct():
 
 def test_agent_report_mirrors_its_struct():
     c_fields = [f[0] for f in _cdefs.citra_agent_report._fields_]
-    assert [f.name for f in dataclasses.fields(citra.AgentReport)] == c_fields
+    assert ["size"] + [f.name for f in dataclasses.fields(citra.AgentReport)] == c_fields
     assert list(citra.REPORT_DTYPE.names) == c_fields
     assert citra.REPORT_DTYPE.itemsize == C.sizeof(_cdefs.citra_agent_report)
 
@@ -169,3 +186,22 @@ def test_versions_agree(header, lib_available):
     assert citra.HEADER_VERSION == macros
     assert citra.__version__ == ".".join(map(str, macros))
     assert tuple(int(p) for p in citra.version().split(".")[:2]) == macros[:2]
+
+
+def test_the_old_abi_header_is_the_previous_layout(header):
+    # tests/c/old_abi/citra.h is what a host compiled before step events saw;
+    # tests/c/old_abi/old_host.c runs it against today's library. Every struct
+    # there must be a prefix of today's (fields only ever go at the end), and
+    # every function must have today's signature.
+    old = Header((REPO / "tests" / "c" / "old_abi" / "citra.h").read_text())
+    assert old.structs and old.functions
+    for name, fields in old.structs.items():
+        now = header.structs[name]
+        assert now[:len(fields)] == fields, f"{name}: the old layout is not a prefix of today's"
+        assert fields[0][3] == "size" or len(fields) == len(now), f"{name}: a struct without a size cannot grow"
+    grown = {n for n, f in old.structs.items() if len(f) < len(header.structs[n])}
+    assert grown == {"citra_agent_report", "citra_scene_config"}, grown
+    for name, sig in old.functions.items():
+        assert header.functions[name] == sig, name
+    for name, values in old.enums.items():
+        assert values.items() <= header.enums[name].items(), name

@@ -3,6 +3,7 @@
 
 use super::ffi::{boundary, non_null, read_in, slice, slice_mut, write_out};
 use super::scene::{citra_scene, scene};
+use super::sized::{read_sized_or, write_sized};
 use super::status::{citra_status, CError};
 use crate::kinematics::{Action, State};
 use crate::scene::{AgentConfig, ControlMode};
@@ -21,10 +22,15 @@ pub struct citra_agent_state {
     pub speed: f64,
 }
 
-/// An agent's body.
+/// An agent's body. This struct may grow in later versions: set
+/// `size = sizeof(citra_agent_config)` and fill it with
+/// citra_agent_config_default before changing what you need; fields past
+/// an older host's `size` keep their defaults.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_agent_config {
+    /// Set by the caller to sizeof(citra_agent_config).
+    pub size: usize,
     /// Box length, metres.
     pub length: f64,
     /// Box width, metres.
@@ -73,35 +79,36 @@ fn state(s: &citra_agent_state) -> State {
     State { x: s.x, y: s.y, heading: s.heading, speed: s.speed }
 }
 
-/// Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the centre.
-///
-/// # Safety
-/// `out` is writable.
-#[no_mangle]
-pub unsafe extern "C" fn citra_agent_config_default(out: *mut citra_agent_config) -> citra_status {
-    boundary(|| {
-        let d = AgentConfig::default();
-        write_out(out, citra_agent_config { length: d.length, width: d.width, rear_axle_offset: d.rear_axle_offset }, "out")
-    })
+fn default_config() -> citra_agent_config {
+    let d = AgentConfig::default();
+    citra_agent_config { size: std::mem::size_of::<citra_agent_config>(), length: d.length, width: d.width, rear_axle_offset: d.rear_axle_offset }
 }
 
-/// Adds an agent with body `config` (NULL = default car), initial `state`
+/// Default agent body: a 4.5 m x 1.9 m car, rear axle 1.4 m behind the
+/// centre. Set `out->size = sizeof *out` first.
+///
+/// # Safety
+/// `out` points to a citra_agent_config whose `size` is set.
+#[no_mangle]
+pub unsafe extern "C" fn citra_agent_config_default(out: *mut citra_agent_config) -> citra_status {
+    boundary(|| write_sized(out, default_config(), std::mem::size_of::<citra_agent_config>(), "out"))
+}
+
+/// Adds an agent with body `config` (NULL = default car; else its `size`
+/// set), initial `state`
 /// and control `mode` (a citra_control_mode). `*out_id` receives its id;
 /// ids start at 1 and are never reused in a scene. Its recurrent state
 /// starts at zero; it has no waypoints and no target speed.
 ///
 /// # Safety
-/// `scene` is live; `config` NULL or readable; `state` readable; `out_id` writable.
+/// `scene` is live; `config` NULL or a readable citra_agent_config with
+/// `size` set; `state` readable; `out_id` writable.
 #[no_mangle]
 pub unsafe extern "C" fn citra_scene_add_agent(scene: *mut citra_scene, config: *const citra_agent_config, initial: *const citra_agent_state, mode_value: u32, out_id: *mut u64) -> citra_status {
     boundary(|| {
         let mut s = self::scene(scene)?;
-        let cfg = if config.is_null() {
-            AgentConfig::default()
-        } else {
-            let c = read_in(config, "config")?;
-            AgentConfig { length: c.length, width: c.width, rear_axle_offset: c.rear_axle_offset }
-        };
+        let c = read_sized_or(config, default_config(), std::mem::size_of::<citra_agent_config>(), "config")?;
+        let cfg = AgentConfig { length: c.length, width: c.width, rear_axle_offset: c.rear_axle_offset };
         let st = state(&read_in(initial, "state")?);
         let m: ControlMode = citra_control_mode::parse(mode_value, "mode")?.into();
         non_null(out_id, "out_id")?;

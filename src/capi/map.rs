@@ -4,7 +4,8 @@ use std::ffi::c_char;
 use std::path::Path;
 use std::sync::Arc;
 
-use super::ffi::{boundary, copy_string, finite, free_handle, handle, into_handle, read_in, slice, string, write_out, CResult};
+use super::ffi::{boundary, copy_string, finite, free_handle, handle, into_handle, slice, string, write_out, CResult};
+use super::sized::{read_sized, read_sized_or, write_sized};
 use super::status::{citra_status, CError};
 use crate::geometry::Vec2;
 use crate::map::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
@@ -26,10 +27,15 @@ pub struct citra_point {
     pub y: f64,
 }
 
-/// Options for every map loader.
+/// Options for every map loader (NULL: the defaults). This struct may
+/// grow in later versions: set `size = sizeof(citra_map_options)`, fill it
+/// with citra_map_options_default, then change what you need; fields past
+/// an older host's `size` keep their defaults.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_map_options {
+    /// Set by the caller to sizeof(citra_map_options).
+    pub size: usize,
     /// The source is left-handed (CARLA: y south): mirror y. The host then
     /// mirrors its own states the same way (y -> -y, heading -> -heading).
     pub left_handed: bool,
@@ -92,10 +98,16 @@ pub struct citra_stop_line {
 }
 
 /// Map geometry handed over by a host (a game engine, say). Arrays are
-/// borrowed for the call only; NULL is fine where the count is 0.
+/// borrowed for the call only; NULL is fine where the count is 0. This
+/// struct may grow in later versions (lanes, say): set
+/// `size = sizeof(citra_map_geometry)` and zero what you do not use
+/// (`citra_map_geometry g = {sizeof g}`); parts past an older host's
+/// `size` are empty.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_map_geometry {
+    /// Set by the caller to sizeof(citra_map_geometry).
+    pub size: usize,
     /// Drivable polygons.
     pub polygons: *const citra_polygon,
     /// Number of polygons.
@@ -128,11 +140,23 @@ pub struct citra_bounds {
     pub max_y: f64,
 }
 
+fn default_options() -> citra_map_options {
+    let d = LoadOptions::default();
+    citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: d.left_handed, origin_lat: d.origin_lat, origin_lon: d.origin_lon }
+}
+
+/// Fills `*out` with the loaders' defaults (right-handed, projection
+/// origin 0, 0). Set `out->size = sizeof *out` first.
+///
+/// # Safety
+/// `out` points to a citra_map_options whose `size` is set.
+#[no_mangle]
+pub unsafe extern "C" fn citra_map_options_default(out: *mut citra_map_options) -> citra_status {
+    boundary(|| write_sized(out, default_options(), std::mem::size_of::<citra_map_options>(), "out"))
+}
+
 fn options(opts: *const citra_map_options) -> CResult<LoadOptions> {
-    if opts.is_null() {
-        return Ok(LoadOptions::default());
-    }
-    let o = read_in(opts, "options")?;
+    let o = read_sized_or(opts, default_options(), std::mem::size_of::<citra_map_options>(), "options")?;
     Ok(LoadOptions { left_handed: o.left_handed, origin_lat: finite("origin_lat", o.origin_lat)?, origin_lon: finite("origin_lon", o.origin_lon)? })
 }
 
@@ -169,7 +193,7 @@ fn load(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citr
 /// and `*out` is unchanged.
 ///
 /// # Safety
-/// `path` is NUL-terminated; `opts` is NULL or readable; `out` is writable.
+/// `path` is NUL-terminated; `opts` is NULL or a readable citra_map_options with `size` set; `out` is writable.
 #[no_mangle]
 pub unsafe extern "C" fn citra_map_load_lanelet2(path: *const c_char, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
     load(path, opts, out, crate::map::lanelet2::load_file)
@@ -245,12 +269,23 @@ fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
 /// element. Ownership as citra_map_load_lanelet2.
 ///
 /// # Safety
-/// `geometry` is readable and its arrays hold the counts they claim; `opts`
-/// is NULL or readable; `out` is writable.
+/// `geometry` is readable with `size` set and its arrays hold the counts
+/// they claim; `opts` is NULL or readable with `size` set; `out` is writable.
 #[no_mangle]
 pub unsafe extern "C" fn citra_map_from_geometry(geometry: *const citra_map_geometry, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
     boundary(|| {
-        let g = read_in(geometry, "geometry")?;
+        let empty = citra_map_geometry {
+            size: 0,
+            polygons: std::ptr::null(),
+            polygon_count: 0,
+            triangles: std::ptr::null(),
+            triangle_count: 0,
+            boundaries: std::ptr::null(),
+            boundary_count: 0,
+            stop_lines: std::ptr::null(),
+            stop_line_count: 0,
+        };
+        let g = read_sized(geometry, empty, std::mem::size_of::<citra_map_geometry>(), "geometry")?;
         super::ffi::non_null(out, "out")?;
         let o = options(opts)?;
         let parts = parts_from_geometry(&g)?;

@@ -13,6 +13,7 @@ mod enums;
 
 pub mod agents;
 pub mod conditions;
+pub mod events;
 pub mod ffi;
 pub mod lanes;
 pub mod light_programs;

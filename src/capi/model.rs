@@ -4,6 +4,7 @@ use std::ffi::c_char;
 use std::sync::Arc;
 
 use super::ffi::{boundary, copy_string, free_handle, handle, into_handle, slice, string, write_out};
+use super::sized::write_sized;
 use super::status::citra_status;
 use crate::model::Model;
 
@@ -14,10 +15,15 @@ pub struct citra_model {
     pub(crate) inner: Arc<Model>,
 }
 
-/// What a model expects and produces.
+/// What a model expects and produces (its step rules: citra_scene_get_step_rules).
+/// This struct may grow in later versions: set
+/// `size = sizeof(citra_model_info)` before citra_model_get_info; the
+/// library fills only the fields that fit in `size` bytes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_model_info {
+    /// Set by the caller to sizeof(citra_model_info).
+    pub size: usize,
     /// Birdview width in pixels.
     pub raster_width: u32,
     /// Birdview height in pixels.
@@ -109,18 +115,20 @@ pub unsafe extern "C" fn citra_model_free(model: *mut citra_model) -> citra_stat
     })
 }
 
-/// Describes a model's raster, state sizes and limits.
+/// Describes a model's raster, state sizes and limits. Set
+/// `out->size = sizeof *out` first.
 ///
 /// # Safety
-/// `model` is a live model; `out` is writable.
+/// `model` is a live model; `out` points to a citra_model_info whose `size` is set.
 #[no_mangle]
 pub unsafe extern "C" fn citra_model_get_info(model: *const citra_model, out: *mut citra_model_info) -> citra_status {
     boundary(|| {
         let m = handle(model, "model")?;
         let s = &m.inner.spec;
-        write_out(
+        write_sized(
             out,
             citra_model_info {
+                size: 0,
                 raster_width: s.raster.width,
                 raster_height: s.raster.height,
                 raster_channels: s.raster.channels.len() as u32,
@@ -134,6 +142,7 @@ pub unsafe extern "C" fn citra_model_get_info(model: *const citra_model, out: *m
                 max_steering: s.limits.max_steering,
                 max_speed: s.limits.max_speed,
             },
+            std::mem::size_of::<citra_model_info>(),
             "out",
         )
     })

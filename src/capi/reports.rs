@@ -1,15 +1,24 @@
 //! Agent reports: state, conditions and infractions after the last step.
 
 use super::agents::{citra_agent_state, citra_control_mode};
-use super::ffi::{boundary, slice_mut, write_out};
+use super::ffi::{boundary, write_out};
 use super::scene::{citra_scene, scene};
+use super::sized::{sized_prefix, write_sized, write_sized_items};
 use super::status::{citra_status, CError};
 use crate::scene::Agent;
 
-/// Everything about one agent after the last step.
+/// Everything about one agent after the last step. This struct grows when
+/// the library learns new conditions or infraction kinds: set
+/// `size = sizeof(citra_agent_report)` before citra_scene_get_agent (and
+/// pass that size to citra_scene_get_agents); the library writes only the
+/// fields that fit and sets `size` to the bytes written. The first layout
+/// ended at `red_light_violations`; `collision_events` and `off_road_events`
+/// came with step events (citra_scene_events).
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_agent_report {
+    /// Set by the caller to sizeof(citra_agent_report); the library sets it to the bytes written.
+    pub size: usize,
     /// The agent's id.
     pub id: u64,
     /// Its state.
@@ -42,10 +51,19 @@ pub struct citra_agent_report {
     pub off_road_steps: u64,
     /// Red lights run since it was added.
     pub red_light_violations: u64,
+    /// Collisions begun since it was added: one per other agent each time
+    /// their boxes begin to overlap (its CITRA_EVENT_KIND_COLLISION events).
+    pub collision_events: u64,
+    /// Times it left the road since it was added (its CITRA_EVENT_KIND_OFF_ROAD events).
+    pub off_road_events: u64,
 }
+
+/// The size of the first published layout (up to `red_light_violations`).
+pub(crate) const REPORT_MIN_SIZE: usize = sized_prefix!(citra_agent_report, collision_events);
 
 fn report(a: &Agent) -> citra_agent_report {
     citra_agent_report {
+        size: 0,
         id: a.id,
         state: citra_agent_state { x: a.state.x, y: a.state.y, heading: a.state.heading, speed: a.state.speed },
         mode: citra_control_mode::from(a.mode) as u32,
@@ -62,41 +80,50 @@ fn report(a: &Agent) -> citra_agent_report {
         collision_steps: a.totals.collision_steps,
         off_road_steps: a.totals.off_road_steps,
         red_light_violations: a.totals.red_light_violations,
+        collision_events: a.totals.collision_events,
+        off_road_events: a.totals.off_road_events,
     }
 }
 
-/// One agent's report.
+/// One agent's report. Set `out->size = sizeof *out` first; a size below
+/// the first layout is CITRA_STATUS_INVALID_ARGUMENT. CITRA_STATUS_NOT_FOUND
+/// for an id the scene does not hold (`*out` unchanged).
 ///
 /// # Safety
-/// `scene` is live; `out` writable.
+/// `scene` is live; `out` points to a citra_agent_report (at least
+/// `out->size` bytes) whose `size` is set.
 #[no_mangle]
 pub unsafe extern "C" fn citra_scene_get_agent(scene: *const citra_scene, id: u64, out: *mut citra_agent_report) -> citra_status {
     boundary(|| {
         let s = self::scene(scene)?;
         let r = report(s.agent(id)?);
-        write_out(out, r, "out")
+        write_sized(out, r, REPORT_MIN_SIZE, "out")
     })
 }
 
-/// Reports of all agents in ascending id order into `out` (room for
-/// `capacity`); `*out_len` receives the number of agents. With too little
-/// room: CITRA_STATUS_BUFFER_TOO_SMALL, `*out_len` set, `out` unchanged.
+/// Reports of all agents in ascending id order into `out`, an array of
+/// `capacity` reports of `report_size` bytes each (pass
+/// `sizeof(citra_agent_report)`; each report gets that many bytes, `size`
+/// set); `*out_len` receives the number of agents. With too little room:
+/// CITRA_STATUS_BUFFER_TOO_SMALL, `*out_len` set, `out` unchanged (call
+/// with `out` NULL and capacity 0 to learn the number).
 ///
 /// # Safety
-/// `scene` is live; `out` holds `capacity` reports; `out_len` writable.
+/// `scene` is live; `out` holds `capacity` elements of `report_size`
+/// writable bytes (NULL when capacity is 0); `out_len` writable.
 #[no_mangle]
-pub unsafe extern "C" fn citra_scene_get_agents(scene: *const citra_scene, out: *mut citra_agent_report, capacity: usize, out_len: *mut usize) -> citra_status {
+pub unsafe extern "C" fn citra_scene_get_agents(scene: *const citra_scene, out: *mut citra_agent_report, report_size: usize, capacity: usize, out_len: *mut usize) -> citra_status {
     boundary(|| {
         let s = self::scene(scene)?;
-        let n = s.agent_count();
-        write_out(out_len, n, "out_len")?;
-        if capacity < n {
-            return Err(CError::new(citra_status::BufferTooSmall, format!("room for {capacity} reports, the scene has {n} agents")));
-        }
-        let dst = slice_mut(out, n, "out")?;
-        for (d, a) in dst.iter_mut().zip(s.agents()) {
-            *d = report(a);
-        }
-        Ok(())
+        // The count goes out before the room is checked, as the array helper does.
+        write_out(out_len, s.agent_count(), "out_len")?;
+        let reports: Vec<citra_agent_report> = s.agents().map(report).collect();
+        write_sized_items(&reports, out, report_size, REPORT_MIN_SIZE, capacity, out_len, "reports").map_err(|e| {
+            if e.status == citra_status::BufferTooSmall {
+                CError::new(citra_status::BufferTooSmall, format!("room for {capacity} reports, the scene has {} agents", reports.len()))
+            } else {
+                e
+            }
+        })
     })
 }

@@ -5,13 +5,13 @@
 use std::ffi::c_char;
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
-use super::ffi::{boundary, free_handle, handle, into_handle, non_null, read_in, string, write_out, CResult};
+use super::ffi::{boundary, free_handle, handle, into_handle, non_null, string, write_out, CResult};
 use super::map::citra_map;
 use super::model::citra_model;
-use super::sized::write_sized;
+use super::sized::{check_size, read_sized, read_sized_or, sized_prefix, write_sized};
 use super::status::{citra_status, CError};
 use crate::render::RasterSpec;
-use crate::scene::{Scene, SceneConfig};
+use crate::scene::{EventKinds, Scene, SceneConfig};
 
 /// A scene: agents on a map stepped by a model. Not for concurrent use: one
 /// thread at a time may call functions on a scene; a call that finds the
@@ -38,12 +38,39 @@ pub(crate) fn scene<'a>(p: *const citra_scene) -> CResult<MutexGuard<'a, Scene>>
     handle(p, "scene")?.lock()
 }
 
-/// Scene settings.
+/// Scene settings. This struct may grow in later versions: set
+/// `size = sizeof(citra_scene_config)`, fill it with
+/// citra_scene_config_default, then change what you need; fields past an
+/// older host's `size` keep their defaults. The first layout ended at
+/// `seed`; `event_mask` came with step events.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_scene_config {
-    /// Seeds the model's latent noise: the same seed and calls repeat a run bit for bit.
+    /// Set by the caller to sizeof(citra_scene_config).
+    pub size: usize,
+    /// Seeds the model's latent noise: the same seed and calls repeat a run bit for bit (default 0).
     pub seed: u64,
+    /// The step events the scene records (citra_scene_events): bit
+    /// `1u << k` for citra_event_kind k. Default 0xFFFFFFFF: every kind,
+    /// kinds added in later versions too; 0 records none.
+    pub event_mask: u32,
+}
+
+const CONFIG_MIN_SIZE: usize = sized_prefix!(citra_scene_config, event_mask);
+
+fn default_config() -> citra_scene_config {
+    citra_scene_config { size: std::mem::size_of::<citra_scene_config>(), seed: SceneConfig::default().seed, event_mask: EventKinds::ALL.0 }
+}
+
+/// The caller's config (NULL: the defaults) as the core's settings and the events to record.
+fn config_of(config: *const citra_scene_config) -> CResult<(SceneConfig, EventKinds)> {
+    let c = read_sized_or(config, default_config(), CONFIG_MIN_SIZE, "config")?;
+    Ok((SceneConfig { seed: c.seed }, EventKinds(c.event_mask)))
+}
+
+fn new_scene(mut s: Scene, events: EventKinds, out: *mut *mut citra_scene) -> CResult<()> {
+    s.set_event_kinds(events);
+    write_out(out, into_handle(citra_scene { inner: Mutex::new(s) }), "out")
 }
 
 /// The step length and condition rules a scene applies: its model's (from
@@ -64,10 +91,15 @@ pub struct citra_step_rules {
     pub target_speed_tolerance: f64,
 }
 
-/// How long the last step's parts took, seconds.
+/// How long the step's parts took, seconds (wall clock; the thread's CPU
+/// time too: citra_scene_last_step_profile). This struct may grow in later
+/// versions: set `size = sizeof(citra_step_timings)` before the step; the
+/// library fills only the fields that fit in `size` bytes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default)]
 pub struct citra_step_timings {
+    /// Set by the caller to sizeof(citra_step_timings).
+    pub size: usize,
     /// Rendering the birdviews.
     pub render: f64,
     /// The model call.
@@ -76,10 +108,14 @@ pub struct citra_step_timings {
     pub kinematics_and_checks: f64,
 }
 
-/// A raster spec for scenes without a model (rendering only).
+/// A raster spec for scenes without a model (rendering only). This struct
+/// may grow in later versions: set `size = sizeof(citra_raster_spec)`;
+/// fields past an older host's `size` get their defaults.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct citra_raster_spec {
+    /// Set by the caller to sizeof(citra_raster_spec).
+    pub size: usize,
     /// Pixels across.
     pub width: u32,
     /// Pixels down.
@@ -94,31 +130,35 @@ pub struct citra_raster_spec {
     pub channels: *const c_char,
 }
 
-/// Default scene settings (seed 0).
+/// Default scene settings (seed 0, every event kind recorded). Set
+/// `out->size = sizeof *out` first; an older, shorter struct gets the
+/// fields it has.
 ///
 /// # Safety
-/// `out` is writable.
+/// `out` points to a citra_scene_config whose `size` is set.
 #[no_mangle]
 pub unsafe extern "C" fn citra_scene_config_default(out: *mut citra_scene_config) -> citra_status {
-    boundary(|| write_out(out, citra_scene_config { seed: SceneConfig::default().seed }, "out"))
+    boundary(|| write_sized(out, default_config(), CONFIG_MIN_SIZE, "out"))
 }
 
 /// Makes a scene on `map`, stepped by `model`, with `config` (NULL =
-/// defaults). The scene keeps its own references to the map and model.
+/// defaults; else its `size` set, and a size below the first layout is
+/// CITRA_STATUS_INVALID_ARGUMENT). The scene keeps its own references to
+/// the map and model.
 /// On success the caller owns `*out` and must release it with
 /// citra_scene_free; on error `*out` is unchanged.
 ///
 /// # Safety
-/// `model` and `map` are live; `config` NULL or readable; `out` writable.
+/// `model` and `map` are live; `config` NULL or a readable
+/// citra_scene_config with `size` set; `out` writable.
 #[no_mangle]
 pub unsafe extern "C" fn citra_scene_new(model: *const citra_model, map: *const citra_map, config: *const citra_scene_config, out: *mut *mut citra_scene) -> citra_status {
     boundary(|| {
         let m = handle(model, "model")?;
         let mp = handle(map, "map")?;
-        let cfg = if config.is_null() { SceneConfig::default() } else { SceneConfig { seed: read_in(config, "config")?.seed } };
+        let (cfg, events) = config_of(config)?;
         non_null(out, "out")?;
-        let s = Scene::new(mp.inner.clone(), m.inner.clone(), cfg);
-        write_out(out, into_handle(citra_scene { inner: Mutex::new(s) }), "out")
+        new_scene(Scene::new(mp.inner.clone(), m.inner.clone(), cfg), events, out)
     })
 }
 
@@ -128,18 +168,19 @@ pub unsafe extern "C" fn citra_scene_new(model: *const citra_model, map: *const 
 /// citra_scene_new.
 ///
 /// # Safety
-/// `map` is live; `raster` readable with a NUL-terminated `channels`; `out` writable.
+/// `map` is live; `raster` a readable citra_raster_spec with `size` set
+/// and a NUL-terminated `channels`; `config` as citra_scene_new; `out` writable.
 #[no_mangle]
 pub unsafe extern "C" fn citra_scene_new_render_only(map: *const citra_map, raster: *const citra_raster_spec, config: *const citra_scene_config, out: *mut *mut citra_scene) -> citra_status {
     boundary(|| {
         let mp = handle(map, "map")?;
-        let r = read_in(raster, "raster")?;
+        let defaults = citra_raster_spec { size: 0, width: 0, height: 0, meters_per_pixel: 0.0, ego_col: 0.0, ego_row: 0.0, channels: std::ptr::null() };
+        let r = read_sized(raster, defaults, std::mem::size_of::<citra_raster_spec>(), "raster")?;
         let names: Vec<String> = string(r.channels, "raster.channels")?.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
         let spec = RasterSpec::new(r.width, r.height, r.meters_per_pixel, r.ego_col, r.ego_row, &names)?;
-        let cfg = if config.is_null() { SceneConfig::default() } else { SceneConfig { seed: read_in(config, "config")?.seed } };
+        let (cfg, events) = config_of(config)?;
         non_null(out, "out")?;
-        let s = Scene::without_model(mp.inner.clone(), spec, cfg);
-        write_out(out, into_handle(citra_scene { inner: Mutex::new(s) }), "out")
+        new_scene(Scene::without_model(mp.inner.clone(), spec, cfg), events, out)
     })
 }
 
@@ -166,17 +207,25 @@ pub unsafe extern "C" fn citra_scene_free(scene: *mut citra_scene) -> citra_stat
 /// citra_scene_get_step_rules): renders every model-driven agent's
 /// birdview, runs the model once for all of them, moves them with the
 /// kinematic bicycle model, advances waypoints and target speeds, and checks
-/// every agent for infractions. `timings` may be NULL. On any error the
-/// scene is left exactly as it was.
+/// every agent for infractions; what happened is in citra_scene_events
+/// until the next step. `timings` may be NULL; else set its `size` first
+/// (a size below the first layout is CITRA_STATUS_INVALID_ARGUMENT, found
+/// before the step runs). On any error the scene is left exactly as it was.
 ///
 /// # Safety
-/// `scene` is live; `timings` NULL or writable.
+/// `scene` is live; `timings` NULL or a citra_step_timings whose `size` is set.
 #[no_mangle]
 pub unsafe extern "C" fn citra_scene_step(scene: *mut citra_scene, timings: *mut citra_step_timings) -> citra_status {
     boundary(|| {
-        let t = self::scene(scene)?.step()?;
+        let mut s = self::scene(scene)?;
         if !timings.is_null() {
-            write_out(timings, citra_step_timings { render: t.render, model: t.model, kinematics_and_checks: t.kinematics_and_checks }, "timings")?;
+            // A bad size is refused before the step changes anything.
+            check_size(timings, std::mem::size_of::<citra_step_timings>(), "timings")?;
+        }
+        let t = s.step()?;
+        if !timings.is_null() {
+            let out = citra_step_timings { size: 0, render: t.render, model: t.model, kinematics_and_checks: t.kinematics_and_checks };
+            write_sized(timings, out, std::mem::size_of::<citra_step_timings>(), "timings")?;
         }
         Ok(())
     })

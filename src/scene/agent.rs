@@ -47,12 +47,17 @@ pub struct Infractions {
     pub red_light: bool,
 }
 
-/// Infraction counts since the agent was added (steps with each infraction).
+/// Infraction counts since the agent was added: steps with each infraction,
+/// and how many times each began (the events).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct InfractionTotals {
     pub collision_steps: u64,
     pub off_road_steps: u64,
     pub red_light_violations: u64,
+    /// Collisions begun: one per other agent per stretch of overlapping steps.
+    pub collision_events: u64,
+    /// Times the agent left the road (stretches of off-road steps).
+    pub off_road_events: u64,
 }
 
 /// An agent of a scene.
@@ -80,6 +85,9 @@ pub struct Agent {
     pub totals: InfractionTotals,
     /// Stop lines the box overlapped at the last step (for "entered while red").
     pub(crate) on_stop_lines: Vec<usize>,
+    /// Ids of the agents its box overlapped at the last step, ascending (for
+    /// "a collision begins").
+    pub(crate) overlapping: Vec<u64>,
 }
 
 impl Agent {

@@ -1,59 +1,87 @@
-//! Per-step infraction checks: collisions, off-road, red-light violations.
+//! Per-step infraction checks: collisions, off-road, red-light violations,
+//! and the events of their first steps.
 
 use crate::geometry::{OrientedBox, Vec2};
 use crate::map::{LightState, Map};
 use crate::scene::agent::{Agent, Infractions};
+use crate::scene::events::{Event, EventKind};
 
 /// An agent is off road when part of its box lies more than this far (metres)
 /// outside the drivable area (TorchDriveEnv's threshold).
 pub const OFF_ROAD_TOLERANCE: f64 = 0.5;
 
-/// Fills every agent's `infractions` and `totals` for the current states.
-pub fn check_all(map: &Map, lights: &[LightState], agents: &mut [&mut Agent]) {
+/// Fills every agent's `infractions` and `totals` for the current states,
+/// and appends to `events` what began at this step (`step`): each pair of
+/// boxes that overlaps now but did not at the last check (one event for
+/// each of the two agents), each agent now off road that was on road, each
+/// red light entered (once per light, even when its box enters two of the
+/// light's stop lines at once).
+pub fn check_all(map: &Map, lights: &[LightState], agents: &mut [&mut Agent], step: u64, events: &mut Vec<Event>) {
     let shapes: Vec<OrientedBox> = agents.iter().map(|a| a.shape()).collect();
-    let collided = collisions(agents.iter().map(|a| a.id).collect::<Vec<_>>().as_slice(), &shapes);
-    for (k, a) in agents.iter_mut().enumerate() {
-        let shape = shapes[k];
-        let off_road = map.is_off_road(&shape, OFF_ROAD_TOLERANCE);
-        let (on_lines, red_light) = stop_lines_crossed(map, lights, &shape, &a.on_stop_lines);
+    let overlaps = collisions(agents.iter().map(|a| a.id).collect::<Vec<_>>().as_slice(), &shapes);
+    for ((a, shape), now) in agents.iter_mut().zip(&shapes).zip(overlaps) {
+        let off_road = map.is_off_road(shape, OFF_ROAD_TOLERANCE);
+        let (on_lines, red_lights) = stop_lines_crossed(map, lights, shape, &a.on_stop_lines);
         a.on_stop_lines = on_lines;
-        a.infractions = Infractions { collision: collided[k].is_some(), collided_with: collided[k], off_road, red_light };
+        let mut begun = 0;
+        for &other in &now {
+            // Both lists are sorted ascending.
+            if a.overlapping.binary_search(&other).is_err() {
+                events.push(Event { step, agent: a.id, kind: EventKind::Collision { other } });
+                begun += 1;
+            }
+        }
+        if off_road && !a.infractions.off_road {
+            events.push(Event { step, agent: a.id, kind: EventKind::OffRoad });
+            a.totals.off_road_events += 1;
+        }
+        for &light in &red_lights {
+            events.push(Event { step, agent: a.id, kind: EventKind::RedLight { light } });
+        }
+        let red_light = !red_lights.is_empty();
+        a.infractions = Infractions { collision: !now.is_empty(), collided_with: now.first().copied(), off_road, red_light };
+        a.overlapping = now;
+        a.totals.collision_events += begun;
         a.totals.collision_steps += a.infractions.collision as u64;
         a.totals.off_road_steps += off_road as u64;
         a.totals.red_light_violations += red_light as u64;
     }
 }
 
-/// For each box, the lowest id among the boxes it overlaps. Sweep along x so
-/// only boxes whose x-extents meet are tested.
-fn collisions(ids: &[u64], shapes: &[OrientedBox]) -> Vec<Option<u64>> {
+/// For each box, the ids of the boxes it overlaps, ascending. Sweep along x
+/// so only boxes whose x-extents meet are tested.
+fn collisions(ids: &[u64], shapes: &[OrientedBox]) -> Vec<Vec<u64>> {
     let boxes: Vec<_> = shapes.iter().map(|s| s.aabb()).collect();
     let mut order: Vec<usize> = (0..shapes.len()).collect();
     order.sort_by(|&a, &b| boxes[a].min.x.total_cmp(&boxes[b].min.x));
-    let mut hit: Vec<Option<u64>> = vec![None; shapes.len()];
-    let mut note = |i: usize, other: u64| {
-        hit[i] = Some(hit[i].map_or(other, |h: u64| h.min(other)));
-    };
+    let mut hit: Vec<Vec<u64>> = vec![Vec::new(); shapes.len()];
     for (pos, &i) in order.iter().enumerate() {
         for &j in &order[pos + 1..] {
             if boxes[j].min.x > boxes[i].max.x {
                 break;
             }
             if boxes[i].intersects(&boxes[j]) && shapes[i].overlaps(&shapes[j]) {
-                note(i, ids[j]);
-                note(j, ids[i]);
+                hit[i].push(ids[j]);
+                hit[j].push(ids[i]);
             }
         }
+    }
+    for h in &mut hit {
+        h.sort_unstable();
     }
     hit
 }
 
-/// Stop lines the box overlaps now, and whether it entered a red one while
-/// heading through it.
-fn stop_lines_crossed(map: &Map, lights: &[LightState], shape: &OrientedBox, before: &[usize]) -> (Vec<usize>, bool) {
+/// Stop lines the box overlaps now, and the lights (ascending, each once)
+/// of the red ones it entered while heading through them. Lines that lie
+/// on one another count once, under the lowest light: a SUMO lane has a
+/// light per outgoing link (straight, turn) and one stop line for each,
+/// all at the lane's end, and a car that enters the lane's end on red runs
+/// one red light, not one per link.
+fn stop_lines_crossed(map: &Map, lights: &[LightState], shape: &OrientedBox, before: &[usize]) -> (Vec<usize>, Vec<usize>) {
     let area = shape.aabb();
     let mut now = Vec::new();
-    let mut red = false;
+    let mut entered: Vec<(usize, Vec2, Vec2)> = Vec::new();
     let forward = Vec2::from_angle(shape.heading);
     for (idx, s) in map.stop_lines_near_indexed(&area) {
         if !shape.intersects_segment(s.a, s.b) {
@@ -62,8 +90,19 @@ fn stop_lines_crossed(map: &Map, lights: &[LightState], shape: &OrientedBox, bef
         now.push(idx);
         let is_red = lights.get(s.light).copied() == Some(LightState::Red);
         if is_red && !before.contains(&idx) && forward.dot(s.direction) > 0.0 {
-            red = true;
+            entered.push((s.light, s.a, s.b));
         }
+    }
+    entered.sort_unstable_by_key(|e| e.0);
+    let same = |p: Vec2, q: Vec2| (p - q).norm() < 1e-3;
+    let mut red: Vec<usize> = Vec::new();
+    let mut kept: Vec<(Vec2, Vec2)> = Vec::new();
+    for (light, a, b) in entered {
+        if red.contains(&light) || kept.iter().any(|&(p, q)| (same(a, p) && same(b, q)) || (same(a, q) && same(b, p))) {
+            continue;
+        }
+        red.push(light);
+        kept.push((a, b));
     }
     (now, red)
 }

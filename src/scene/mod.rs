@@ -3,6 +3,7 @@
 //! moves agents and checks them.
 
 pub mod agent;
+pub mod events;
 mod host_action;
 pub mod infractions;
 pub mod noise;
@@ -21,6 +22,7 @@ use crate::render::topdown::{render_topdown, AgentStyle, TopdownAgent, TopdownVi
 use crate::render::tiles::TileCache;
 use crate::render::{render_birdview, BirdviewInput, RasterSpec};
 pub use agent::{Agent, AgentConfig, ControlMode, InfractionTotals, Infractions};
+pub use events::{Event, EventKind, EventKinds};
 
 /// A target speed counts as reached within this many m/s (the default; a
 /// model's metadata may set its own, see [`StepRules`]).
@@ -58,6 +60,10 @@ pub struct Scene {
     scratch: Scratch,
     /// The last successful step's timings (for hosts that read them later).
     last_timings: StepTimings,
+    /// What happened at the last successful step, in [`Event::order_key`] order.
+    events: Vec<Event>,
+    /// The kinds of events the step records.
+    record_events: EventKinds,
 }
 
 #[derive(Default)]
@@ -93,7 +99,7 @@ impl Scene {
     fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, rules: StepRules, config: SceneConfig) -> Scene {
         let lights = vec![LightState::Off; map.light_ids.len()];
         let tiles = TileCache::for_map(&map);
-        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default(), last_timings: StepTimings::default() }
+        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default(), last_timings: StepTimings::default(), events: Vec::new(), record_events: EventKinds::ALL }
     }
 
     pub fn map(&self) -> &Arc<Map> {
@@ -162,6 +168,7 @@ impl Scene {
             infractions: Infractions::default(),
             totals: InfractionTotals::default(),
             on_stop_lines: Vec::new(),
+            overlapping: Vec::new(),
         };
         self.agents.insert(id, agent);
         Ok(id)
@@ -353,14 +360,21 @@ impl Scene {
         let t0 = Stopwatch::start();
         self.move_host_action_agents();
         self.steps += 1;
+        let step = self.steps;
         let map = self.map.clone();
         let lights = self.lights.clone();
         let rules = self.rules;
+        let mut events = std::mem::take(&mut self.events);
+        events.clear();
         for a in self.agents.values_mut() {
-            advance_conditions(a, &rules);
+            advance_conditions(a, &rules, step, &mut events);
         }
         let mut all: Vec<&mut Agent> = self.agents.values_mut().collect();
-        infractions::check_all(&map, &lights, &mut all);
+        infractions::check_all(&map, &lights, &mut all, step, &mut events);
+        let record = self.record_events;
+        events.retain(|e| record.contains(&e.kind));
+        events.sort_unstable_by_key(Event::order_key);
+        self.events = events;
         let (wall, cpu) = t0.elapsed();
         timings.kinematics_and_checks += wall;
         timings.kinematics_and_checks_cpu += cpu;
@@ -371,6 +385,22 @@ impl Scene {
     /// The timings of the last successful step (zeros before the first).
     pub fn last_step_timings(&self) -> StepTimings {
         self.last_timings
+    }
+
+    /// What happened at the last successful step (none before the first):
+    /// by agent id, then kind, then the other agent, light or waypoint.
+    /// Agents removed since keep their events here until the next step.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Which kinds of events the step records from now on (all, by default).
+    pub fn set_event_kinds(&mut self, kinds: EventKinds) {
+        self.record_events = kinds;
+    }
+
+    pub fn event_kinds(&self) -> EventKinds {
+        self.record_events
     }
 
     /// Renders, runs the model and moves the model-driven agents.
@@ -456,19 +486,26 @@ impl Scene {
     }
 }
 
-/// Moves on to the next waypoint(s) when reached and updates the target-speed flags.
-fn advance_conditions(a: &mut Agent, rules: &StepRules) {
+/// Moves on to the next waypoint(s) when reached and updates the
+/// target-speed flags; appends an event for each waypoint passed and for a
+/// target speed reached that was not at the last step.
+fn advance_conditions(a: &mut Agent, rules: &StepRules, step: u64, events: &mut Vec<Event>) {
     let pos = Vec2::new(a.state.x, a.state.y);
     while let Some(w) = a.current_waypoint() {
         if (w - pos).norm() <= rules.waypoint_radius {
+            events.push(Event { step, agent: a.id, kind: EventKind::WaypointReached { index: a.waypoint_index } });
             a.waypoint_index += 1;
         } else {
             break;
         }
     }
     if let Some(t) = a.target_speed {
-        a.target_speed_reached = (a.state.speed - t).abs() <= rules.target_speed_tolerance;
-        a.target_speed_ever_reached |= a.target_speed_reached;
+        let reached = (a.state.speed - t).abs() <= rules.target_speed_tolerance;
+        if reached && !a.target_speed_reached {
+            events.push(Event { step, agent: a.id, kind: EventKind::TargetSpeedReached });
+        }
+        a.target_speed_reached = reached;
+        a.target_speed_ever_reached |= reached;
     }
 }
 

@@ -35,7 +35,8 @@ static citra_map *road(void) {
   citra_point line[2] = {{-200, 0}, {200, 0}};
   citra_polyline boundary = {line, 2, CITRA_BOUNDARY_KIND_DASHED};
   citra_stop_line stop = {{0, -8}, {0, 0}, {1, 0}, "L"};
-  citra_map_geometry g = {&poly, 1, NULL, 0, &boundary, 1, &stop, 1};
+  citra_map_geometry g = {.size = sizeof g, .polygons = &poly, .polygon_count = 1, .boundaries = &boundary,
+                          .boundary_count = 1, .stop_lines = &stop, .stop_line_count = 1};
   citra_map *map = NULL;
   EXPECT_STATUS(citra_map_from_geometry(&g, NULL, &map), CITRA_STATUS_OK);
   return map;
@@ -184,10 +185,12 @@ static void gzipped(const char *root) {
 /* Host-action agents: the host gives acceleration and steering, the step
  * integrates them with the library's bicycle and the model's limits. */
 static void host_actions(citra_model *model, citra_map *map, const citra_model_info *info) {
-  citra_scene_config cfg = {.seed = 9};
+  citra_scene_config cfg = {.size = sizeof cfg};
+  EXPECT_STATUS(citra_scene_config_default(&cfg), CITRA_STATUS_OK);
+  cfg.seed = 9;
   citra_scene *scene = NULL;
   EXPECT_STATUS(citra_scene_new(model, map, &cfg, &scene), CITRA_STATUS_OK);
-  citra_agent_config body = {4.6, 1.9, 1.5};
+  citra_agent_config body = {.size = sizeof body, .length = 4.6, .width = 1.9, .rear_axle_offset = 1.5};
   citra_agent_state s0 = {-150, -4, 0, 5};
   uint64_t car = 0, other = 0;
   EXPECT_STATUS(citra_scene_add_agent(scene, &body, &s0, CITRA_CONTROL_MODE_HOST_ACTION, &car), CITRA_STATUS_OK);
@@ -225,7 +228,7 @@ static void host_actions(citra_model *model, citra_map *map, const citra_model_i
     y += v * sin(psi + held.steering) * 0.1;
     psi += v / body.rear_axle_offset * sin(held.steering) * 0.1;
   }
-  citra_agent_report r;
+  citra_agent_report r = {.size = sizeof r};
   EXPECT_STATUS(citra_scene_get_agent(scene, car, &r), CITRA_STATUS_OK);
   EXPECT(r.mode == CITRA_CONTROL_MODE_HOST_ACTION);
   EXPECT(fabs(r.state.x - x) < 1e-9 && fabs(r.state.y - y) < 1e-9 && fabs(r.state.heading - psi) < 1e-9 &&
@@ -247,7 +250,10 @@ static void host_actions(citra_model *model, citra_map *map, const citra_model_i
 static void light_programs(const char *root) {
   char path[4096];
   snprintf(path, sizeof path, "%s/tests/fixtures/maps/tiny.osm", root);
-  citra_map_options mo = {.left_handed = true};
+  citra_map_options mo = {.size = sizeof mo};
+  EXPECT_STATUS(citra_map_options_default(&mo), CITRA_STATUS_OK);
+  EXPECT(!mo.left_handed && mo.origin_lat == 0 && mo.origin_lon == 0);
+  mo.left_handed = true;
   citra_map *base = NULL;
   EXPECT_STATUS(citra_map_load_lanelet2(path, &mo, &base), CITRA_STATUS_OK);
   uint32_t st[1] = {99};
@@ -275,7 +281,7 @@ static void light_programs(const char *root) {
   EXPECT_STATUS(citra_map_light_states_at(lit, 0, st, 0), CITRA_STATUS_BUFFER_TOO_SMALL);
 
   /* A scene on the new map runs them as on a SUMO net. */
-  citra_raster_spec raster = {64, 64, 0.5, 32, 32, "drivable_area"};
+  citra_raster_spec raster = {sizeof raster, 64, 64, 0.5, 32, 32, "drivable_area"};
   citra_scene *scene = NULL;
   EXPECT_STATUS(citra_scene_new_render_only(lit, &raster, NULL, &scene), CITRA_STATUS_OK);
   EXPECT_STATUS(citra_scene_run_light_programs(scene, true), CITRA_STATUS_OK);
@@ -313,8 +319,11 @@ int main(int argc, char **argv) {
   EXPECT(model == NULL);
   EXPECT(strstr(citra_last_error_message(), "/no/such/model.onnx") != NULL);
   EXPECT_STATUS(citra_model_load_file(path, &model), CITRA_STATUS_OK);
-  citra_model_info info;
+  citra_model_info info = {.size = sizeof info};
   EXPECT_STATUS(citra_model_get_info(model, &info), CITRA_STATUS_OK);
+  EXPECT(info.size == sizeof info);
+  citra_model_info unsized_info = {.size = 0};
+  EXPECT_STATUS(citra_model_get_info(model, &unsized_info), CITRA_STATUS_INVALID_ARGUMENT);
 
   /* ONNX Runtime options: defaults first (size set), then change what is needed. */
   citra_model_options mo = {.size = sizeof mo};
@@ -353,9 +362,16 @@ int main(int argc, char **argv) {
   light_programs(argv[1]);
   host_actions(model, map, &info);
 
-  citra_scene_config cfg = {.seed = 5};
+  citra_scene_config cfg = {.size = sizeof cfg};
+  EXPECT_STATUS(citra_scene_config_default(&cfg), CITRA_STATUS_OK);
+  EXPECT(cfg.seed == 0 && cfg.event_mask == 0xFFFFFFFFu);
+  cfg.seed = 5;
   citra_scene *scene = NULL;
   EXPECT_STATUS(citra_scene_new(model, map, &cfg, &scene), CITRA_STATUS_OK);
+  citra_scene_config unsized_cfg = {.size = 0};
+  citra_scene *none = NULL;
+  EXPECT_STATUS(citra_scene_new(model, map, &unsized_cfg, &none), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(none == NULL);
 
   citra_agent_state s = {-60, -4, 0, 6};
   uint64_t a = 0, b = 0;
@@ -373,11 +389,37 @@ int main(int argc, char **argv) {
   EXPECT_STATUS(citra_scene_set_light_state(scene, "L", CITRA_LIGHT_STATE_RED), CITRA_STATUS_OK);
   EXPECT_STATUS(citra_scene_set_light_state(scene, "nope", CITRA_LIGHT_STATE_RED), CITRA_STATUS_NOT_FOUND);
 
+  /* Step events: what happened at each step, read once per step. */
+  size_t n_events = 99;
+  EXPECT_STATUS(citra_scene_events(scene, NULL, sizeof(citra_event), 0, &n_events), CITRA_STATUS_OK);
+  EXPECT(n_events == 0); /* none before the first step */
+  unsigned long long waypoint_events = 0, target_events = 0, event_step_ok = 1, wp_order_ok = 1;
+  citra_step_timings timings = {.size = sizeof timings};
   for (int i = 0; i < 100; i++) {
     citra_agent_state moved = {-20 + 0.1 * i, -4, 0, 1.0};
     EXPECT_STATUS(citra_scene_set_agent_state(scene, b, &moved), CITRA_STATUS_OK);
-    EXPECT_STATUS(citra_scene_step(scene, NULL), CITRA_STATUS_OK);
+    EXPECT_STATUS(citra_scene_step(scene, &timings), CITRA_STATUS_OK);
+    citra_event ev[8];
+    size_t n = 0;
+    EXPECT_STATUS(citra_scene_events(scene, ev, sizeof ev[0], 8, &n), CITRA_STATUS_OK);
+    for (size_t k = 0; k < n; k++) {
+      event_step_ok &= ev[k].step == (uint64_t)(i + 1) && ev[k].size == sizeof ev[k];
+      if (ev[k].agent == a && ev[k].kind == CITRA_EVENT_KIND_WAYPOINT_REACHED) {
+        wp_order_ok &= ev[k].index == waypoint_events;
+        waypoint_events++;
+      }
+      if (ev[k].agent == a && ev[k].kind == CITRA_EVENT_KIND_TARGET_SPEED_REACHED) target_events++;
+    }
+    if (n > 0) { /* the count query and a short buffer: BUFFER_TOO_SMALL with the count */
+      size_t m = 0;
+      EXPECT_STATUS(citra_scene_events(scene, NULL, sizeof ev[0], 0, &m), CITRA_STATUS_BUFFER_TOO_SMALL);
+      EXPECT(m == n);
+      EXPECT_STATUS(citra_scene_events(scene, ev, sizeof ev[0] - 8, 8, &m), CITRA_STATUS_INVALID_ARGUMENT);
+    }
   }
+  EXPECT(timings.size == sizeof timings && timings.model > 0);
+  EXPECT(event_step_ok && wp_order_ok);
+  EXPECT(waypoint_events == 2 && target_events >= 1);
   /* The last step's timings: wall clock and the thread's CPU time. */
   citra_step_profile prof = {.size = sizeof prof};
   EXPECT_STATUS(citra_scene_last_step_profile(scene, &prof), CITRA_STATUS_OK);
@@ -385,8 +427,9 @@ int main(int argc, char **argv) {
   EXPECT(prof.total > 0 && prof.total_cpu > 0 && prof.total_cpu <= prof.total + 2e-3);
   citra_step_profile unsized_prof = {.size = 0};
   EXPECT_STATUS(citra_scene_last_step_profile(scene, &unsized_prof), CITRA_STATUS_INVALID_ARGUMENT);
-  citra_agent_report r;
+  citra_agent_report r = {.size = sizeof r};
   EXPECT_STATUS(citra_scene_get_agent(scene, a, &r), CITRA_STATUS_OK);
+  EXPECT(r.size == sizeof r);
   if (r.waypoints_reached != 2) fprintf(stderr, "agent at (%.2f, %.2f) heading %.2f v %.2f reached %llu\n", r.state.x, r.state.y, r.state.heading, r.state.speed, (unsigned long long)r.waypoints_reached);
   EXPECT(r.waypoints_reached == 2);
   EXPECT(r.target_speed_ever_reached);

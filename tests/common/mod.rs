@@ -9,6 +9,14 @@ use citra::geometry::Vec2;
 use citra::map::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
 use citra::model::Model;
 
+/// A zeroed C struct with its leading `size` set to the struct's size.
+pub fn sized<T>() -> T {
+    // SAFETY: the C API's sized structs are plain data whose first field is a usize.
+    let mut v: T = unsafe { std::mem::zeroed() };
+    unsafe { (&mut v as *mut T as *mut usize).write(std::mem::size_of::<T>()) };
+    v
+}
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

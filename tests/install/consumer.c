@@ -38,10 +38,12 @@ int main(int argc, char **argv) {
   /* A straight two-lane road, 100 m, and one car with a waypoint. */
   citra_point road[4] = {{0, -4}, {100, -4}, {100, 4}, {0, 4}};
   citra_polygon poly = {road, 4};
-  citra_map_geometry g = {&poly, 1, NULL, 0, NULL, 0, NULL, 0};
+  citra_map_geometry g = {.size = sizeof g, .polygons = &poly, .polygon_count = 1};
   citra_map *map = NULL;
   CHECK(citra_map_from_geometry(&g, NULL, &map));
-  citra_scene_config cfg = {.seed = 1};
+  citra_scene_config cfg = {.size = sizeof cfg};
+  CHECK(citra_scene_config_default(&cfg));
+  cfg.seed = 1;
   citra_scene *scene = NULL;
   CHECK(citra_scene_new(model, map, &cfg, &scene));
   citra_agent_state s = {10, -2, 0, 5};
@@ -50,7 +52,7 @@ int main(int argc, char **argv) {
   citra_point wp = {60, -2};
   CHECK(citra_scene_set_waypoints(scene, id, &wp, 1));
   for (int t = 0; t < 20; t++) CHECK(citra_scene_step(scene, NULL));
-  citra_agent_report r;
+  citra_agent_report r = {.size = sizeof r};
   CHECK(citra_scene_get_agent(scene, id, &r));
   if (!(r.state.x > s.x + 5)) {
     fprintf(stderr, "the car did not move: x %.2f\n", r.state.x);

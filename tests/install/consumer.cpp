@@ -22,7 +22,9 @@ int main(int argc, char** argv) {
     }
     citra_point road[4] = {{0, -4}, {100, -4}, {100, 4}, {0, 4}};
     citra_polygon poly = {road, 4};
-    citra_map_geometry g = {&poly, 1, nullptr, 0, nullptr, 0, nullptr, 0};
+    citra_map_geometry g = citra::sized<citra_map_geometry>();
+    g.polygons = &poly;
+    g.polygon_count = 1;
     citra::Map map = citra::Map::from_geometry(g);
     citra::Scene scene(model, map, /*seed=*/1);
     const uint64_t car = scene.add_agent({10, -2, 0, 5});
