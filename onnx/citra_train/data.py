@@ -69,15 +69,54 @@ class SegmentPool:
         lo, hi = np.searchsorted(fr, [t0, t0 + min(T, int(a["seg_len"][i]))])
         return float(st[lo:hi, 3].max()) if hi > lo else 0.0
 
-    def set_standing_weight(self, w: float, v_standing: float = 0.5) -> float:
-        """Samples segments whose ego never exceeds v_standing (m/s) with
-        relative weight w (1: uniform). A quarter of the training segments
-        hold a standing ego: at w < 1 more of each batch drives. Returns the
-        fraction of standing segments."""
-        standing = np.array([self.ego_max_speed(j) < v_standing for j in range(len(self.index))])
-        p = np.where(standing, w, 1.0)
-        self._p = None if w == 1.0 else p / p.sum()
-        return float(standing.mean())
+    def approaches_red(self, j, T=40, horizon=30.0, lateral=1.8, v_min=2.0) -> bool:
+        """Whether segment j's ego drives (> v_min m/s) toward a red light
+        within its first T/2 frames: a stop line of the ego's direction
+        (within 45 deg) 1-horizon m ahead and within `lateral` m of its
+        heading line, showing red. Only ~2% of the training segments do
+        (most egos at a red light already stand in the queue), so the
+        model sees little of the braking it must do at a red light."""
+        k, i = self.index[j]
+        sh = self.shards[k]
+        a = sh.a
+        lp = a["light_pos"]
+        if len(lp) == 0:
+            return False
+        t0 = int(a["seg_start"][i])
+        st, fr = sh.track(int(a["seg_ego"][i]))
+        lo, hi = np.searchsorted(fr, [t0, t0 + min(T, int(a["seg_len"][i])) // 2])
+        st, f = st[lo:hi], fr[lo:hi]
+        st, f = st[st[:, 3] > v_min], f[st[:, 3] > v_min]
+        if len(f) == 0:
+            return False
+        x, y, h = st[:, 0:1], st[:, 1:2], st[:, 2:3]                  # [F, 1] against lights [L]
+        dx, dy = lp[:, 0] - x, lp[:, 1] - y
+        fwd = dx * np.cos(h) + dy * np.sin(h)
+        lat = -dx * np.sin(h) + dy * np.cos(h)
+        same_way = np.cos(lp[:, 2] - h) > np.cos(np.pi / 4)
+        red = a["light_states"][f.astype(np.int64)] == 1                 # [F, L]
+        return bool(np.any((fwd > 1.0) & (fwd < horizon) & (np.abs(lat) < lateral) & same_way & red))
+
+    def set_sampling_weights(self, standing: float = 1.0, red_approach: float = 1.0,
+                             v_standing: float = 0.5) -> dict:
+        """Relative sampling weights (1: uniform) of segments whose ego
+        never exceeds v_standing m/s (a quarter of the training segments:
+        at w < 1 more of each batch drives) and of segments whose ego
+        drives toward a red light (`approaches_red`; w > 1 shows more
+        braking for red). Returns the fraction of each kind."""
+        n = len(self.index)
+        p = np.ones(n)
+        out = {}
+        if standing != 1.0:
+            is_standing = np.array([self.ego_max_speed(j) < v_standing for j in range(n)])
+            p[is_standing] *= standing
+            out["standing"] = float(is_standing.mean())
+        if red_approach != 1.0:
+            is_red = np.array([self.approaches_red(j) for j in range(n)])
+            p[is_red] *= red_approach
+            out["red_approach"] = float(is_red.mean())
+        self._p = None if np.all(p == 1.0) else p / p.sum()
+        return out
 
     def sample(self, rng, n):
         if getattr(self, "_p", None) is not None:

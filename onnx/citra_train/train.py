@@ -43,7 +43,7 @@ RUNS = ROOT / "onnx" / "runs"
 # records the change).
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
-               "collision_weight", "redlight_weight", "standing_weight")
+               "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight")
 
 
 def parse(argv=None):
@@ -81,6 +81,8 @@ def parse(argv=None):
     p.add_argument("--redlight-weight", type=float, default=None, help="weight of the auxiliary red-light loss (0: off)")
     p.add_argument("--standing-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego stands still throughout (1: uniform)")
+    p.add_argument("--red-approach-weight", type=float, default=None,
+                   help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
     p.add_argument("--eval-segments", type=int, default=120, help="val segments for the final closed-loop evaluation (0: skip)")
     return p.parse_args(argv)
@@ -225,8 +227,12 @@ def main(argv=None):
         f"val {len(val)} segments ({time.time() - t_load:.1f} s)")
 
     sw = float(recipe.get("standing_weight") or 1.0)
-    if sw != 1.0:
-        log(f"[data] standing egos ({train.set_standing_weight(sw):.1%} of the training segments) sampled with weight {sw}")
+    rw = float(recipe.get("red_approach_weight") or 1.0)
+    if sw != 1.0 or rw != 1.0:
+        t_w = time.time()
+        frac = train.set_sampling_weights(standing=sw, red_approach=rw)
+        log(f"[data] sampling weights: standing egos x{sw}, egos driving toward a red light x{rw}; "
+            f"fractions of the training segments {frac} ({time.time() - t_w:.1f} s)")
     ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0))
     lcfg = loss_config(recipe)
     trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]))

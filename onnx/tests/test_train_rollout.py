@@ -179,10 +179,40 @@ def test_redlight_penalty_is_felt_only_near_a_red_line():
 
 
 def test_standing_weight_changes_the_share_of_standing_egos(pool):
-    standing = pool.set_standing_weight(0.01)
+    standing = pool.set_sampling_weights(standing=0.01)["standing"]
     rng = np.random.default_rng(0)
     drawn = [float(s.states[s.ego_index, :40, 3].max()) < 0.5 for s in pool.sample(rng, 400)]
     assert standing > 0.05                       # the data has standing egos
     assert np.mean(drawn) < standing / 4         # and they are now rare in batches
-    pool.set_standing_weight(1.0)
+    pool.set_sampling_weights()
     assert getattr(pool, "_p") is None
+
+
+def _drives_toward_red(seg, horizon=30.0, lateral=1.8):
+    """Independent re-check on a built segment: some frame of its first
+    half where the ego moves and a same-way stop line ahead shows red."""
+    ego = seg.states[seg.ego_index]
+    for t in range(min(40, ego.shape[0]) // 2):
+        x, y, h, v = ego[t]
+        if not seg.mask[seg.ego_index, t] or v <= 2.0:
+            continue
+        for k, (lx, ly, lh) in enumerate(seg.light_pos):
+            fwd = (lx - x) * np.cos(h) + (ly - y) * np.sin(h)
+            lat = -(lx - x) * np.sin(h) + (ly - y) * np.cos(h)
+            if 1 < fwd < horizon and abs(lat) < lateral and np.cos(lh - h) > np.cos(np.pi / 4) \
+                    and seg.light_states[t, k] == 1:
+                return True
+    return False
+
+
+def test_red_approach_weight_shows_more_braking_for_red(pool):
+    flagged = [j for j in range(len(pool)) if pool.approaches_red(j)]
+    assert flagged, "the test pool has egos driving toward a red light"
+    assert all(_drives_toward_red(pool.get(j)) for j in flagged[:20])
+    plain = [j for j in range(len(pool)) if j not in set(flagged)][:20]
+    assert not any(_drives_toward_red(pool.get(j)) for j in plain)
+    share = pool.set_sampling_weights(red_approach=20.0)["red_approach"]
+    rng = np.random.default_rng(0)
+    drawn = np.mean([_drives_toward_red(s) for s in pool.sample(rng, 300)])
+    assert drawn > 3 * share                     # oversampled
+    pool.set_sampling_weights()
