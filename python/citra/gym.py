@@ -240,6 +240,7 @@ class WaypointSuiteEnv(gymnasium.Env):
             if o.get("replay") is not None:
                 self._replays.append((o["id"], o["replay"]))
         self.agent_bodies = [body] + [o["body"] for o in others]
+        self.others = others        # the other agents as placed: body, state, mode, kind, id (citra.pettingzoo picks egos here)
         self._lights = self._controller(case.town).states(self.max_environment_steps + 1, rng)
         if len(m.light_ids):
             sc.set_light_states(self._lights[0])
@@ -302,16 +303,7 @@ class WaypointSuiteEnv(gymnasium.Env):
             raise CitraError(Status.INVALID_ARGUMENT, "call reset() before step()", "citra.gym")
         a = np.asarray(action, dtype=np.float64).reshape(2)
         sc.set_action(self.ego, float(a[0]), float(a[1]))
-        t = self.environment_steps
-        for agent, track in self._replays:
-            if t < len(track):
-                sc.set_agent_state(agent, track[t])
-            elif t == len(track):
-                sc.set_control_mode(agent, ControlMode.MODEL)   # the recording ended: the model takes over
-        if len(self.map.light_ids):
-            sc.set_light_states(self._lights[min(t + 1, len(self._lights) - 1)])
-        sc.step()
-        self.environment_steps += 1
+        self._advance()
         r = sc.agent(self.ego)
         prev = self.ego_state
         now = np.array(tuple(r.state))
@@ -334,6 +326,21 @@ class WaypointSuiteEnv(gymnasium.Env):
             if infraction else "",
         }
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
+
+    def _advance(self):
+        """One 0.1 s step of the world once the host actions are set: the
+        recorded scenario cars' states, the lights, the library's step."""
+        sc = self._scene
+        t = self.environment_steps
+        for agent, track in self._replays:
+            if t < len(track):
+                sc.set_agent_state(agent, track[t])
+            elif t == len(track):
+                sc.set_control_mode(agent, ControlMode.MODEL)   # the recording ended: the model takes over
+        if len(self.map.light_ids):
+            sc.set_light_states(self._lights[min(t + 1, len(self._lights) - 1)])
+        sc.step()
+        self.environment_steps += 1
 
     def _show_waypoint(self):
         """The ego's library waypoint is TorchDriveEnv's current target alone,
