@@ -25,6 +25,7 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--bf16", type=int, choices=[0, 1], default=0)
     ap.add_argument("--conv1", choices=["channels_last", "nchw"], default="channels_last")
+    ap.add_argument("--compile", type=int, choices=[0, 1], default=0, help="torch.compile the model step")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--data", default=None)
     ap.add_argument("--json", action="store_true", help="print one JSON line")
@@ -44,8 +45,11 @@ def main():
     maps = MapCache(Path(a.data) if a.data else DEFAULT_ROOT)
     pool = SegmentPool("train", a.data, max_shards=40, seed=0, maps=maps, log=lambda m: None)
     core, opt = build_core(ModelConfig(), a.device)
+    if a.compile:
+        core.step = torch.compile(core.step, dynamic=False)
     tr = Trainer(core, opt, pool, maps, ConditionConfig(), LossConfig(), a.batch, a.device, bool(a.bf16))
     rng = np.random.default_rng(0)
+    t_warm = time.perf_counter()
     for _ in range(2):
         tr.step(rng, 1e-4, 1.0)
     w0, c0 = time.perf_counter(), time.process_time()
@@ -53,7 +57,7 @@ def main():
         tr.step(rng, 1e-4, 1.0)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     n = a.steps * a.batch
-    res = {"batch": a.batch, "threads": a.threads, "bf16": a.bf16, "conv1": a.conv1, "device": a.device,
+    res = {"warmup_s": w0 - t_warm, "compile": a.compile, "batch": a.batch, "threads": a.threads, "bf16": a.bf16, "conv1": a.conv1, "device": a.device,
            "steps": a.steps, "seg_per_s": n / wall, "seg_per_cpu_s": n / cpu,
            "ms_per_step_wall": wall * 1e3 / a.steps, "ms_per_step_cpu": cpu * 1e3 / a.steps}
     if a.json:
@@ -61,7 +65,8 @@ def main():
     else:
         print(f"batch {a.batch} threads {a.threads} bf16 {a.bf16} conv1 {a.conv1} {a.device}: "
               f"{res['seg_per_s']:.1f} segments/s wall, {res['seg_per_cpu_s']:.1f} per CPU-second "
-              f"({res['ms_per_step_wall']:.0f} ms wall, {res['ms_per_step_cpu']:.0f} ms CPU per step)")
+              f"({res['ms_per_step_wall']:.0f} ms wall, {res['ms_per_step_cpu']:.0f} ms CPU per step; compile {a.compile}, "
+              f"warm-up {res['warmup_s']:.0f} s)")
 
 
 if __name__ == "__main__":
