@@ -6,15 +6,19 @@
 #   make uninstall [PREFIX=...]
 #   make test-install    install into build/prefix; build + run C and C++ consumers (pkg-config, CMake)
 #   make test-sumo       frame-conversion test + SUMO co-simulation on tests/sumo's grid
+#   make test-sumo-component  the citra_sumo component (libsumo and libtraci) on the grid, an
+#                        unsignalised net, hand-back, reroutes and stops, selection, step lengths
+#   make sumo-component  libcitra_sumo.so (libsumo) and libcitra_sumo_traci.so (libtraci) in build/integ
+#   make install-sumo [PREFIX=...]  the component, its header, pkg-config file and CMake package
 #   make test-game-loop  10 Hz model inside a 60 FPS render loop, PNG frames in build/game_loop/
 #   make sumo-city       the long co-simulation on SUMO's Braunschweig net (not part of the tests)
 #
 # cmake (and pkg-config, if the system lacks it) come from PyPI into
 # build/pyenv, so a fresh machine needs no root and no apt-get.
 
-INTEGRATION_TESTS := test-install test-sumo test-game-loop
+INTEGRATION_TESTS := test-install test-sumo test-sumo-component test-game-loop
 
-.PHONY: install uninstall test-install test-sumo test-game-loop sumo-city $(INTEGRATION_TESTS)
+.PHONY: install uninstall test-install test-sumo test-game-loop sumo-city sumo-component install-sumo $(INTEGRATION_TESTS)
 
 DESTDIR ?=
 CITRA_VERSION := $(shell sed -n 's/^version *= *"\([^"]*\)".*/\1/p' Cargo.toml | head -n 1)
@@ -23,7 +27,11 @@ TEST_PREFIX := $(CURDIR)/$(BUILD)/prefix
 CMAKE_PIN := cmake==4.4.4
 PKGCONF_PIN := pkgconf==3.0.7.post0
 # SUMO from the eclipse-sumo wheel in build/pyenv (evaluated in recipes, after the venv exists).
+# Another SUMO: make ... SUMO_DIR=/its/SUMO_HOME SUMO_INC=/its/include SUMO_LIB=/its/lib
+# (SUMO_INC holds libsumo/libsumo.h, SUMO_LIB libsumocpp.so and libtracicpp.so).
 SUMO_DIR = $$($(CURDIR)/$(PYENV)/bin/python -c 'import sumo, os; print(os.path.dirname(sumo.__file__))')
+SUMO_INC = $(SUMO_DIR)/include
+SUMO_LIB = $(SUMO_DIR)/lib64
 SUMO_ENV = SUMO_HOME=$(SUMO_DIR) PROJ_DATA=$(SUMO_DIR)/data/proj
 
 # install_tree(root, prefix): root is where files go ($(DESTDIR)$(PREFIX)),
@@ -52,6 +60,9 @@ uninstall:
 	  $(DESTDIR)$(PREFIX)/lib/libonnxruntime.so* $(DESTDIR)$(PREFIX)/include/citra.h \
 	  $(DESTDIR)$(PREFIX)/include/citra.hpp $(DESTDIR)$(PREFIX)/lib/pkgconfig/citra.pc
 	rm -rf $(DESTDIR)$(PREFIX)/lib/cmake/citra
+	rm -f $(DESTDIR)$(PREFIX)/lib/libcitra_sumo.so $(DESTDIR)$(PREFIX)/lib/libcitra_sumo_traci.so \
+	  $(DESTDIR)$(PREFIX)/include/citra_sumo.hpp $(DESTDIR)$(PREFIX)/lib/pkgconfig/citra_sumo*.pc
+	rm -rf $(DESTDIR)$(PREFIX)/lib/cmake/citra_sumo
 
 $(INTEG):
 	@mkdir -p $(INTEG)
@@ -91,10 +102,40 @@ test-install: lib $(PYENV)/.integration-tools | $(INTEG)
 	  $(INTEG)/consumers/consumer_c_static $(TEST_PREFIX)
 	@echo "test-install: OK"
 
-# The SUMO co-simulation, built against build/pyenv's libsumocpp.
-$(INTEG)/sumo_cosim: examples_c/sumo_cosim.cpp include/citra.hpp include/citra.h $(PYENV)/.installed | lib $(INTEG)
-	sp=$(SUMO_DIR); $(CXX) -std=c++17 -O2 -Wall -Wextra -Werror -Iinclude -I$$sp/include $< -o $@ \
-	  -L$$sp/lib64 -lsumocpp -Wl,-rpath,$$sp/lib64 $(LDFLAGS_CITRA)
+# The citra_sumo component (include/citra_sumo.hpp, sumo/): one source built
+# over libsumo and over libtraci (-DCITRA_SUMO_LIBTRACI).
+SUMO_COMPONENT_SRC := sumo/cosim.cpp sumo/route.hpp include/citra_sumo.hpp include/citra.hpp include/citra.h
+SUMO_CXXFLAGS := -std=c++17 -O2 -Wall -Wextra -Werror -Iinclude
+$(INTEG)/libcitra_sumo.so: $(SUMO_COMPONENT_SRC) $(PYENV)/.installed | lib $(INTEG)
+	$(CXX) $(SUMO_CXXFLAGS) -fPIC -shared -Isumo -I$(SUMO_INC) sumo/cosim.cpp -o $@ \
+	  -Wl,-soname,libcitra_sumo.so -Wl,-rpath,'$$ORIGIN' -L$(SUMO_LIB) -lsumocpp -Wl,-rpath,$(SUMO_LIB) $(LDFLAGS_CITRA)
+$(INTEG)/libcitra_sumo_traci.so: $(SUMO_COMPONENT_SRC) $(PYENV)/.installed | lib $(INTEG)
+	$(CXX) $(SUMO_CXXFLAGS) -DCITRA_SUMO_LIBTRACI -fPIC -shared -Isumo -I$(SUMO_INC) sumo/cosim.cpp -o $@ \
+	  -Wl,-soname,libcitra_sumo_traci.so -Wl,-rpath,'$$ORIGIN' -L$(SUMO_LIB) -ltracicpp -Wl,-rpath,$(SUMO_LIB) $(LDFLAGS_CITRA)
+sumo-component: $(INTEG)/libcitra_sumo.so $(INTEG)/libcitra_sumo_traci.so
+
+# install_sumo_tree(root, prefix): the component beside an installed libcitra.
+define install_sumo_tree
+	install -d $(1)/lib/pkgconfig $(1)/lib/cmake/citra_sumo $(1)/include
+	install -m 755 $(INTEG)/libcitra_sumo.so $(INTEG)/libcitra_sumo_traci.so $(1)/lib/
+	install -m 644 include/citra_sumo.hpp $(1)/include/
+	for b in citra_sumo:libsumo citra_sumo_traci:libtraci; do \
+	  sed -e 's|@PREFIX@|$(2)|g' -e 's|@VERSION@|$(CITRA_VERSION)|g' -e "s|@LIB@|$${b%%:*}|g" -e "s|@BACKEND@|$${b##*:}|g" \
+	    packaging/citra_sumo.pc.in > $(1)/lib/pkgconfig/$${b%%:*}.pc; done
+	sed -e 's|@VERSION@|$(CITRA_VERSION)|g' packaging/citra_sumoConfig.cmake.in > $(1)/lib/cmake/citra_sumo/citra_sumoConfig.cmake
+	sed -e 's|@VERSION@|$(CITRA_VERSION)|g' packaging/citraConfigVersion.cmake.in > $(1)/lib/cmake/citra_sumo/citra_sumoConfigVersion.cmake
+endef
+
+# After `make install` into the same PREFIX (needs a SUMO to build against).
+install-sumo: sumo-component
+	$(call install_sumo_tree,$(DESTDIR)$(PREFIX),$(PREFIX))
+
+# The co-simulation program, a thin main() over the component (no SUMO header).
+SUMO_COMPONENT_LD = -L$(INTEG) -Wl,-rpath,$(CURDIR)/$(INTEG) $(LDFLAGS_CITRA)
+$(INTEG)/sumo_cosim: examples_c/sumo_cosim.cpp include/citra_sumo.hpp $(INTEG)/libcitra_sumo.so
+	$(CXX) $(SUMO_CXXFLAGS) $< -o $@ -lcitra_sumo $(SUMO_COMPONENT_LD)
+$(INTEG)/sumo_cosim_traci: examples_c/sumo_cosim.cpp include/citra_sumo.hpp $(INTEG)/libcitra_sumo_traci.so
+	$(CXX) $(SUMO_CXXFLAGS) $< -o $@ -lcitra_sumo_traci $(SUMO_COMPONENT_LD)
 
 $(INTEG)/test_frames: tests/sumo/test_frames.cpp include/citra.hpp include/citra.h | lib $(INTEG)
 	$(CXX) -std=c++17 -O2 -Wall -Wextra -Werror -Iinclude $< -o $@ $(LDFLAGS_CITRA)
@@ -105,18 +146,55 @@ $(BUILD)/sumo/grid.rou.xml: tests/sumo/make_grid.sh $(PYENV)/.installed
 # Fails on crashes and citra/SUMO errors (non-zero exit), not on collisions.
 # SUMO_MODEL=FILE.onnx runs another model (default: the embedded one); SUMO's
 # own statistics (collisions, emergency braking, teleports) go to stats.xml
-# and are printed after the report (the gate reads both: evaluate.py gate --parts sumo).
+# and are printed after the report (the gate reads both: evaluate.py gate --parts sumo);
+# SUMO's warnings go to sumo-warnings.log (and, with everything on stderr, to stderr.txt).
 SUMO_MODEL ?=
 SUMO_SHARE ?= 0.5
 test-sumo: $(INTEG)/test_frames $(INTEG)/sumo_cosim $(BUILD)/sumo/grid.rou.xml
 	$(INTEG)/test_frames
 	$(SUMO_ENV) $(INTEG)/sumo_cosim --net $(BUILD)/sumo/grid.net.xml --routes $(BUILD)/sumo/grid.rou.xml \
 	  --share $(SUMO_SHARE) --steps 1200 --seed 1 --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --sumo-log $(CURDIR)/$(BUILD)/sumo/sumo-warnings.log \
 	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo/stats.xml \
-	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo/report.txt \
-	  || { cat $(BUILD)/sumo/report.txt; exit 1; }
+	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo/report.txt 2> $(BUILD)/sumo/stderr.txt \
+	  || { cat $(BUILD)/sumo/report.txt; tail -20 $(BUILD)/sumo/stderr.txt; exit 1; }
 	@cat $(BUILD)/sumo/report.txt
 	@grep -o '<safety [^>]*>\|<teleports [^>]*>' $(BUILD)/sumo/stats.xml
+
+# The component's own tests (tests/sumo/test_component.cpp), one SUMO run per
+# case; then libtraci against a `sumo` server on loopback (port SUMO_TEST_PORT).
+SUMO_TEST_PORT ?= 38513
+$(INTEG)/test_component: tests/sumo/test_component.cpp include/citra_sumo.hpp $(INTEG)/libcitra_sumo.so
+	$(CXX) $(SUMO_CXXFLAGS) -I$(SUMO_INC) $< -o $@ -lcitra_sumo -L$(SUMO_LIB) -lsumocpp -Wl,-rpath,$(SUMO_LIB) $(SUMO_COMPONENT_LD)
+$(INTEG)/test_component_traci: tests/sumo/test_component.cpp include/citra_sumo.hpp $(INTEG)/libcitra_sumo_traci.so
+	$(CXX) $(SUMO_CXXFLAGS) -DCITRA_SUMO_LIBTRACI -I$(SUMO_INC) $< -o $@ -lcitra_sumo_traci -L$(SUMO_LIB) -ltracicpp \
+	  -Wl,-rpath,$(SUMO_LIB) $(SUMO_COMPONENT_LD)
+$(BUILD)/sumo/spider.rou.xml: tests/sumo/make_unsignalised.sh $(BUILD)/sumo/grid.rou.xml
+	tests/sumo/make_unsignalised.sh $(PYENV)/bin/python $(BUILD)/sumo
+
+SUMO_COMPONENT_CASES := grid unsignalised handback reroute select steplength sumocfg
+test-sumo-component: $(INTEG)/test_component $(INTEG)/test_component_traci $(INTEG)/sumo_cosim_traci $(BUILD)/sumo/spider.rou.xml \
+  $(PYENV)/.integration-tools
+	@export $(SUMO_ENV); for c in $(SUMO_COMPONENT_CASES); do \
+	  $(INTEG)/test_component $$c $(BUILD)/sumo || exit 1; done
+	@echo "== libtraci: a sumo server on 127.0.0.1:$(SUMO_TEST_PORT), the component as its client"
+	export $(SUMO_ENV); $$SUMO_HOME/bin/sumo -n $(BUILD)/sumo/grid.net.xml -r $(BUILD)/sumo/grid.rou.xml \
+	  --step-length 0.1 --no-step-log true --no-warnings true --collision.action warn \
+	  --remote-port $(SUMO_TEST_PORT) > $(BUILD)/sumo/traci-server.log 2>&1 & server=$$!; \
+	  $(INTEG)/test_component_traci traci $(BUILD)/sumo $(SUMO_TEST_PORT); rc=$$?; wait $$server || rc=1; exit $$rc
+	@echo "== the thin program over libtraci (SUMO started by libtraci)"
+	$(SUMO_ENV) $(INTEG)/sumo_cosim_traci --sumocfg $(BUILD)/sumo/gz/grid.sumocfg --steps 300 --share 0.5 > $(BUILD)/sumo/report-traci.txt \
+	  || { cat $(BUILD)/sumo/report-traci.txt; exit 1; }
+	@grep -E 'backend|vehicles  |reached' $(BUILD)/sumo/report-traci.txt
+	@echo "== installed: the program built through pkg-config citra_sumo against build/prefix-sumo"
+	rm -rf $(BUILD)/prefix-sumo
+	$(call install_tree,$(CURDIR)/$(BUILD)/prefix-sumo,$(CURDIR)/$(BUILD)/prefix-sumo)
+	$(call install_sumo_tree,$(CURDIR)/$(BUILD)/prefix-sumo,$(CURDIR)/$(BUILD)/prefix-sumo)
+	export PKG_CONFIG_PATH=$(CURDIR)/$(BUILD)/prefix-sumo/lib/pkgconfig; pc=$(PKG_CONFIG_BIN); \
+	  $(CXX) $(SUMO_CXXFLAGS) examples_c/sumo_cosim.cpp -o $(INTEG)/sumo_cosim_installed \
+	    $$($$pc --cflags --libs citra_sumo) -Wl,-rpath,$$($$pc --variable=libdir citra_sumo)
+	$(SUMO_ENV) $(INTEG)/sumo_cosim_installed --sumocfg $(BUILD)/sumo/gz/grid.sumocfg --steps 100 | grep -E 'backend|vehicles  '
+	@echo "test-sumo-component: OK"
 
 # The long run: SUMO's Braunschweig city net (tools/game/bs3d, OSM-derived,
 # 1.6 x 2.1 km) with 375 validated random passenger trips over 300 s.
