@@ -13,7 +13,7 @@
 //   usage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P)
 //                     [--model FILE.onnx] [--share 0.5] [--steps 1200] [--seed 1] [--spacing 8]
 //                     [--vclass C]... [--vtype T]... [--id-regex RE] [--minor-green green|yellow|red]
-//                     [--step-length 0.1] [--gui] [--png out.png] [--png-every K] [--max-citra N]
+//                     [--step-length 0.1] [--gui] [--screenshot STEP:FILE.png] [--png out.png] [--png-every K] [--max-citra N]
 //                     [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]
 #include <algorithm>
 #include <chrono>
@@ -40,6 +40,8 @@ struct Args {
   double spacing = 8.0;
   long png_every = 0;
   long max_citra = -1;
+  long screenshot_step = -1;  // --screenshot STEP:FILE (sumo-gui)
+  std::string screenshot_file;
   int port = 0;
   bool gui = false, verbose = false;
 };
@@ -48,7 +50,8 @@ struct Args {
   std::fprintf(stderr,
                "sumo_cosim: %s\nusage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P)\n"
                "  [--model FILE.onnx] [--share F] [--steps N] [--seed S] [--spacing M] [--vclass C]... [--vtype T]...\n"
-               "  [--id-regex RE] [--minor-green green|yellow|red] [--step-length S] [--gui] [--png P] [--png-every K]\n"
+               "  [--id-regex RE] [--minor-green green|yellow|red] [--step-length S] [--gui] [--screenshot STEP:FILE]\n"
+               "  [--png P] [--png-every K]\n"
                "  [--max-citra N] [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]\n",
                msg);
   std::exit(4);
@@ -77,6 +80,13 @@ Args parse(int argc, char** argv) {
     else if (a == "--minor-green") o.minor_green = val();
     else if (a == "--step-length") o.step_length = val();
     else if (a == "--gui") o.gui = true;
+    else if (a == "--screenshot") {
+      const std::string v = val();
+      const size_t c = v.find(':');
+      if (c == std::string::npos) usage("--screenshot takes STEP:FILE.png");
+      o.screenshot_step = std::atol(v.substr(0, c).c_str());
+      o.screenshot_file = v.substr(c + 1);
+    }
     else if (a == "--png") o.png = val();
     else if (a == "--png-every") o.png_every = std::atol(val().c_str());
     else if (a == "--max-citra") o.max_citra = std::atol(val().c_str());
@@ -213,6 +223,7 @@ int main(int argc, char** argv) {
       sim.step();
       t_total.push_back(seconds_since(ts));
       if (o.png_every > 0 && !o.png.empty() && step % o.png_every == 0) write_png(sim, frame_name(o.png, step));
+      if (step == o.screenshot_step) citra::sumo::screenshot(o.screenshot_file);
       if (o.verbose && step % 100 == 0)
         std::printf("t %6.1f s: %zu driven by control-itra\n", citra::sumo::time(), sim.driven().size());
       if (citra::sumo::min_expected_vehicles() == 0) break;

@@ -68,6 +68,9 @@ void start(const std::vector<std::string>& args, const std::string& sumo_binary 
 /// `port` (and, with several clients, --num-clients N; `order` is this
 /// client's place). libsumo: throws (it has no server to attach to).
 void connect(int port, const std::string& host = "localhost", int order = 0);
+/// sumo-gui (libtraci with start(args, "sumo-gui")): saves view `view` to
+/// `file` (.png) at the end of the current step; throws without a GUI.
+void screenshot(const std::string& file, const std::string& view = "View #0");
 /// Closes the simulation (libsumo) or the connection (libtraci).
 void close();
 /// SUMO's clock, seconds.

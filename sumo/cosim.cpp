@@ -66,6 +66,15 @@ void connect(int port, const std::string& host, int order) {
 #endif
 }
 
+void screenshot(const std::string& file, const std::string& view) {
+#ifdef CITRA_SUMO_LIBTRACI
+  S::GUI::screenshot(view, file);
+#else
+  (void)file, (void)view;
+  throw std::runtime_error("citra_sumo over libsumo has no sumo-gui: link libcitra_sumo_traci and start \"sumo-gui\"");
+#endif
+}
+
 void close() { S::Simulation::close(); }
 double time() { return S::Simulation::getTime(); }
 int min_expected_vehicles() { return S::Simulation::getMinExpectedNumber(); }
