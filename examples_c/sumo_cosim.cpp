@@ -10,10 +10,10 @@
 // Exit status: 0 on a completed run (collisions and off-road events are
 // reported, not failures), 2 on a citra error, 3 on a SUMO error, 4 otherwise.
 //
-//   usage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P)
+//   usage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P [--order K])
 //                     [--model FILE.onnx] [--share 0.5] [--steps 1200] [--seed 1] [--spacing 8]
 //                     [--vclass C]... [--vtype T]... [--id-regex RE] [--minor-green green|yellow|red]
-//                     [--step-length 0.1] [--gui] [--screenshot STEP:FILE.png] [--png out.png] [--png-every K] [--max-citra N]
+//                     [--step-length 0.1|S|keep] [--gui] [--screenshot STEP:FILE.png] [--png out.png] [--png-every K] [--max-citra N]
 //                     [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]
 #include <algorithm>
 #include <chrono>
@@ -42,15 +42,15 @@ struct Args {
   long max_citra = -1;
   long screenshot_step = -1;  // --screenshot STEP:FILE (sumo-gui)
   std::string screenshot_file;
-  int port = 0;
+  int port = 0, order = 0;
   bool gui = false, verbose = false;
 };
 
 [[noreturn]] void usage(const char* msg) {
   std::fprintf(stderr,
-               "sumo_cosim: %s\nusage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P)\n"
+               "sumo_cosim: %s\nusage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P [--order K])\n"
                "  [--model FILE.onnx] [--share F] [--steps N] [--seed S] [--spacing M] [--vclass C]... [--vtype T]...\n"
-               "  [--id-regex RE] [--minor-green green|yellow|red] [--step-length S] [--gui] [--screenshot STEP:FILE]\n"
+               "  [--id-regex RE] [--minor-green green|yellow|red] [--step-length S|keep] [--gui] [--screenshot STEP:FILE]\n"
                "  [--png P] [--png-every K]\n"
                "  [--max-citra N] [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]\n",
                msg);
@@ -69,6 +69,7 @@ Args parse(int argc, char** argv) {
     else if (a == "--routes") o.routes = val();
     else if (a == "--sumocfg") o.sumocfg = val();
     else if (a == "--port") o.port = std::atoi(val().c_str());
+    else if (a == "--order") o.order = std::atoi(val().c_str());
     else if (a == "--model") o.model = val();
     else if (a == "--share") o.share = std::atof(val().c_str());
     else if (a == "--steps") o.steps = std::atol(val().c_str());
@@ -117,7 +118,7 @@ double mean(const std::vector<double>& v) {
 
 void start_sumo(const Args& o) {
   if (o.port > 0) {
-    citra::sumo::connect(o.port);
+    citra::sumo::connect(o.port, "localhost", o.order);
     return;
   }
   std::vector<std::string> args;  // no program name
@@ -127,7 +128,8 @@ void start_sumo(const Args& o) {
   // The model's 10 Hz unless told otherwise (the component refuses a step
   // that is not a whole multiple of 0.1 s); given on the command line, it
   // wins over the .sumocfg's. Collisions are counted, nobody is removed.
-  if (!o.step_length.empty()) args.insert(args.end(), {"--step-length", o.step_length});
+  // `--step-length keep`: the scenario's own (0.2 s, 0.5 s: sub-stepped; others refused).
+  if (o.step_length != "keep") args.insert(args.end(), {"--step-length", o.step_length});
   args.insert(args.end(), {"--seed", std::to_string(o.seed), "--no-step-log", "true", "--collision.action", "warn"});
   if (!o.sumo_log.empty()) args.insert(args.end(), {"--error-log", o.sumo_log});  // SUMO's warnings, kept
   else if (!o.verbose) args.insert(args.end(), {"--no-warnings", "true"});

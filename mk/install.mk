@@ -182,6 +182,13 @@ test-sumo-component: $(INTEG)/test_component $(INTEG)/test_component_traci $(INT
 	  --step-length 0.1 --no-step-log true --no-warnings true --collision.action warn \
 	  --remote-port $(SUMO_TEST_PORT) > $(BUILD)/sumo/traci-server.log 2>&1 & server=$$!; \
 	  $(INTEG)/test_component_traci traci $(BUILD)/sumo $(SUMO_TEST_PORT); rc=$$?; wait $$server || rc=1; exit $$rc
+	@echo "== beside another TraCI client: sumo --num-clients 2, the program as client 1, tests/sumo/other_client.py as 2"
+	export $(SUMO_ENV); $$SUMO_HOME/bin/sumo -n $(BUILD)/sumo/grid.net.xml -r $(BUILD)/sumo/grid.rou.xml \
+	  --step-length 0.1 --no-step-log true --no-warnings true --remote-port $(SUMO_TEST_PORT) --num-clients 2 \
+	  > $(BUILD)/sumo/traci-server2.log 2>&1 & server=$$!; \
+	  $(PYENV)/bin/python tests/sumo/other_client.py $(SUMO_TEST_PORT) 400 & other=$$!; \
+	  $(INTEG)/sumo_cosim_traci --port $(SUMO_TEST_PORT) --order 1 --steps 400 --share 0.5 > $(BUILD)/sumo/report-2clients.txt; rc=$$?; \
+	  wait $$other || rc=1; wait $$server || rc=1; grep -E 'vehicles  ' $(BUILD)/sumo/report-2clients.txt; exit $$rc
 	@echo "== the thin program over libtraci (SUMO started by libtraci)"
 	$(SUMO_ENV) $(INTEG)/sumo_cosim_traci --sumocfg $(BUILD)/sumo/gz/grid.sumocfg --steps 300 --share 0.5 > $(BUILD)/sumo/report-traci.txt \
 	  || { cat $(BUILD)/sumo/report-traci.txt; exit 1; }
