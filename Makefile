@@ -9,7 +9,7 @@ CFLAGS_TEST := -std=c11 -Wall -Wextra -Werror -fsanitize=address,undefined -fno-
 LDFLAGS_CITRA := -L$(RELEASE) -lcitra -Wl,-rpath,$(CURDIR)/$(RELEASE) -lm
 BUILD := build
 
-.PHONY: all ort lib demo test test-rust test-c test-python header clean lanelet2-reference
+.PHONY: all ort lib demo test test-rust test-c test-python header clean lanelet2-reference bench-instructions
 PYENV := $(BUILD)/pyenv
 # The quick dataset the Rust, data, training and evaluation tests read through $$CITRA_DATA.
 QUICK_DATA := $(BUILD)/dataset-quick
@@ -87,6 +87,13 @@ $(LANELET2_REF)/town03_nodes.json: $(PYENV)/.installed scripts/lanelet2_town03_r
 	$(PYENV)/bin/python scripts/lanelet2_town03_reference.py --out $(CURDIR)/$(LANELET2_REF)
 
 lanelet2-reference: $(LANELET2_REF)/town03_nodes.json
+
+# Instruction counts per birdview, model call and agent-step (callgrind; the
+# README's Speed section): CARLA Town03 when the dataset is there, 100 agents.
+BENCH_MAP := $(wildcard onnx/datasets/v2/maps/carla_Town03.net.xml)
+bench-instructions: ort
+	$(CARGO) build --release --bench instructions
+	./scripts/bench_instructions.sh $(BENCH_MAP) 100
 
 # Every Python test must run here: a skip fails (onnx/tests/conftest.py,
 # python/tests/conftest.py).

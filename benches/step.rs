@@ -3,6 +3,7 @@
 //! plus checks; peak memory; and memory over a long run.
 //!
 //!   cargo bench --bench step -- [--map FILE] [--model FILE] [--steps N] [--long N]
+//!                               [--sizes 1,10,100] [--warmup STEPS] [--crowd METRES]
 //!                               [--intra-threads N] [--no-spinning]
 //!
 //! FILE ending in .net.xml is read as SUMO, .osm as Lanelet2 (CARLA towns:
@@ -33,11 +34,14 @@ struct Args {
     steps: usize,
     long: usize,
     sizes: Vec<usize>,
+    warmup: usize,
+    /// Spawn in a square of this side (metres) at the map's centre: a crowd.
+    crowd: Option<f64>,
     session: citra::model::SessionOptions,
 }
 
 fn args() -> Args {
-    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500], session: Default::default() };
+    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500], warmup: 5, crowd: None, session: Default::default() };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         match k.as_str() {
@@ -48,6 +52,8 @@ fn args() -> Args {
             "--long" => a.long = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.long),
             "--intra-threads" => a.session.intra_op_threads = it.next().and_then(|v| v.parse().ok()).unwrap_or(1),
             "--no-spinning" => a.session.allow_spinning = false,
+            "--crowd" => a.crowd = it.next().and_then(|v| v.parse().ok()),
+            "--warmup" => a.warmup = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.warmup),
             "--sizes" => a.sizes = it.next().map(|v| v.split(',').filter_map(|s| s.parse().ok()).collect()).unwrap_or(a.sizes),
             _ => {} // cargo bench passes --bench
         }
@@ -78,12 +84,19 @@ fn main() {
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &a.sizes {
         let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 });
-        for st in support::spawn(&map, n, n as u64) {
+        let area = match a.crowd {
+            Some(side) => {
+                let c = (map.bounds.min + map.bounds.max) * 0.5;
+                citra::geometry::Aabb { min: c, max: c }.expanded(side / 2.0)
+            }
+            None => map.bounds,
+        };
+        for st in support::spawn_within(&map, n, n as u64, area) {
             scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
         }
         let n = scene.agent_count();
         // Warm-up: fills the tile cache around the agents and ONNX Runtime's buffers.
-        for _ in 0..5 {
+        for _ in 0..a.warmup {
             scene.step().unwrap();
         }
         let (mut r, mut m, mut mw, mut k) = (0.0, 0.0, 0.0, 0.0);

@@ -41,7 +41,12 @@ pub fn grid() -> Map {
 
 /// Deterministic drivable spawn points, headings along the longer local axis.
 pub fn spawn(map: &Map, n: usize, seed: u64) -> Vec<State> {
-    let b = map.bounds;
+    spawn_within(map, n, seed, map.bounds)
+}
+
+/// [`spawn`] within `b` only (a crowd when `b` is small).
+#[allow(dead_code)]
+pub fn spawn_within(map: &Map, n: usize, seed: u64, b: citra::geometry::Aabb) -> Vec<State> {
     let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
     let mut next = || {
         x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);

@@ -75,9 +75,8 @@ pub unsafe extern "C" fn citra_scene_render_birdviews(scene_ptr: *mut citra_scen
             s.agent(*id)?;
         }
         let dst = slice_mut(out, len, "out")?;
-        for (k, id) in ids.iter().enumerate() {
-            s.render_birdview(*id, &mut dst[k * per..(k + 1) * per])?;
-        }
+        // One neighbour grid for the batch (not a scan of the scene per view).
+        s.render_birdviews(ids, dst)?;
         Ok(())
     })
 }

@@ -14,13 +14,47 @@ const MAX_CELLS_PER_ITEM: i64 = 1024;
 #[derive(Debug, Default)]
 pub struct GridIndex {
     cell: f64,
-    cells: HashMap<(i64, i64), Vec<usize>>,
+    cells: HashMap<(i64, i64), Vec<usize>, BuildCellHasher>,
     large: Vec<usize>,
+}
+
+/// A multiply-rotate hash (FxHash's) for integer cell keys. Queries hash
+/// dozens of cells each (a birdview's stop lines, every agent's off-road
+/// check), and SipHash cost more than the rest of the lookup; the keys are
+/// cells of the map's own geometry, not strings an attacker chooses.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct BuildCellHasher;
+
+#[derive(Default)]
+pub struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(*b as u64);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+}
+
+impl std::hash::BuildHasher for BuildCellHasher {
+    type Hasher = CellHasher;
+    fn build_hasher(&self) -> CellHasher {
+        CellHasher::default()
+    }
 }
 
 impl GridIndex {
     pub fn build(cell: f64, boxes: impl Iterator<Item = Aabb>) -> GridIndex {
-        let mut idx = GridIndex { cell, cells: HashMap::new(), large: Vec::new() };
+        let mut idx = GridIndex { cell, cells: HashMap::default(), large: Vec::new() };
         for (i, b) in boxes.enumerate() {
             if b.is_empty() {
                 continue;

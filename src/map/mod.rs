@@ -17,7 +17,7 @@ pub mod spawn;
 pub mod sumo;
 pub mod torchdrivesim;
 
-mod index;
+pub(crate) mod index;
 mod interior;
 mod lane_index;
 mod lanelet2_lanes;
@@ -173,6 +173,88 @@ const BOX_SLACK: f64 = 1e-6;
 /// The largest map extent accepted, metres (guards against garbage coordinates
 /// that would make the index or the tiles explode).
 pub const MAX_EXTENT: f64 = 200_000.0;
+/// Lane boundaries with more points are split on load, and the SUMO loader
+/// makes a lane's drivable polygon per piece of its shape (issue 15: one
+/// lane of 1,000,000 points made every tile and check it touched slow).
+///
+/// Why so many: a seam changes a few pixels of the tiles it crosses (two
+/// anti-aliased strokes or fills meeting is not one; on carla_Town11, with
+/// 1024, 233 of 13 M lane-boundary values moved by up to 0.24), and the
+/// trained model has seen the unsplit maps. No map of the training data
+/// has an item above 4,209 points, so all of them render exactly as
+/// before; only pathological inputs are split.
+pub const MAX_ITEM_POINTS: usize = 8192;
+/// A split boundary's pieces begin at multiples of this arc length (metres)
+/// from its start, so that dashes (3 m paint, 3 m gap: render::tiles) run on
+/// across pieces.
+pub const DASH_PERIOD_M: f64 = 6.0;
+
+/// Splits `b` into pieces of about [`MAX_ITEM_POINTS`] points (a dashed one
+/// a little more: up to the next multiple of [`DASH_PERIOD_M`]). Pieces meet
+/// at a point inserted on a segment, so no piece ends at a bend: the pieces
+/// stroke like the whole line. Short boundaries are kept whole.
+pub(crate) fn split_boundary(b: LaneBoundary, out: &mut Vec<LaneBoundary>) {
+    if b.points.len() <= MAX_ITEM_POINTS {
+        out.push(b);
+        return;
+    }
+    let period = if b.kind == BoundaryKind::Dashed { DASH_PERIOD_M } else { 0.0 };
+    let mut piece = vec![b.points[0]];
+    let mut s = 0.0; // arc length at the piece's last point
+    for &q in &b.points[1..] {
+        let mut a = *piece.last().expect("a piece has a point");
+        let mut len = (q - a).norm();
+        if piece.len() >= MAX_ITEM_POINTS - 1 && len > 0.0 {
+            // Cut within this segment: at its middle, or (dashed) at the
+            // next multiple of the period it holds.
+            let at = if period > 0.0 {
+                let m = ((s / period).floor() + 1.0) * period;
+                // A multiple on the segment's end point (lines sampled at a
+                // divisor of the period) cuts there.
+                (m <= s + len + 1e-9).then_some((m - s).min(len))
+            } else {
+                Some(len * 0.5)
+            };
+            if let Some(t) = at.filter(|t| *t > 0.0) {
+                let c = if t < len { a + (q - a) * (t / len) } else { q };
+                piece.push(c);
+                out.push(LaneBoundary { points: std::mem::replace(&mut piece, vec![c]), kind: b.kind });
+                s += t;
+                if c == q {
+                    continue;
+                }
+                a = c;
+                len = (q - a).norm();
+            }
+        }
+        piece.push(q);
+        s += len;
+    }
+    if piece.len() >= 2 {
+        out.push(LaneBoundary { points: piece, kind: b.kind });
+    }
+}
+
+/// Pieces of a polyline of at most `max` points (`max` >= 3) in which each
+/// piece repeats the last segment of the one before: strips drawn along the
+/// pieces (each with its own end mitres) cover what the strip along the
+/// whole line covers, joins included.
+pub(crate) fn overlapping_pieces(line: &[Vec2], max: usize) -> Vec<&[Vec2]> {
+    let max = max.max(3);
+    if line.len() <= max {
+        return vec![line];
+    }
+    let mut out = Vec::new();
+    let mut start = 0;
+    loop {
+        let end = (start + max).min(line.len());
+        out.push(&line[start..end]);
+        if end == line.len() {
+            return out;
+        }
+        start = end - 2;
+    }
+}
 
 impl Map {
     /// Validates the parts and builds the indices. `source` names the origin
@@ -194,6 +276,13 @@ impl Map {
             }
         }
         parts.boundaries.retain(|b| b.points.len() >= 2);
+        if parts.boundaries.iter().any(|b| b.points.len() > MAX_ITEM_POINTS) {
+            let mut split = Vec::with_capacity(parts.boundaries.len());
+            for b in std::mem::take(&mut parts.boundaries) {
+                split_boundary(b, &mut split);
+            }
+            parts.boundaries = split;
+        }
         for (i, s) in parts.stop_lines.iter().enumerate() {
             if !(s.a.is_finite() && s.b.is_finite() && s.direction.is_finite()) {
                 return Err(err(format!("stop line {i} has a non-finite coordinate")));
@@ -436,6 +525,64 @@ fn mirror_y(parts: &mut MapParts) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn arc(points: &[Vec2]) -> f64 {
+        points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+    }
+
+    #[test]
+    fn long_boundaries_split_on_segments_and_dash_periods() {
+        // A wiggly line of 5 x MAX_ITEM_POINTS points (0.37 m apart on average).
+        let pts: Vec<Vec2> = (0..5 * MAX_ITEM_POINTS).map(|i| Vec2::new(i as f64 * 0.37, (i as f64 * 0.05).sin() * 3.0)).collect();
+        for kind in [BoundaryKind::Solid, BoundaryKind::Dashed] {
+            let mut out = Vec::new();
+            split_boundary(LaneBoundary { points: pts.clone(), kind }, &mut out);
+            assert!(out.len() >= 5, "{}", out.len());
+            let mut s = 0.0;
+            for (k, piece) in out.iter().enumerate() {
+                assert!(piece.points.len() <= MAX_ITEM_POINTS + 20, "{}", piece.points.len());
+                assert_eq!(piece.kind, kind);
+                if k > 0 {
+                    // Each piece starts where the one before ended ...
+                    assert_eq!(piece.points[0], *out[k - 1].points.last().unwrap());
+                    // ... dashed ones at a whole number of dash periods.
+                    if kind == BoundaryKind::Dashed {
+                        let periods = s / DASH_PERIOD_M;
+                        assert!((periods - periods.round()).abs() < 1e-6, "piece {k} starts at {s} m");
+                    }
+                }
+                s += arc(&piece.points);
+            }
+            assert!((s - arc(&pts)).abs() < 1e-6, "same length");
+            // Every original point is in a piece, in order.
+            let joined: Vec<Vec2> = out.iter().flat_map(|p| p.points.iter().copied()).collect();
+            let mut it = joined.iter();
+            assert!(pts.iter().all(|p| it.any(|q| q == p)));
+        }
+        let mut out = Vec::new();
+        split_boundary(LaneBoundary { points: pts[..MAX_ITEM_POINTS].to_vec(), kind: BoundaryKind::Solid }, &mut out);
+        assert_eq!(out.len(), 1, "short lines stay whole");
+        let fine: Vec<Vec2> = (0..200_000).map(|i| Vec2::new(2000.0 * i as f64 / 199_999.0, 1.6)).collect();
+        let mut out = Vec::new();
+        split_boundary(LaneBoundary { points: fine, kind: BoundaryKind::Dashed }, &mut out);
+        let most = out.iter().map(|p| p.points.len()).max().unwrap();
+        assert!(most <= MAX_ITEM_POINTS + 601, "{most} {}", out.len());
+    }
+
+    #[test]
+    fn overlapping_pieces_share_a_segment() {
+        let line: Vec<Vec2> = (0..2500).map(|i| Vec2::new(i as f64, 0.0)).collect();
+        let pieces = overlapping_pieces(&line, 1024);
+        assert_eq!(pieces.len(), 3);
+        for w in pieces.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            assert_eq!(&a[a.len() - 2..], &b[..2]);
+        }
+        assert_eq!(pieces[0][0], line[0]);
+        assert_eq!(*pieces[2].last().unwrap(), line[2499]);
+        assert!(pieces.iter().all(|p| p.len() <= 1024));
+        assert_eq!(overlapping_pieces(&line[..10], 1024).len(), 1);
+    }
 
     fn square(x0: f64, y0: f64, s: f64) -> Vec<Vec2> {
         vec![Vec2::new(x0, y0), Vec2::new(x0 + s, y0), Vec2::new(x0 + s, y0 + s), Vec2::new(x0, y0 + s)]

@@ -178,9 +178,13 @@ impl Net<'_> {
         }
         for lane in lanes.iter().filter(|l| l.kept) {
             let half = lane.width / 2.0;
-            let mut poly = offset_polyline(&lane.shape, half);
-            poly.extend(offset_polyline(&lane.shape, -half).into_iter().rev());
-            self.parts.drivable.push(poly);
+            // A long lane becomes several overlapping polygons (their union is
+            // the lane): no single polygon makes a tile or an off-road check slow.
+            for piece in super::overlapping_pieces(&lane.shape, super::MAX_ITEM_POINTS) {
+                let mut poly = offset_polyline(piece, half);
+                poly.extend(offset_polyline(piece, -half).into_iter().rev());
+                self.parts.drivable.push(poly);
+            }
         }
         let edge_lanes: Vec<EdgeLane> = lanes
             .iter()

@@ -59,16 +59,30 @@ impl EgoFrame {
     fn quad(&self, pts: [Vec2; 4]) -> [(f64, f64); 4] {
         pts.map(|p| self.to_px(p))
     }
+    /// Whether a shape within `reach` pixels of world point `p` can touch a
+    /// `w` x `h` image.
+    fn touches_image(&self, p: Vec2, reach: f64, w: usize, h: usize) -> bool {
+        let (x, y) = self.to_px(p);
+        x + reach > 0.0 && x - reach < w as f64 && y + reach > 0.0 && y - reach < h as f64
+    }
 }
 
-fn front_part(b: &OrientedBox) -> [Vec2; 4] {
-    let c = b.corners(); // front-right, front-left, rear-left, rear-right
+/// The front part of a box given its corners (front-right, front-left,
+/// rear-left, rear-right).
+fn front_part(c: &[Vec2; 4]) -> [Vec2; 4] {
     let t = FRONT_FRACTION;
     [c[0], c[1], c[1] + (c[2] - c[1]) * t, c[0] + (c[3] - c[0]) * t]
 }
 
 /// Renders one birdview into `out` (channels x height x width floats in
 /// [0, 1], channel order as in `spec`). `out.len()` must be `spec.len()`.
+///
+/// The static planes are written whole by the resampling, so only the
+/// other planes are cleared first. Shapes are culled against the image
+/// before any work (an agent's box is turned into corners only when its
+/// circle touches the image), each other agent's corners are made once
+/// for both its box and its front, and the stop lines near the view are
+/// looked up once for the three light planes.
 pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]) {
     assert_eq!(out.len(), spec.len(), "birdview buffer size");
     let frame = EgoFrame::new(spec, &input.ego);
@@ -76,51 +90,66 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
     let view = Aabb { min: input.ego.center, max: input.ego.center }.expanded(radius);
     let (w, h) = (spec.width as usize, spec.height as usize);
     let plane_len = w * h;
+    let index_of = |want: Channel| spec.channels.iter().position(|c| *c == want);
 
     let mut static_planes: [Option<usize>; 2] = [None, None];
     for (k, ch) in spec.channels.iter().enumerate() {
-        let base = k * plane_len;
-        let data = &mut out[base..base + plane_len];
-        if !matches!(ch, Channel::DrivableArea | Channel::LaneBoundaries) {
-            data.iter_mut().for_each(|v| *v = 0.0);
-        }
-        let mut plane = Plane { data, width: w, height: h };
         match ch {
-            Channel::DrivableArea => static_planes[0] = Some(base),
-            Channel::LaneBoundaries => static_planes[1] = Some(base),
-            Channel::Ego => plane.fill_convex(&frame.quad(input.ego.corners()), 1.0),
-            Channel::OtherAgents => {
-                for o in input.others.iter().filter(|o| (o.center - input.ego.center).norm() < radius + o.length) {
-                    plane.fill_convex(&frame.quad(o.corners()), 1.0);
-                }
+            Channel::DrivableArea => static_planes[0] = Some(k * plane_len),
+            Channel::LaneBoundaries => static_planes[1] = Some(k * plane_len),
+            _ => crate::render::simd::clear(&mut out[k * plane_len..(k + 1) * plane_len]),
+        }
+    }
+    fn plane_at(out: &mut [f32], k: usize, w: usize, h: usize) -> Plane<'_> {
+        Plane { data: &mut out[k * w * h..(k + 1) * w * h], width: w, height: h }
+    }
+    macro_rules! plane {
+        ($k:expr) => {
+            plane_at(out, $k, w, h)
+        };
+    }
+    let (ego_k, fronts_k, others_k) = (index_of(Channel::Ego), index_of(Channel::AgentFronts), index_of(Channel::OtherAgents));
+    if let Some(k) = ego_k {
+        plane!(k).fill_convex(&frame.quad(input.ego.corners()), 1.0);
+    }
+    if let Some(k) = fronts_k {
+        plane!(k).fill_convex(&frame.quad(front_part(&input.ego.corners())), 1.0);
+    }
+    if others_k.is_some() || fronts_k.is_some() {
+        for o in input.others {
+            // The box lies within half its diagonal of its centre; coverage
+            // reaches half a pixel beyond it.
+            let reach = 0.5 * (o.length * o.length + o.width * o.width).sqrt() * frame.inv_mpp + 1.0;
+            if !frame.touches_image(o.center, reach, w, h) {
+                continue;
             }
-            Channel::AgentFronts => {
-                plane.fill_convex(&frame.quad(front_part(&input.ego)), 1.0);
-                for o in input.others.iter().filter(|o| (o.center - input.ego.center).norm() < radius + o.length) {
-                    plane.fill_convex(&frame.quad(front_part(o)), 1.0);
-                }
+            let corners = o.corners();
+            if let Some(k) = others_k {
+                plane!(k).fill_convex(&frame.quad(corners), 1.0);
             }
-            Channel::Waypoint => {
-                if let Some(wp) = input.waypoint {
-                    let (cx, cy) = frame.to_px(wp);
-                    plane.fill_disc(cx, cy, input.waypoint_radius * frame.inv_mpp, 1.0);
-                }
+            if let Some(k) = fronts_k {
+                plane!(k).fill_convex(&frame.quad(front_part(&corners)), 1.0);
             }
-            Channel::LightRed | Channel::LightYellow | Channel::LightGreen => {
-                let want = match ch {
-                    Channel::LightRed => LightState::Red,
-                    Channel::LightYellow => LightState::Yellow,
-                    _ => LightState::Green,
-                };
-                for s in input.map.stop_lines_near(&view) {
-                    if input.light_states.get(s.light).copied().unwrap_or_default() != want {
-                        continue;
-                    }
-                    let along = (s.b - s.a).normalized();
-                    let across = along.perp() * (STOP_LINE_THICKNESS_M * 0.5);
-                    plane.fill_convex(&frame.quad([s.a - across, s.b - across, s.b + across, s.a + across]), 1.0);
-                }
+        }
+    }
+    if let Some(k) = index_of(Channel::Waypoint) {
+        if let Some(wp) = input.waypoint {
+            let (cx, cy) = frame.to_px(wp);
+            plane!(k).fill_disc(cx, cy, input.waypoint_radius * frame.inv_mpp, 1.0);
+        }
+    }
+    let lights = [(LightState::Red, index_of(Channel::LightRed)), (LightState::Yellow, index_of(Channel::LightYellow)), (LightState::Green, index_of(Channel::LightGreen))];
+    if lights.iter().any(|(_, k)| k.is_some()) {
+        for s in input.map.stop_lines_near(&view) {
+            let state = input.light_states.get(s.light).copied().unwrap_or_default();
+            let Some(k) = lights.iter().find(|(want, _)| *want == state).and_then(|(_, k)| *k) else { continue };
+            let reach = 0.5 * ((s.b - s.a).norm() + STOP_LINE_THICKNESS_M) * frame.inv_mpp + 1.0;
+            if !frame.touches_image((s.a + s.b) * 0.5, reach, w, h) {
+                continue;
             }
+            let along = (s.b - s.a).normalized();
+            let across = along.perp() * (STOP_LINE_THICKNESS_M * 0.5);
+            plane!(k).fill_convex(&frame.quad([s.a - across, s.b - across, s.b + across, s.a + across]), 1.0);
         }
     }
     if static_planes.iter().any(|p| p.is_some()) {
@@ -134,7 +163,7 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCac
     let Some(window) = TileWindow::new(map, tiles, style, view) else {
         // Nothing of the map in view: the static planes are empty.
         for b in planes.iter().flatten() {
-            out[*b..*b + spec.plane_len()].iter_mut().for_each(|v| *v = 0.0);
+            crate::render::simd::clear(&mut out[*b..*b + spec.plane_len()]);
         }
         return;
     };
@@ -146,8 +175,5 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCac
     let start = frame.center + frame.forward * f0 + frame.left * l0;
     let step_col = frame.left * -mpp;
     let step_row = frame.forward * -mpp;
-    for row in 0..h {
-        let at = |plane: Option<usize>| plane.map(|b| b + row * w);
-        window.sample_row(start + step_row * row as f64, step_col, out, at(planes[0]), at(planes[1]), w);
-    }
+    window.sample_rows(start, step_col, step_row, out, planes[0], planes[1], w, h);
 }

@@ -9,6 +9,7 @@
 pub mod birdview;
 pub mod coverage;
 pub mod fit;
+pub mod simd;
 pub mod spec;
 pub mod tiles;
 pub mod topdown;

@@ -14,6 +14,7 @@ use std::sync::{Arc, Mutex, RwLock, Weak};
 use tiny_skia::{FillRule, Mask, PathBuilder, Stroke, StrokeDash, Transform};
 
 use crate::geometry::{Aabb, Vec2};
+use crate::map::index::BuildCellHasher;
 use crate::map::{BoundaryKind, Map};
 
 /// Tile side in texels (a power of two: texel -> tile is a shift).
@@ -54,7 +55,7 @@ struct TileKey {
 /// [`TileCache::for_map`]).
 #[derive(Debug, Default)]
 pub struct TileCache {
-    tiles: RwLock<HashMap<TileKey, Arc<Tile>>>,
+    tiles: RwLock<HashMap<TileKey, Arc<Tile>, BuildCellHasher>>,
 }
 
 /// The shared cache of every map that a scene has rendered: one entry per
@@ -278,22 +279,74 @@ impl TileWindow {
     /// Samples both layers along a row of pixels: starts at world point
     /// `start`, moves by `step` per pixel, and writes pixel k of the drivable
     /// and boundary layers to `out[drivable_at + k]` and `out[lines_at + k]`
-    /// (each only when given).
-    /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
-    /// free of divisions and float rounding calls.
+    /// (each only when given). [`TileWindow::sample_rows`] for one row.
     pub fn sample_row(&self, start: Vec2, step: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize) {
-        const FRAC: f64 = 65536.0;
-        const TO_UNIT: f32 = 1.0 / 255.0;
+        self.sample_rows(start, step, Vec2::default(), out, drivable_at, lines_at, len, 1);
+    }
+
+    /// Samples `rows` rows of `len` pixels: row r starts at
+    /// `start + step_row * r` and moves by `step` per pixel, and its pixel k
+    /// goes to `out[drivable_at + r len + k]` and `out[lines_at + r len + k]`
+    /// (each plane only when given).
+    ///
+    /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
+    /// free of divisions and float rounding calls; pixel k of a row sits at
+    /// exactly `u0 + k du`, so the AVX2 path (eight pixels of one tile at a
+    /// time, [`crate::render::simd`]) and the scalar path give the same
+    /// pixels, bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_rows(&self, start: Vec2, step: Vec2, step_row: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize, rows: usize) {
+        let Some(n) = len.checked_mul(rows) else { panic!("sample_rows size") };
+        for at in [drivable_at, lines_at].into_iter().flatten() {
+            assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_rows output range");
+        }
+        #[cfg(target_arch = "x86_64")]
+        if crate::render::simd::avx2() && len >= 8 && self.fixed_row(start, step).fits_lanes() && self.fixed_row(start + step_row * rows as f64, step).fits_lanes() {
+            let rows_at = RowsAt { start, step, step_row, drivable_at, lines_at, len, rows };
+            // SAFETY: AVX2 is there; the output ranges were checked above.
+            unsafe {
+                match (drivable_at.is_some(), lines_at.is_some()) {
+                    (true, true) => self.sample_rows_avx2::<true, true>(rows_at, out),
+                    (true, false) => self.sample_rows_avx2::<true, false>(rows_at, out),
+                    (false, true) => self.sample_rows_avx2::<false, true>(rows_at, out),
+                    (false, false) => {}
+                }
+            }
+            return;
+        }
+        self.sample_rows_scalar(start, step, step_row, out, drivable_at, lines_at, len, rows);
+    }
+
+    /// The scalar path alone (tests compare it with [`TileWindow::sample_rows`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_rows_scalar(&self, start: Vec2, step: Vec2, step_row: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize, rows: usize) {
+        for r in 0..rows {
+            let row = self.fixed_row(start + step_row * r as f64, step);
+            let at = |p: Option<usize>| p.map(|b| b + r * len);
+            self.sample_scalar(row, out, at(drivable_at), at(lines_at), 0, len);
+        }
+    }
+
+    fn fixed_row(&self, start: Vec2, step: Vec2) -> FixedRow {
         let inv = 1.0 / self.style.texel;
-        let mut u = ((start.x * inv - 0.5) * FRAC).round() as i64;
-        let mut v = ((start.y * inv - 0.5) * FRAC).round() as i64;
-        let du = (step.x * inv * FRAC).round() as i64;
-        let dv = (step.y * inv * FRAC).round() as i64;
+        FixedRow {
+            u0: round_i64((start.x * inv - 0.5) * FRAC),
+            v0: round_i64((start.y * inv - 0.5) * FRAC),
+            du: round_i64(step.x * inv * FRAC),
+            dv: round_i64(step.y * inv * FRAC),
+        }
+    }
+
+    /// Pixels k0..k1 of the row, one at a time.
+    fn sample_scalar(&self, row: FixedRow, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, k0: usize, k1: usize) {
+        const TO_UNIT: f32 = 1.0 / 255.0;
+        let mut u = row.u0.wrapping_add((k0 as i64).wrapping_mul(row.du));
+        let mut v = row.v0.wrapping_add((k0 as i64).wrapping_mul(row.dv));
         // Consecutive pixels mostly stay in one tile: look it up only on change.
         let mask = TILE as i64 - 1;
         let mut cur_tile = (i64::MIN, i64::MIN);
         let mut cur: Option<&[u16]> = None;
-        for k in 0..len {
+        for k in k0..k1 {
             let (iu, iv) = (u >> 16, v >> 16);
             let key = (iu >> TILE_SHIFT, iv >> TILE_SHIFT);
             if key != cur_tile {
@@ -329,8 +382,242 @@ impl TileWindow {
             if let Some(l) = lines_at {
                 out[l + k] = b;
             }
-            u += du;
-            v += dv;
+            u = u.wrapping_add(row.du);
+            v = v.wrapping_add(row.dv);
+        }
+    }
+
+    /// Each row is cut where it crosses a tile edge (tile indices are
+    /// monotone along a row, so the crossings follow from one division per
+    /// axis); each piece goes through the AVX2 kernel eight pixels at a
+    /// time with no checks between, its tile-local coordinates advancing as
+    /// vectors. A piece's last block ends at the piece's end, redoing a few
+    /// pixels (the same values again); pieces under eight pixels (a row
+    /// passing a tile corner) take the scalar path. `LO`/`HI`: whether the
+    /// drivable / boundary plane is wanted.
+    ///
+    /// # Safety
+    /// AVX2 must be there; `at + len rows <= out.len()` for each given output;
+    /// `len >= 8`; every row's fixed-point coordinates `fits_lanes`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sample_rows_avx2<const LO: bool, const HI: bool>(&self, at: RowsAt, out: &mut [f32]) {
+        use crate::render::simd;
+        use std::arch::x86_64::*;
+        const TILE_FIXED: u32 = 16 + TILE_SHIFT; // fixed point -> tile index
+        let len = at.len;
+        let first = self.fixed_row(at.start, at.step);
+        let (du, dv) = (first.du, first.dv); // the same for every row
+        // SAFETY (here and below): AVX2 is there (the caller's promise).
+        let (lane_du, lane_dv) = unsafe { (simd::lanes(du as i32), simd::lanes(dv as i32)) };
+        let (step_u8, step_v8) = (_mm256_set1_epi32((8 * du) as i32), _mm256_set1_epi32((8 * dv) as i32));
+        let base = out.as_mut_ptr();
+        // The first pixel after k (at fixed-point a + k d) whose tile index
+        // along this axis differs from pixel k's, or usize::MAX.
+        let next_edge = |a: i64, d: i64, k: usize| -> usize {
+            let p = a + k as i64 * d;
+            let t = p >> TILE_FIXED;
+            let m = match d.signum() {
+                1 => (((t + 1) << TILE_FIXED) - a + d - 1) / d, // first k' with a + k' d >= next tile
+                -1 => (a - (t << TILE_FIXED)) / -d + 1,         // first k' with a + k' d < this tile
+                _ => return usize::MAX,
+            };
+            m.clamp(k as i64 + 1, i64::MAX) as usize
+        };
+        for r in 0..at.rows {
+            let row = self.fixed_row(at.start + at.step_row * r as f64, at.step);
+            let (d_at, l_at) = (at.drivable_at.map(|b| b + r * len), at.lines_at.map(|b| b + r * len));
+            let (d0, l0) = (d_at.unwrap_or(0), l_at.unwrap_or(0));
+            let mut k = 0;
+            while k < len {
+                let end = next_edge(row.u0, du, k).min(next_edge(row.v0, dv, k)).min(len);
+                if end - k < 8 {
+                    // Under eight pixels in this tile (a row passing near a tile
+                    // corner, or a row's short end): the scalar path.
+                    self.sample_scalar(row, out, d_at, l_at, k, end);
+                    k = end;
+                    continue;
+                }
+                // Pixels k..end lie in one tile; blocks start at k, and the last
+                // one ends at `end` (moved back over pixels done already: they
+                // get the same values again).
+                let (ua, va) = (row.u0 + k as i64 * du, row.v0 + k as i64 * dv);
+                let (org_u, org_v) = ((ua >> TILE_FIXED) << TILE_FIXED, (va >> TILE_FIXED) << TILE_FIXED);
+                let cur = self.tile_at(ua >> 16, va >> 16);
+                let (lu0, lv0) = ((ua - org_u) as i32, (va - org_v) as i32);
+                let mut lu = _mm256_add_epi32(_mm256_set1_epi32(lu0), lane_du);
+                let mut lv = _mm256_add_epi32(_mm256_set1_epi32(lv0), lane_dv);
+                let mut lo = base.wrapping_add(d0 + k);
+                let mut hi = base.wrapping_add(l0 + k);
+                let blocks = (end - k) / 8;
+                // SAFETY of every block below: its eight pixels lie in this tile
+                // (k <= first, last < end) and in the row: 8 floats at lo and hi.
+                let one = |lu: __m256i, lv: __m256i, lo: *mut f32, hi: *mut f32| match cur {
+                    Some(t) => unsafe { simd::bilinear8(t, lu, lv, LO.then_some(lo), HI.then_some(hi)) },
+                    None => unsafe {
+                        let z = _mm256_setzero_ps();
+                        if LO {
+                            _mm256_storeu_ps(lo, z);
+                        }
+                        if HI {
+                            _mm256_storeu_ps(hi, z);
+                        }
+                    },
+                };
+                for _ in 0..blocks {
+                    one(lu, lv, lo, hi);
+                    lu = _mm256_add_epi32(lu, step_u8);
+                    lv = _mm256_add_epi32(lv, step_v8);
+                    lo = lo.wrapping_add(8);
+                    hi = hi.wrapping_add(8);
+                }
+                if (end - k) % 8 != 0 {
+                    // The last block, ending at `end`.
+                    let back = (end - 8 - k) as i32;
+                    let lu = _mm256_add_epi32(_mm256_set1_epi32(lu0 + back * du as i32), lane_du);
+                    let lv = _mm256_add_epi32(_mm256_set1_epi32(lv0 + back * dv as i32), lane_dv);
+                    one(lu, lv, base.wrapping_add(d0 + end - 8), base.wrapping_add(l0 + end - 8));
+                }
+                k = end;
+            }
+        }
+    }
+}
+
+/// The rows [`TileWindow::sample_rows`] samples, and where they go.
+#[derive(Clone, Copy)]
+#[allow(dead_code)]
+struct RowsAt {
+    start: Vec2,
+    step: Vec2,
+    step_row: Vec2,
+    drivable_at: Option<usize>,
+    lines_at: Option<usize>,
+    len: usize,
+    rows: usize,
+}
+
+/// 16.16 fixed-point texel coordinates of a row's first pixel and the step.
+#[derive(Clone, Copy)]
+struct FixedRow {
+    u0: i64,
+    v0: i64,
+    du: i64,
+    dv: i64,
+}
+
+const FRAC: f64 = 65536.0;
+
+impl FixedRow {
+    /// Whether eight lanes of steps fit the kernel's 32-bit tile-local
+    /// coordinates and no position of the row comes near overflow (true
+    /// for any sane raster: a birdview pixel is two texels).
+    #[allow(dead_code)]
+    fn fits_lanes(&self) -> bool {
+        const LIM: i64 = 1 << 24;
+        const POS: i64 = 1 << 60;
+        self.du.abs() < LIM && self.dv.abs() < LIM && self.u0.abs() < POS && self.v0.abs() < POS
+    }
+}
+
+/// `x.round() as i64` (half away from zero, saturating, NaN to 0) without a
+/// call into libm's `round` (x86-64's baseline has no rounding instruction).
+#[inline]
+fn round_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if !(x.abs() < (1u64 << 52) as f64) {
+        return t; // an integer already (or NaN, or out of range: saturated)
+    }
+    let f = x - t as f64; // exact
+    if f >= 0.5 {
+        t + 1
+    } else if f <= -0.5 {
+        t - 1
+    } else {
+        t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::{LaneBoundary, LoadOptions, MapParts};
+
+    /// A deterministic stream of floats in [0, 1).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// Roads crossing at odd angles, solid and dashed lines, and holes: every
+    /// kind of texel neighbourhood, over several tiles.
+    fn map() -> Map {
+        let mut parts = MapParts::default();
+        let mut rng = Lcg(7);
+        for _ in 0..12 {
+            let (x, y, a) = (rng.next() * 120.0 - 20.0, rng.next() * 120.0 - 20.0, rng.next() * 6.3);
+            let (d, n) = (Vec2::from_angle(a) * 60.0, Vec2::from_angle(a).perp() * (2.0 + rng.next() * 6.0));
+            let c = Vec2::new(x, y);
+            parts.drivable.push(vec![c - d - n, c + d - n, c + d + n, c - d - n * 0.2, c - d + n]);
+            let kind = if rng.next() < 0.5 { BoundaryKind::Solid } else { BoundaryKind::Dashed };
+            parts.boundaries.push(LaneBoundary { points: vec![c - d, c + d * 0.3 + n * 0.4, c + d], kind });
+        }
+        Map::new(parts, "test", &LoadOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn simd_and_scalar_resampling_agree_bit_for_bit() {
+        let map = map();
+        let cache = TileCache::default();
+        let style = TileStyle::for_birdview(0.6);
+        let mut rng = Lcg(11);
+        let mut checked = 0;
+        for case in 0..300 {
+            let centre = Vec2::new(rng.next() * 140.0 - 30.0, rng.next() * 140.0 - 30.0);
+            let a = rng.next() * std::f64::consts::TAU;
+            // The birdview's steps (0.6 m) and odd ones: a long row, a short one.
+            let mpp = if case % 3 == 0 { 0.6 } else { 0.05 + rng.next() * 1.2 };
+            let (len, rows) = [(64, 64), (13, 5), (8, 3), (5, 2), (100, 7)][case % 5];
+            let step = Vec2::from_angle(a) * mpp;
+            let step_row = Vec2::from_angle(a).perp() * mpp;
+            let start = centre - step * (len as f64 / 2.0) - step_row * (rows as f64 / 2.0);
+            let view = Aabb { min: centre, max: centre }.expanded((len + rows) as f64 * mpp);
+            let Some(window) = TileWindow::new(&map, &cache, style, &view) else { continue };
+            let n = len * rows;
+            for (d, l) in [(Some(0), Some(n)), (Some(n), None), (None, Some(0))] {
+                let mut fast = vec![-1.0f32; 2 * n];
+                let mut slow = vec![-1.0f32; 2 * n];
+                window.sample_rows(start, step, step_row, &mut fast, d, l, len, rows);
+                window.sample_rows_scalar(start, step, step_row, &mut slow, d, l, len, rows);
+                let same = fast.iter().zip(&slow).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "case {case} ({len}x{rows}, {mpp} m, planes {d:?} {l:?})");
+            }
+            checked += 1;
+        }
+        assert!(checked > 200, "{checked}");
+        assert!(cache.len() > 4, "the views cross tiles");
+        // and the pictures are not trivial
+        let window = TileWindow::new(&map, &cache, style, &Aabb { min: Vec2::new(0.0, 0.0), max: Vec2::new(80.0, 80.0) }).unwrap();
+        let mut out = vec![0.0f32; 2 * 64 * 64];
+        window.sample_rows(Vec2::new(10.0, 10.0), Vec2::new(0.6, 0.0), Vec2::new(0.0, 0.6), &mut out, Some(0), Some(4096), 64, 64);
+        let mixed = out.iter().filter(|v| **v > 0.0 && **v < 1.0).count();
+        assert!(mixed > 200 && out[..4096].iter().any(|v| *v == 1.0) && out[4096..].iter().any(|v| *v > 0.5), "{mixed}");
+    }
+
+    #[test]
+    fn round_i64_is_f64_round() {
+        let mut rng = Lcg(3);
+        let mut xs = vec![0.5, -0.5, 1.5, -1.5, 2.5, 0.49999999999999994, -0.49999999999999994, 4503599627370495.5, 4503599627370497.0, 1e300, -1e300, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0, -0.0];
+        for _ in 0..10_000 {
+            let e = (rng.next() * 60.0) as i32;
+            xs.push((rng.next() - 0.5) * 2f64.powi(e));
+            xs.push(((rng.next() - 0.5) * 2f64.powi(e)).round() + 0.5);
+        }
+        for x in xs {
+            assert_eq!(round_i64(x), x.round() as i64, "{x}");
         }
     }
 }

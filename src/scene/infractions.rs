@@ -1,10 +1,11 @@
 //! Per-step infraction checks: collisions, off-road, red-light violations,
 //! and the events of their first steps.
 
-use crate::geometry::{OrientedBox, Vec2};
+use crate::geometry::{Aabb, OrientedBox, Vec2};
 use crate::map::{LightState, Map};
 use crate::scene::agent::{Agent, Infractions};
 use crate::scene::events::{Event, EventKind};
+use crate::scene::neighbours::AgentGrid;
 
 /// An agent is off road when part of its box lies more than this far (metres)
 /// outside the drivable area (TorchDriveEnv's threshold).
@@ -48,23 +49,25 @@ pub fn check_all(map: &Map, lights: &[LightState], agents: &mut [&mut Agent], st
     }
 }
 
-/// For each box, the ids of the boxes it overlaps, ascending. Sweep along x
-/// so only boxes whose x-extents meet are tested.
+/// For each box, the ids of the boxes it overlaps, ascending. A grid over
+/// the boxes' centres with cells the size of the largest box gives each box
+/// the few others near it (O(N) for a scene, crowded or not, where a sweep
+/// along x tested every pair whose x-extents meet).
 fn collisions(ids: &[u64], shapes: &[OrientedBox]) -> Vec<Vec<u64>> {
-    let boxes: Vec<_> = shapes.iter().map(|s| s.aabb()).collect();
-    let mut order: Vec<usize> = (0..shapes.len()).collect();
-    order.sort_by(|&a, &b| boxes[a].min.x.total_cmp(&boxes[b].min.x));
+    let boxes: Vec<Aabb> = shapes.iter().map(|s| s.aabb()).collect();
+    let centres: Vec<Vec2> = boxes.iter().map(|b| (b.min + b.max) * 0.5).collect();
+    // Half the largest extent: two boxes whose extents meet have centres at
+    // most this much beyond each other's box.
+    let reach = boxes.iter().map(|b| (b.max.x - b.min.x).max(b.max.y - b.min.y) * 0.5).fold(0.0f64, f64::max);
+    let grid = AgentGrid::new(&centres, (2.0 * reach).max(1.0));
     let mut hit: Vec<Vec<u64>> = vec![Vec::new(); shapes.len()];
-    for (pos, &i) in order.iter().enumerate() {
-        for &j in &order[pos + 1..] {
-            if boxes[j].min.x > boxes[i].max.x {
-                break;
-            }
-            if boxes[i].intersects(&boxes[j]) && shapes[i].overlaps(&shapes[j]) {
+    for i in 0..shapes.len() {
+        grid.for_each_in(&boxes[i].expanded(reach), |j| {
+            if j > i && boxes[i].intersects(&boxes[j]) && shapes[i].overlaps(&shapes[j]) {
                 hit[i].push(ids[j]);
                 hit[j].push(ids[i]);
             }
-        }
+        });
     }
     for h in &mut hit {
         h.sort_unstable();
@@ -105,4 +108,35 @@ fn stop_lines_crossed(map: &Map, lights: &[LightState], shape: &OrientedBox, bef
         kept.push((a, b));
     }
     (now, red)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn collisions_match_every_pair_tested() {
+        let mut x = 21u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Spread out, crowded, one long box among small ones, coincident boxes.
+        for (n, side, long) in [(0usize, 1.0, false), (1, 1.0, false), (300, 400.0, false), (400, 30.0, false), (200, 60.0, true), (20, 0.0, false)] {
+            let shapes: Vec<OrientedBox> = (0..n)
+                .map(|i| OrientedBox {
+                    center: Vec2::new(next() * side, next() * side),
+                    heading: next() * 6.3,
+                    length: if long && i == 7 { 45.0 } else { 2.0 + next() * 4.0 },
+                    width: 1.0 + next() * 1.5,
+                })
+                .collect();
+            let ids: Vec<u64> = (0..n as u64).map(|i| 10 + 3 * i).collect();
+            let got = collisions(&ids, &shapes);
+            for i in 0..n {
+                let want: Vec<u64> = (0..n).filter(|&j| j != i && shapes[i].overlaps(&shapes[j])).map(|j| ids[j]).collect();
+                assert_eq!(got[i], want, "n {n} side {side}: box {i}");
+            }
+        }
+    }
 }

@@ -6,6 +6,7 @@ pub mod agent;
 pub mod events;
 mod host_action;
 pub mod infractions;
+pub mod neighbours;
 pub mod noise;
 pub mod timing;
 
@@ -33,6 +34,10 @@ pub const MAX_WAYPOINTS: usize = 100_000;
 pub const MAX_AGENTS: usize = 100_000;
 /// Coordinates farther than this from the origin are refused (metres).
 pub const MAX_COORDINATE: f64 = 1.0e7;
+/// The step renders and runs the model for at most this many agents at a
+/// time, so that memory stays bounded at any agent count (a birdview is
+/// 147 KiB: 1024 of them are 151 MiB, 100,000 would be 14 GiB).
+pub const MODEL_CHUNK: usize = 1024;
 
 /// Scene-wide settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -75,6 +80,23 @@ struct Scratch {
     target: Vec<f32>,
     mask: Vec<f32>,
     others: Vec<OrientedBox>,
+    /// Every agent's box, in id order, and the grid over their centres:
+    /// made once per step (or batch of birdviews) for the neighbour lookups.
+    near: Near,
+    /// The model's outputs of all chunks, applied once every chunk ran.
+    actions: Vec<f32>,
+    next_recurrent: Vec<f32>,
+}
+
+/// Agents' boxes by index (id order) and a grid over their centres.
+#[derive(Default)]
+struct Near {
+    ids: Vec<u64>,
+    shapes: Vec<OrientedBox>,
+    centres: Vec<Vec2>,
+    grid: neighbours::AgentGrid,
+    /// The longest box: the view's reach grows by it.
+    max_length: f64,
 }
 
 pub use timing::StepTimings;
@@ -310,22 +332,53 @@ impl Scene {
         self.agent(id)?;
         let mut others = std::mem::take(&mut self.scratch.others);
         self.gather_others(id, &mut others);
+        self.render_one(id, &others, out);
+        self.scratch.others = others;
+        Ok(())
+    }
+
+    /// Renders the birdviews of `ids` one after the other into `out`
+    /// (`ids.len()` x `raster().len()` floats, exactly). The same pictures as
+    /// [`Scene::render_birdview`] for each, with one neighbour grid for all.
+    /// On error `out` is unchanged.
+    pub fn render_birdviews(&mut self, ids: &[u64], out: &mut [f32]) -> Result<()> {
+        let per = self.raster.len();
+        let need = ids.len().checked_mul(per).ok_or_else(|| Error::invalid(format!("{} birdviews overflow the address space", ids.len())))?;
+        if out.len() < need {
+            return Err(Error::new(ErrorKind::BufferTooSmall, format!("birdview buffer holds {} floats, {} birdviews need {need}", out.len(), ids.len())));
+        }
+        if out.len() != need {
+            return Err(Error::invalid(format!("birdview buffer holds {} floats, {} birdviews need exactly {need}", out.len(), ids.len())));
+        }
+        for id in ids {
+            self.agent(*id)?;
+        }
+        let mut s = std::mem::take(&mut self.scratch);
+        self.index_neighbours(&mut s.near);
+        for (k, id) in ids.iter().enumerate() {
+            self.gather_near(&s.near, *id, &mut s.others);
+            self.render_one(*id, &s.others, &mut out[k * per..(k + 1) * per]);
+        }
+        self.scratch = s;
+        Ok(())
+    }
+
+    fn render_one(&self, id: u64, others: &[OrientedBox], out: &mut [f32]) {
         let a = &self.agents[&id];
         let input = BirdviewInput {
             map: &self.map,
             tiles: &self.tiles,
             ego: a.shape(),
-            others: &others,
+            others,
             waypoint: a.current_waypoint(),
             waypoint_radius: self.rules.waypoint_radius,
             light_states: &self.lights,
         };
         render_birdview(&self.raster, &input, out);
-        self.scratch.others = others;
-        Ok(())
     }
 
-    /// The boxes of every agent but `ego` that may appear in its view.
+    /// The boxes of every agent but `ego` that may appear in its view (one
+    /// view: a scan; many views use [`Scene::gather_near`]).
     fn gather_others(&self, ego: u64, out: &mut Vec<OrientedBox>) {
         out.clear();
         let Some(e) = self.agents.get(&ego) else { return };
@@ -340,6 +393,42 @@ impl Scene {
                 out.push(a.shape());
             }
         }
+    }
+
+    /// Indexes every agent's box for [`Scene::gather_near`]: cells of half a
+    /// view's reach, so a view looks at some 5 x 5 cells.
+    fn index_neighbours(&self, near: &mut Near) {
+        near.ids.clear();
+        near.shapes.clear();
+        near.centres.clear();
+        near.max_length = 0.0;
+        for a in self.agents.values() {
+            near.ids.push(a.id);
+            near.shapes.push(a.shape());
+            near.centres.push(Vec2::new(a.state.x, a.state.y));
+            near.max_length = near.max_length.max(a.config.length);
+        }
+        near.grid.rebuild(&near.centres, self.raster.view_radius() * 0.5);
+    }
+
+    /// [`Scene::gather_others`] through the grid: the same boxes (in another
+    /// order, which the renderer's max-combination does not see).
+    fn gather_near(&self, near: &Near, ego: u64, out: &mut Vec<OrientedBox>) {
+        out.clear();
+        let Some(e) = self.agents.get(&ego) else { return };
+        let reach = self.raster.view_radius();
+        let c = Vec2::new(e.state.x, e.state.y);
+        let area = crate::geometry::Aabb { min: c, max: c }.expanded(reach + near.max_length);
+        near.grid.for_each_in(&area, |i| {
+            if near.ids[i] == ego {
+                return;
+            }
+            let d = near.centres[i] - c;
+            let r = reach + near.shapes[i].length;
+            if d.x * d.x + d.y * d.y <= r * r {
+                out.push(near.shapes[i]);
+            }
+        });
     }
 
     /// Advances the scene by one step of `rules().dt` seconds. On error nothing changes.
@@ -403,7 +492,10 @@ impl Scene {
         self.record_events
     }
 
-    /// Renders, runs the model and moves the model-driven agents.
+    /// Renders, runs the model and moves the model-driven agents. Every
+    /// birdview shows the states before the step; agents are rendered and
+    /// run through the model [`MODEL_CHUNK`] at a time (bounded memory), and
+    /// moved once every chunk has run (on error nothing moves).
     fn drive(&mut self, driven: &[u64], timings: &mut StepTimings) -> Result<()> {
         let model = self.model.clone().ok_or_else(|| {
             Error::new(ErrorKind::NoModel, "the scene has no model, so it cannot step model-driven agents (make them host-driven or give the scene a model)")
@@ -412,55 +504,72 @@ impl Scene {
         let n = driven.len();
         let (px, r, z) = (self.raster.len(), spec.recurrent_size, spec.latent_size);
         timings.model_agents = n;
-        let t0 = Stopwatch::start();
         let mut s = std::mem::take(&mut self.scratch);
-        s.birdview.resize(n * px, 0.0);
-        s.recurrent.resize(n * r, 0.0);
-        s.noise.resize(n * z, 0.0);
-        s.speed.resize(n, 0.0);
-        s.target.resize(n, 0.0);
-        s.mask.resize(n, 0.0);
-        for (k, id) in driven.iter().enumerate() {
-            self.gather_others(*id, &mut s.others);
-            let a = &self.agents[id];
-            let input = BirdviewInput {
-                map: &self.map,
-                tiles: &self.tiles,
-                ego: a.shape(),
-                others: &s.others,
-                waypoint: a.current_waypoint(),
-                waypoint_radius: self.rules.waypoint_radius,
-                light_states: &self.lights,
-            };
-            render_birdview(&self.raster, &input, &mut s.birdview[k * px..(k + 1) * px]);
-            s.recurrent[k * r..(k + 1) * r].copy_from_slice(&a.recurrent);
-            noise::latent_noise(self.config.seed, *id, self.steps, &mut s.noise[k * z..(k + 1) * z]);
-            s.speed[k] = a.state.speed as f32;
-            s.target[k] = a.target_speed.unwrap_or(0.0) as f32;
-            s.mask[k] = a.target_speed.is_some() as u8 as f32;
-        }
+        let t0 = Stopwatch::start();
+        self.index_neighbours(&mut s.near);
         (timings.render, timings.render_cpu) = t0.elapsed();
-        let t1 = Stopwatch::start();
-        let result = model.run(&StepInputs {
-            n,
-            birdview: &s.birdview,
-            recurrent_state: &s.recurrent,
-            latent_noise: &s.noise,
-            speed: &s.speed,
-            target_speed: &s.target,
-            target_speed_mask: &s.mask,
-        });
-        (timings.model, timings.model_cpu) = t1.elapsed();
-        self.scratch = s;
-        let out = result?;
+        s.actions.clear();
+        s.next_recurrent.clear();
+        let mut result = Ok(());
+        for chunk in driven.chunks(MODEL_CHUNK) {
+            let m = chunk.len();
+            let t0 = Stopwatch::start();
+            s.birdview.resize(m * px, 0.0);
+            s.recurrent.resize(m * r, 0.0);
+            s.noise.resize(m * z, 0.0);
+            s.speed.resize(m, 0.0);
+            s.target.resize(m, 0.0);
+            s.mask.resize(m, 0.0);
+            for (k, id) in chunk.iter().enumerate() {
+                self.gather_near(&s.near, *id, &mut s.others);
+                self.render_one(*id, &s.others, &mut s.birdview[k * px..(k + 1) * px]);
+                let a = &self.agents[id];
+                s.recurrent[k * r..(k + 1) * r].copy_from_slice(&a.recurrent);
+                noise::latent_noise(self.config.seed, *id, self.steps, &mut s.noise[k * z..(k + 1) * z]);
+                s.speed[k] = a.state.speed as f32;
+                s.target[k] = a.target_speed.unwrap_or(0.0) as f32;
+                s.mask[k] = a.target_speed.is_some() as u8 as f32;
+            }
+            let (w, c) = t0.elapsed();
+            timings.render += w;
+            timings.render_cpu += c;
+            let t1 = Stopwatch::start();
+            let out = model.run(&StepInputs {
+                n: m,
+                birdview: &s.birdview,
+                recurrent_state: &s.recurrent,
+                latent_noise: &s.noise,
+                speed: &s.speed,
+                target_speed: &s.target,
+                target_speed_mask: &s.mask,
+            });
+            let (w, c) = t1.elapsed();
+            timings.model += w;
+            timings.model_cpu += c;
+            match out {
+                Ok(o) => {
+                    s.actions.extend_from_slice(&o.action);
+                    s.next_recurrent.extend_from_slice(&o.next_recurrent_state);
+                }
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+        }
+        if let Err(e) = result {
+            self.scratch = s;
+            return Err(e);
+        }
         let t2 = Stopwatch::start();
         let limits = spec.limits;
         for (k, id) in driven.iter().enumerate() {
             let a = self.agents.get_mut(id).expect("driven ids come from the map");
-            let action = limits.clamp(Action { acceleration: out.action[2 * k] as f64, steering: out.action[2 * k + 1] as f64 });
+            let action = limits.clamp(Action { acceleration: s.actions[2 * k] as f64, steering: s.actions[2 * k + 1] as f64 });
             a.state = kinematics::step(a.state, action, a.config.rear_axle_offset, self.rules.dt, limits.max_speed);
-            a.recurrent.copy_from_slice(&out.next_recurrent_state[k * r..(k + 1) * r]);
+            a.recurrent.copy_from_slice(&s.next_recurrent[k * r..(k + 1) * r]);
         }
+        self.scratch = s;
         (timings.kinematics_and_checks, timings.kinematics_and_checks_cpu) = t2.elapsed();
         Ok(())
     }
