@@ -51,7 +51,9 @@ used below), and where it differs:
   (there is no IAIWrapper); here they always run.
 - Ego: a host-action agent (CITRA_CONTROL_MODE_HOST_ACTION): the action is
   integrated by the library's kinematic bicycle with the model's limits, as
-  the model's own actions are.
+  the model's own actions are. With `ego_model=True` the model drives the
+  ego instead (shown its current waypoint; the action is ignored):
+  Control-ITRA's own row beside a policy's.
 - Action: Box([-max_deceleration, -max_steering], [max_acceleration,
   max_steering]) float32 from the model (citra.ModelInfo): acceleration in
   m/s^2 and steering in radians (slip angle at the box centre, positive to
@@ -139,7 +141,9 @@ class WaypointSuiteEnv(gymnasium.Env):
     max_environment_steps, waypoint_bonus, heading_penalty, distance_bonus,
     distance_cutoff, terminated_at_infraction keep its defaults;
     render_mode "rgb_array" gives render() a north-up picture around the ego;
-    topdown=N adds one of N x N pixels to the observation."""
+    topdown=N adds one of N x N pixels to the observation; ego_model=True:
+    the model drives the ego too (shown its current waypoint, the action is
+    ignored): Control-ITRA's own row beside a policy's."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -148,7 +152,7 @@ class WaypointSuiteEnv(gymnasium.Env):
                  waypoint_bonus: float = 100.0, heading_penalty: float = 25.0, distance_bonus: float = 1.0,
                  distance_cutoff: float = 0.5, terminated_at_infraction: bool = True,
                  render_mode: str | None = None, topdown: int | None = None, topdown_meters_per_pixel: float = 0.3,
-                 render_size: int = 512):
+                 render_size: int = 512, ego_model: bool = False):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r}: one of {self.metadata['render_modes']}")
         all_cases = tdv.load_cases(split)
@@ -168,6 +172,7 @@ class WaypointSuiteEnv(gymnasium.Env):
         self.limits = info
         self.channels = tuple(info.raster.channels)
         self.ego_only = bool(ego_only)
+        self.ego_model = bool(ego_model)
         self.traffic_total = int(traffic_total)
         self.max_environment_steps = int(max_environment_steps)
         self.reward_config = dict(waypoint_bonus=float(waypoint_bonus), heading_penalty=float(heading_penalty),
@@ -234,7 +239,8 @@ class WaypointSuiteEnv(gymnasium.Env):
             others = _drop_bad_traffic(m, ego_state, body, others)
 
         self._scene = sc = Scene(m, self.model, seed=int(rng.integers(2 ** 63)))
-        self.ego = sc.add_agent(ego_state, body=body, mode=ControlMode.HOST_ACTION)
+        self.ego = sc.add_agent(ego_state, body=body,
+                                mode=ControlMode.MODEL if self.ego_model else ControlMode.HOST_ACTION)
         for o in others:
             o["id"] = sc.add_agent(o["state"], body=o["body"], mode=o["mode"])
             if o.get("replay") is not None:
@@ -302,7 +308,8 @@ class WaypointSuiteEnv(gymnasium.Env):
         if sc is None:
             raise CitraError(Status.INVALID_ARGUMENT, "call reset() before step()", "citra.gym")
         a = np.asarray(action, dtype=np.float64).reshape(2)
-        sc.set_action(self.ego, float(a[0]), float(a[1]))
+        if not self.ego_model:
+            sc.set_action(self.ego, float(a[0]), float(a[1]))
         self._advance()
         r = sc.agent(self.ego)
         prev = self.ego_state

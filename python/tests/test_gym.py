@@ -126,6 +126,27 @@ def test_vector_envs_step_in_lockstep(lib_available):
     envs.close()
 
 
+def test_with_ego_model_the_model_drives_the_ego_to_its_waypoint(lib_available):
+    """Control-ITRA's own row (python/examples/train_ppo.py): the ego is a
+    model agent shown its current waypoint, the action is ignored."""
+    runs = []
+    for action in ([0.0, 0.0], [-8.0, 0.5]):
+        env = cg.WaypointSuiteEnv("validation", model=str(FIXTURE_MODEL), ego_model=True)
+        env.reset(seed=2, options={"case": 4})
+        assert env._scene.agent(env.ego).mode == citra.ControlMode.MODEL
+        states = []
+        for _ in range(20):
+            obs, r, term, trunc, info = env.step(np.array(action, np.float32))
+            states.append(env.ego_state.copy())
+            if term:
+                break
+        assert env._scene.agent(env.ego).waypoints_total == 1, "its current waypoint, as the plane shows"
+        runs.append(np.array(states))
+        env.close()
+    assert np.array_equal(runs[0], runs[1]), "the action does not matter"
+    assert np.hypot(*(runs[0][-1, :2] - runs[0][0, :2])) > 5.0
+
+
 def test_the_ego_drives_through_the_library_kinematics(fixture_env):
     obs, _ = fixture_env.reset(seed=4, options={"case": 4})
     limits = fixture_env.limits
