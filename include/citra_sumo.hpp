@@ -206,6 +206,9 @@ class CoSim {
   bool take(const std::string& id);
   /// Gives vehicle `id` back to SUMO now; false when it is not driven.
   bool hand_back(const std::string& id);
+  /// Gives every driven car back (before detaching from a simulation that
+  /// goes on: the destructor does not touch SUMO, which may be closed).
+  void hand_back_all();
   bool is_driven(const std::string& id) const;
   std::vector<std::string> driven() const;
   /// Called at every hand-back (after SUMO has the car again).

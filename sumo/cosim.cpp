@@ -437,14 +437,25 @@ struct CoSim::Impl {
         continue;
       }
       // A route SUMO changed (rerouting device, rerouter, a TraCI call) is
-      // followed. Our own exact placement off the route also changes it: to
-      // [previous edge, the edge the car is on], or to the two edges an
-      // internal (junction) lane joins: that is not a reroute.
+      // followed. Our own exact placement off the route also changes it, to
+      // one or two edges around where SUMO mapped the car ([previous edge,
+      // mapped edge], the two edges a junction lane joins, an edge of the
+      // opposite direction): a change to at most two edges that does not end
+      // at the destination, or that ends where the car is, or made while it
+      // is on a junction, is taken as that, not as a reroute.
       auto r = S::Vehicle::getRoute(id);
       if (r != c.route_seen) {
         const std::string road = S::Vehicle::getRoadID(id);
-        const bool ours = !r.empty() && r.size() <= 2 && (r.back() == road || (!road.empty() && road[0] == ':'));
+        const bool ours = !r.empty() && r.size() <= 2 &&
+                          (r.back() != c.destination || r.back() == road || (!road.empty() && road[0] == ':'));
         if (!ours) {
+#ifdef CITRA_SUMO_DEBUG
+          std::fprintf(stderr, "reroute %s on %s:", id.c_str(), road.c_str());
+          for (const auto& e : c.route_seen) std::fprintf(stderr, " %s", e.c_str());
+          std::fprintf(stderr, " ->");
+          for (const auto& e : r) std::fprintf(stderr, " %s", e.c_str());
+          std::fprintf(stderr, "\n");
+#endif
           st.rerouted++;
           c.destination = r.empty() ? "" : r.back();
           if (!plan(id, c)) {
@@ -645,6 +656,10 @@ bool CoSim::hand_back(const std::string& id) {
   if (it == impl_->cars.end() || !it->second.driven) return false;
   impl_->give_back(id, it->second, HandBack::requested);
   return true;
+}
+
+void CoSim::hand_back_all() {
+  for (const auto& id : driven()) hand_back(id);
 }
 
 bool CoSim::is_driven(const std::string& id) const {

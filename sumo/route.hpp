@@ -77,10 +77,13 @@ inline RoutePlan plan_route(const std::string& veh, double spacing, const libsum
   using namespace route_detail;
   RoutePlan plan;
   const auto route = S::Vehicle::getRoute(veh);
-  const int idx = std::max(0, S::Vehicle::getRouteIndex(veh));
+  int idx = std::max(0, S::Vehicle::getRouteIndex(veh));
   std::string lane = S::Vehicle::getLaneID(veh);
   double pos = std::max(0.0, S::Vehicle::getLanePosition(veh));
-  if (!lane.empty() && lane[0] == ':') lane.clear();  // on a junction: start on the next edge
+  if (!lane.empty() && lane[0] == ':') {  // on a junction: start on the next edge, not back on this one
+    lane.clear();
+    if (idx + 1 < int(route.size())) idx++;
+  }
   std::string stop_edge = stop && !stop->lane.empty() ? S::Lane::getEdgeID(stop->lane) : "";
   std::vector<RoutePoint> dense;
   bool at_stop = false;

@@ -187,8 +187,10 @@ def plan_route(conn, veh: str, spacing: float, stop=None):
     idx = max(0, conn.vehicle.getRouteIndex(veh))
     lane = conn.vehicle.getLaneID(veh)
     pos = max(0.0, conn.vehicle.getLanePosition(veh))
-    if lane.startswith(":"):
+    if lane.startswith(":"):  # on a junction: start on the next edge, not back on this one
         lane = ""
+        if idx + 1 < len(route):
+            idx += 1
     stop_edge = conn.lane.getEdgeID(stop.lane) if stop is not None and stop.lane else ""
     dense: list[tuple[float, float, float]] = []
 
@@ -380,6 +382,11 @@ class CoSim:
             return False
         self._give_back(vid, c, HandBack.REQUESTED)
         return True
+
+    def hand_back_all(self) -> None:
+        """Gives every driven car back (before detaching from a simulation that goes on)."""
+        for vid in self.driven():
+            self.hand_back(vid)
 
     def update(self) -> None:
         """After each SUMO step: new and gone vehicles, mirrored states and
@@ -575,7 +582,7 @@ class CoSim:
             r = tuple(v.getRoute(vid))
             if r != c.route_seen:
                 road = v.getRoadID(vid)
-                ours = bool(r) and len(r) <= 2 and (r[-1] == road or road.startswith(":"))
+                ours = bool(r) and len(r) <= 2 and (r[-1] != c.destination or r[-1] == road or road.startswith(":"))
                 if not ours:
                     st.rerouted += 1
                     c.destination = r[-1] if r else ""

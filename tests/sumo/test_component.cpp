@@ -100,6 +100,11 @@ int run_grid(const std::string& dir, bool unsignalised) {
   CHECK(s.citra_reached_end > 0);
   CHECK(s.removed_by_sumo == 0);  // nobody is deleted: arrivals go through SUMO
   if (!unsignalised) CHECK(s.sumo_vehicles > 5);
+  // Detaching: every driven car back to SUMO, unmarked.
+  const auto left = sim.driven();
+  sim.hand_back_all();
+  CHECK(sim.driven().empty());
+  for (const auto& id : left) CHECK(S::Vehicle::getParameter(id, "citra.controlled") == "0");
   citra::sumo::close();
   return failures ? 1 : 0;
 }
