@@ -636,6 +636,12 @@ typedef struct {
    * Lanelet2: projection origin longitude (degrees) for lat/lon nodes.
    */
   double origin_lon;
+  /**
+   * SUMO: draw a junction that has internal car lanes by those lanes
+   * only, not by its `shape` polygon (which also covers the gores between
+   * them, where Lanelet2 and OpenDRIVE maps have no road). Default false.
+   */
+  bool junctions_from_lanes;
 } citra_map_options;
 
 /**

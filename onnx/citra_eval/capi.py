@@ -51,8 +51,8 @@ class Citra:
     def load_model(self, path) -> Model:
         return Model.load(path)
 
-    def load_map(self, path, left_handed=False) -> Map:
-        return Map.load(path, left_handed=left_handed)
+    def load_map(self, path, left_handed=False, junctions_from_lanes=False) -> Map:
+        return Map.load(path, left_handed=left_handed, junctions_from_lanes=junctions_from_lanes)
 
 
 class Scene:

@@ -22,6 +22,7 @@ conditions (common random numbers).
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 import zlib
@@ -73,13 +74,28 @@ class SegmentCache:
 
 
 class MapCache:
-    def __init__(self, lib, root):
+    def __init__(self, lib, root, junctions_from_lanes=False):
         self.lib, self.root, self.maps = lib, Path(root), {}
+        self.junctions_from_lanes = junctions_from_lanes
 
     def get(self, rel):
         if rel not in self.maps:
-            self.maps[rel] = self.lib.load_map(self.root / rel)
+            self.maps[rel] = self.lib.load_map(self.root / rel, junctions_from_lanes=self.junctions_from_lanes)
         return self.maps[rel]
+
+
+def trained_map_options(model_path) -> dict:
+    """The map-loading options a model was trained with (its citra.spec's
+    training recipe), so that in-distribution rollouts render the dataset's
+    SUMO nets as training did. {} for models that record none."""
+    if not model_path:
+        return {}
+    import onnxruntime as ort
+    from citra import contract
+    sess = ort.InferenceSession(str(model_path), providers=["CPUExecutionProvider"])
+    spec = json.loads(sess.get_modelmeta().custom_metadata_map.get(contract()["metadata_key"], "{}"))
+    recipe = (spec.get("training") or {}).get("recipe") or {}
+    return {"junctions_from_lanes": True} if recipe.get("junctions_from_lanes") else {}
 
 
 @dataclass
@@ -179,7 +195,7 @@ def run_job(job):
     root = Path(job["root"])
     replay = job["model_name"] == "data"
     model = None if replay else lib.load_model(job["model_path"])
-    maps, segs = MapCache(lib, root), SegmentCache(root)
+    maps, segs = MapCache(lib, root, **trained_map_options(None if replay else job["model_path"])), SegmentCache(root)
     T, cond = job["T"], job["cond"]
     horizons = job.get("horizons", [T])
     use_w, use_ts = COND_SETS[cond]

@@ -50,8 +50,8 @@ class Citra:
     def version(self) -> str:
         return citra.version()
 
-    def load_map(self, path, left_handed=False) -> Map:
-        return Map.load(path, left_handed=left_handed)
+    def load_map(self, path, left_handed=False, junctions_from_lanes=False) -> Map:
+        return Map.load(path, left_handed=left_handed, junctions_from_lanes=junctions_from_lanes)
 
 
 class RenderScene:
@@ -101,13 +101,14 @@ class RenderScene:
 class MapCache:
     """One map handle per location (tile rasterisation is cached per handle)."""
 
-    def __init__(self, root, citra_lib: Citra | None = None):
+    def __init__(self, root, citra_lib: Citra | None = None, junctions_from_lanes: bool = False):
         self.root = Path(root)
         self.citra = citra_lib or Citra()
+        self.junctions_from_lanes = junctions_from_lanes   # SUMO nets: junctions drawn by their internal lanes
         self.maps = {}
 
     def get(self, map_path) -> Map:
         key = str(map_path)
         if key not in self.maps:
-            self.maps[key] = self.citra.load_map(self.root / map_path)
+            self.maps[key] = self.citra.load_map(self.root / map_path, junctions_from_lanes=self.junctions_from_lanes)
         return self.maps[key]

@@ -43,7 +43,8 @@ RUNS = ROOT / "onnx" / "runs"
 # records the change).
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
-               "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight")
+               "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight",
+               "junctions_from_lanes")
 
 
 def parse(argv=None):
@@ -81,6 +82,9 @@ def parse(argv=None):
     p.add_argument("--redlight-weight", type=float, default=None, help="weight of the auxiliary red-light loss (0: off)")
     p.add_argument("--standing-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego stands still throughout (1: uniform)")
+    p.add_argument("--junctions-from-lanes", type=int, choices=[0, 1], default=None,
+                   help="SUMO nets: draw junctions by their internal lanes, not their polygons (1), as Lanelet2 and "
+                        "OpenDRIVE maps do; the exported spec records it and the evaluation renders alike")
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
@@ -214,7 +218,8 @@ def main(argv=None):
              "threads": args.threads, "commit": source_commit(), "recipe": dict(recipe), "seconds": 0.0}
     state["phases"].append(phase)
 
-    maps = MapCache(Path(args.data) if args.data else Path(__import__("citra_data.loader", fromlist=["x"]).DEFAULT_ROOT))
+    maps = MapCache(Path(args.data) if args.data else Path(__import__("citra_data.loader", fromlist=["x"]).DEFAULT_ROOT),
+                    junctions_from_lanes=bool(recipe.get("junctions_from_lanes")))
     t_load = time.time()
     train = SegmentPool("train", args.data, max_shards=3 if args.quick else None, seed=args.seed, maps=maps, log=log)
     val = SegmentPool("val", args.data, max_shards=2 if args.quick else None, seed=args.seed, maps=maps, log=log)

@@ -26,7 +26,7 @@ handle_t = C.c_void_p
 # their element size.
 class citra_map_options(C.Structure):
     _fields_ = [("size", C.c_size_t), ("left_handed", C.c_bool), ("origin_lat", C.c_double),
-                ("origin_lon", C.c_double)]
+                ("origin_lon", C.c_double), ("junctions_from_lanes", C.c_bool)]
 
 
 class citra_point(C.Structure):

@@ -40,11 +40,13 @@ def _point_ptr(arr: np.ndarray):
     return arr.ctypes.data_as(C.POINTER(_cdefs.citra_point))
 
 
-def _map_options(left_handed: bool, origin_lat: float, origin_lon: float) -> _cdefs.citra_map_options:
+def _map_options(left_handed: bool, origin_lat: float, origin_lon: float,
+                 junctions_from_lanes: bool = False) -> _cdefs.citra_map_options:
     """The loaders' defaults (citra_map_options_default) with these set."""
     opts = _cdefs.sized(_cdefs.citra_map_options)
     _library.check(_library.library().citra_map_options_default(C.byref(opts)), "map options")
     opts.left_handed, opts.origin_lat, opts.origin_lon = bool(left_handed), float(origin_lat), float(origin_lon)
+    opts.junctions_from_lanes = bool(junctions_from_lanes)
     return opts
 
 
@@ -75,11 +77,13 @@ class Map(Handle):
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, format: str | None = None, left_handed: bool = False,
-             origin_lat: float = 0.0, origin_lon: float = 0.0) -> "Map":
+             origin_lat: float = 0.0, origin_lon: float = 0.0, junctions_from_lanes: bool = False) -> "Map":
         """Loads a map file, plain or gzipped. `format` ("sumo", "lanelet2" or
         "json") defaults to the file name's ending (".gz" aside). `left_handed`: the source has y south (CARLA);
         y is mirrored. `origin_lat`/`origin_lon`: Lanelet2's projection origin
-        for nodes without local coordinates."""
+        for nodes without local coordinates. `junctions_from_lanes` (SUMO):
+        a junction with internal car lanes is drawn by them, not by its
+        polygon (citra_map_options.junctions_from_lanes)."""
         path = Path(path)
         fmt = format or _format_of(path)
         if fmt not in _FORMATS:
@@ -87,7 +91,7 @@ class Map(Handle):
                              f"loading map {path}")
         lib = _library.library()
         loader = getattr(lib, f"citra_map_load_{fmt}")
-        opts = _map_options(left_handed, origin_lat, origin_lon)
+        opts = _map_options(left_handed, origin_lat, origin_lon, junctions_from_lanes)
         out = C.c_void_p()
         _library.check(loader(os.fsencode(path), C.byref(opts), C.byref(out)), f"loading map {path}")
         return cls(out, str(path))

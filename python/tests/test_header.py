@@ -200,7 +200,7 @@ def test_the_old_abi_header_is_the_previous_layout(header):
         assert now[:len(fields)] == fields, f"{name}: the old layout is not a prefix of today's"
         assert fields[0][3] == "size" or len(fields) == len(now), f"{name}: a struct without a size cannot grow"
     grown = {n for n, f in old.structs.items() if len(f) < len(header.structs[n])}
-    assert grown == {"citra_agent_report", "citra_scene_config"}, grown
+    assert grown == {"citra_agent_report", "citra_scene_config", "citra_map_options"}, grown
     for name, sig in old.functions.items():
         assert header.functions[name] == sig, name
     for name, values in old.enums.items():

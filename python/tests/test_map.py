@@ -57,6 +57,18 @@ def test_left_handed_maps_are_mirrored(lib_available):
     assert left.bounds.max_y == pytest.approx(-right.bounds.min_y)
 
 
+def test_junctions_from_lanes_draws_less_of_a_sumo_junction(lib_available):
+    """tiny.net.xml's junction C at (60, 60): its polygon covers the corners
+    between the turning lanes; drawn by its internal lanes it does not."""
+    def drivable(m):
+        scene = citra.Scene(m)
+        car = scene.add_agent([60.0, 60.0, 0.0, 0.0])
+        return float(scene.render_birdview(car)[0].sum())
+    polygon = drivable(citra.Map.load(MAPS / "tiny.net.xml"))
+    lanes = drivable(citra.Map.load(MAPS / "tiny.net.xml", junctions_from_lanes=True))
+    assert 0.5 * polygon < lanes < polygon
+
+
 def crossing():
     """Two crossing 14 m roads with stop lines under lights "west" and "east"
     (examples_c/minimal.c's junction)."""

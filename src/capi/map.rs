@@ -43,6 +43,10 @@ pub struct citra_map_options {
     pub origin_lat: f64,
     /// Lanelet2: projection origin longitude (degrees) for lat/lon nodes.
     pub origin_lon: f64,
+    /// SUMO: draw a junction that has internal car lanes by those lanes
+    /// only, not by its `shape` polygon (which also covers the gores between
+    /// them, where Lanelet2 and OpenDRIVE maps have no road). Default false.
+    pub junctions_from_lanes: bool,
 }
 
 /// Lane boundary kinds (values of citra_polyline.kind).
@@ -142,7 +146,13 @@ pub struct citra_bounds {
 
 fn default_options() -> citra_map_options {
     let d = LoadOptions::default();
-    citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: d.left_handed, origin_lat: d.origin_lat, origin_lon: d.origin_lon }
+    citra_map_options {
+        size: std::mem::size_of::<citra_map_options>(),
+        left_handed: d.left_handed,
+        origin_lat: d.origin_lat,
+        origin_lon: d.origin_lon,
+        junctions_from_lanes: d.junctions_from_lanes,
+    }
 }
 
 /// Fills `*out` with the loaders' defaults (right-handed, projection
@@ -157,7 +167,12 @@ pub unsafe extern "C" fn citra_map_options_default(out: *mut citra_map_options) 
 
 fn options(opts: *const citra_map_options) -> CResult<LoadOptions> {
     let o = read_sized_or(opts, default_options(), std::mem::size_of::<citra_map_options>(), "options")?;
-    Ok(LoadOptions { left_handed: o.left_handed, origin_lat: finite("origin_lat", o.origin_lat)?, origin_lon: finite("origin_lon", o.origin_lon)? })
+    Ok(LoadOptions {
+        left_handed: o.left_handed,
+        origin_lat: finite("origin_lat", o.origin_lat)?,
+        origin_lon: finite("origin_lon", o.origin_lon)?,
+        junctions_from_lanes: o.junctions_from_lanes,
+    })
 }
 
 type Loader = fn(&Path, &LoadOptions) -> crate::error::Result<Map>;

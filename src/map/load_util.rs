@@ -145,7 +145,7 @@ mod tests {
         };
         for (name, parse) in cases {
             let text = std::fs::read_to_string(dir.join(name)).unwrap();
-            for opts in [LoadOptions::default(), LoadOptions { left_handed: true, origin_lat: 49.0, origin_lon: 8.4 }] {
+            for opts in [LoadOptions::default(), LoadOptions { left_handed: true, origin_lat: 49.0, origin_lon: 8.4, ..Default::default() }] {
                 for cut in (0..text.len()).step_by(61) {
                     if text.is_char_boundary(cut) {
                         let _ = parse(&text[..cut], name, &opts);

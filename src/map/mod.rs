@@ -136,6 +136,12 @@ pub struct LoadOptions {
     /// nodes that carry lat/lon, as lanelet2's `UtmProjector(Origin(lat, lon))`.
     pub origin_lat: f64,
     pub origin_lon: f64,
+    /// SUMO nets only: a junction's drivable area is its internal lanes
+    /// (the lanes vehicles drive through it on), not its `shape` polygon;
+    /// junctions without internal lanes keep their polygon. The polygon
+    /// also covers the gores between the lanes, which Lanelet2 and
+    /// OpenDRIVE maps leave off the road.
+    pub junctions_from_lanes: bool,
 }
 
 /// A validated map with a spatial index; immutable and shareable across

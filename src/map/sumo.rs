@@ -22,7 +22,10 @@
 //!   zero-length internal lanes are bridged; neighbours by index on the same
 //!   normal edge.
 //! - Junctions: the `shape` of every `<junction>` except `type="internal"`
-//!   and `type="district"`, when it encloses an area.
+//!   and `type="district"`, when it encloses an area. With
+//!   `LoadOptions::junctions_from_lanes`, a junction whose `intLanes` hold a
+//!   kept lane is left to those internal lanes (no polygon), like Lanelet2
+//!   and OpenDRIVE maps, whose junctions are their lanes.
 //! - Boundaries, normal edges only, over the edge's kept lanes by index: the
 //!   outer border of the outermost lanes is RoadEdge, the border between two
 //!   lanes with consecutive indices Dashed (a left-out lane in between makes
@@ -63,7 +66,8 @@ pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
     if !root.has_tag_name("net") {
         return Err(format_error(source, format!("root element is <{}>, expected <net>", root.tag_name().name())));
     }
-    let mut net = Net { source, parts: MapParts::default(), lanes: HashMap::new(), graph: SumoLanes::default(), side: 1.0 };
+    let mut net = Net { source, parts: MapParts::default(), lanes: HashMap::new(), graph: SumoLanes::default(), side: 1.0,
+                       junctions_from_lanes: opts.junctions_from_lanes };
     if root.attribute("lefthand") == Some("true") {
         net.side = -1.0;
     }
@@ -141,6 +145,8 @@ struct Net<'s> {
     graph: SumoLanes,
     /// +1 for right-hand traffic (lane index grows leftwards), -1 for left-hand.
     side: f64,
+    /// LoadOptions::junctions_from_lanes.
+    junctions_from_lanes: bool,
 }
 
 /// Light ids in order of first appearance, and the stop lines made so far.
@@ -254,6 +260,15 @@ impl Net<'_> {
         let id = required_attr(el, "id", src, "a <junction>")?;
         if matches!(el.attribute("type"), Some("internal" | "district")) {
             return Ok(());
+        }
+        // With junctions_from_lanes, a junction with an internal lane that
+        // is kept (a car lane) is drawn by its internal lanes alone: they are
+        // drivable polygons like every other kept lane.
+        if self.junctions_from_lanes {
+            let int_lanes = el.attribute("intLanes").unwrap_or("");
+            if int_lanes.split_whitespace().any(|id| self.lanes.get(id).is_some_and(|l| l.kept)) {
+                return Ok(());
+            }
         }
         let Some(shape) = el.attribute("shape") else { return Ok(()) };
         let poly = dedup(parse_shape(src, format_args!("junction '{id}'"), shape)?);
@@ -445,6 +460,29 @@ mod tests {
     /// tiny.net.xml: a 4-arm traffic-light junction C at (60, 60); W-E arms
     /// with 2 car lanes each way, N-S arms 1 lane; WC has a sidewalk, EC a
     /// bike lane (see the comment at the top of the file).
+    /// With junctions_from_lanes, junction C's polygon is left out and its
+    /// internal lanes carry the junction: the centre stays drivable, the
+    /// corners between the turning lanes (the polygon's gores) do not.
+    #[test]
+    fn junctions_from_lanes_leaves_junctions_to_their_internal_lanes() {
+        let opts = LoadOptions { junctions_from_lanes: true, ..Default::default() };
+        let lanes_only = load_file(&fixture("tiny.net.xml"), &opts).unwrap_or_else(|e| panic!("{}", e.message));
+        let with_polygon = tiny();
+        assert_eq!(lanes_only.drivable.len(), with_polygon.drivable.len() - 1);
+        assert!(lanes_only.is_drivable(Vec2::new(60.0, 60.0)));
+        let grid = (0..=80).flat_map(|i| (0..=80).map(move |j| Vec2::new(50.0 + i as f64 * 0.25, 50.0 + j as f64 * 0.25)));
+        let (mut gores, mut only_lanes) = (0, 0);
+        for p in grid {
+            match (with_polygon.is_drivable(p), lanes_only.is_drivable(p)) {
+                (true, false) => gores += 1,
+                (false, true) => only_lanes += 1,
+                _ => {}
+            }
+        }
+        assert!(gores > 0, "the polygon covers ground no internal lane does");
+        assert_eq!(only_lanes, 0, "leaving the polygon out adds no road");
+    }
+
     #[test]
     fn tiny_net_geometry() {
         let map = tiny();
