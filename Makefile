@@ -88,13 +88,6 @@ $(LANELET2_REF)/town03_nodes.json: $(PYENV)/.installed scripts/lanelet2_town03_r
 
 lanelet2-reference: $(LANELET2_REF)/town03_nodes.json
 
-# Instruction counts per birdview, model call and agent-step (callgrind; the
-# README's Speed section): CARLA Town03 when the dataset is there, 100 agents.
-BENCH_MAP := $(wildcard onnx/datasets/v2/maps/carla_Town03.net.xml)
-bench-instructions: ort
-	$(CARGO) build --release --bench instructions
-	./scripts/bench_instructions.sh $(BENCH_MAP) 100
-
 # Every Python test must run here: a skip fails (onnx/tests/conftest.py,
 # python/tests/conftest.py).
 test-python: $(PYENV)/.installed $(QUICK_DATA)/manifest.json lib
