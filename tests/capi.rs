@@ -186,7 +186,7 @@ fn geometry_errors_name_the_element() {
     let g = citra_map_geometry { triangle_count: 0, triangles: null(), ..g };
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::MapFormat);
     assert!(last_error().contains("no drivable area"));
-    let opts = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: false, origin_lat: f64::NAN, origin_lon: 0.0 };
+    let opts = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: false, origin_lat: f64::NAN, origin_lon: 0.0, junctions_from_lanes: false };
     assert_eq!(unsafe { citra_map_from_geometry(&g, &opts, &mut map) }, citra_status::InvalidArgument);
 }
 

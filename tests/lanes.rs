@@ -27,7 +27,7 @@ fn fixture(name: &str) -> std::path::PathBuf {
 fn load(name: &str, left_handed: bool) -> Map {
     let path = fixture(name);
     assert!(path.is_file(), "{} is missing (committed fixtures must be there)", path.display());
-    let opts = LoadOptions { left_handed, origin_lat: 49.0, origin_lon: 8.4 };
+    let opts = LoadOptions { left_handed, origin_lat: 49.0, origin_lon: 8.4, ..Default::default() };
     let m = if name.ends_with(".osm") {
         lanelet2::load_file(&path, &opts)
     } else if name.ends_with(".json") {

@@ -32,7 +32,7 @@ fn last_error() -> String {
 
 /// tiny.osm as CARLA files are loaded (left-handed): one light, "100".
 fn tiny_osm() -> *mut citra_map {
-    let opts = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: true, origin_lat: 0.0, origin_lon: 0.0 };
+    let opts = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: true, origin_lat: 0.0, origin_lon: 0.0, junctions_from_lanes: false };
     let mut m = null_mut();
     assert_eq!(unsafe { citra_map_load_lanelet2(cpath(&fixture("tiny.osm")).as_ptr(), &opts, &mut m) }, citra_status::Ok);
     m
