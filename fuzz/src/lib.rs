@@ -77,7 +77,7 @@ fn parser(kind: MapKind) -> Parse {
 pub fn map_target(kind: MapKind, data: &[u8]) {
     let text = String::from_utf8_lossy(data);
     let parse = parser(kind);
-    for opts in [LoadOptions::default(), LoadOptions { left_handed: true, origin_lat: 49.0, origin_lon: 8.4 }] {
+    for opts in [LoadOptions::default(), LoadOptions { left_handed: true, origin_lat: 49.0, origin_lon: 8.4, ..LoadOptions::default() }] {
         match parse(&text, "fuzz", &opts) {
             Ok(map) => check_map(map),
             Err(e) => {
