@@ -2193,6 +2193,47 @@ const char *citra_last_error_message(void);
 citra_status citra_last_error(char *buf, size_t capacity, size_t *out_len);
 
 /**
+ * Steps `n` independent scenes once each, as citra_scene_step would one
+ * by one, on up to `threads` threads: the calling thread and
+ * min(threads, n) - 1 threads started for the call and ended before it
+ * returns. `threads` 0: as many as the cores this process may run on
+ * (std::thread::available_parallelism); 1: every scene on the calling
+ * thread, in order, no thread started; more than 1024 is
+ * CITRA_STATUS_INVALID_ARGUMENT. Each scene's result is exactly what
+ * citra_scene_step gives it (its seed decides, not the thread or the
+ * order): its agents, reports, events (citra_scene_events) and step
+ * profile (citra_scene_last_step_profile, the CPU times of the thread that
+ * stepped it). Scenes may share maps and models; model calls of scenes on
+ * one model take turns, the rest of their steps (birdviews, kinematics,
+ * checks) runs in parallel.
+ *
+ * `statuses` receives one status per scene: CITRA_STATUS_OK exactly for
+ * the scenes that stepped. The call first checks every entry and locks
+ * every scene; it is refused, nothing stepped and every `statuses[i]` set
+ * to the refusal's status, when an entry is NULL
+ * (CITRA_STATUS_NULL_POINTER), not a live scene
+ * (CITRA_STATUS_INVALID_HANDLE), the same scene as an earlier entry
+ * (CITRA_STATUS_INVALID_ARGUMENT: a scene may appear once per call), or a
+ * scene in use by another thread (CITRA_STATUS_BUSY); the message
+ * (citra_last_error) names the entry. Otherwise each scene steps on its
+ * own: one whose step fails is left exactly as it was and gets its
+ * status, the others step. Returns CITRA_STATUS_OK when every scene
+ * stepped, else the status of the first failing entry, whose message is
+ * the calling thread's last error ("scenes[i]: ..."). `n` 0 does nothing
+ * (`scenes` and `statuses` may then be NULL); `statuses` NULL with `n` >
+ * 0 is CITRA_STATUS_NULL_POINTER, and so is `scenes` NULL (a refusal).
+ *
+ * # Safety
+ * `scenes` points to `n` scene pointers and `statuses` to `n` writable
+ * citra_status (or either is NULL with `n` 0); no scene in `scenes` may be
+ * freed during the call.
+ */
+citra_status citra_scene_step_many(citra_scene *const *scenes,
+                                   size_t n,
+                                   size_t threads,
+                                   citra_status *statuses);
+
+/**
  * Fills `*out` with the timings of the scene's last successful
  * citra_scene_step (a failed step leaves them as they were). Set
  * `out->size = sizeof *out` first; an older, shorter struct gets the

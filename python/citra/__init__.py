@@ -13,6 +13,9 @@
         print(sc.agent(ego))                           # AgentReport: state, waypoints, infractions
         sc.write_png("scene.png", center=(30.0, 0.0))
 
+citra.step_scenes([scene_a, scene_b, ...], threads=0) steps many scenes in one
+call across threads (citra_scene_step_many), as a vector of environments needs.
+
 Every failing call raises CitraError (`.status`, `.message`). citra.contract()
 is the runtime's model contract (dt, waypoint radius, raster, channels,
 input and output names) for training pipelines.
@@ -23,7 +26,7 @@ from .contract import contract
 from .errors import CitraError, Status
 from .map import Map
 from .model import Model
-from .scene import Scene
+from .scene import Scene, step_scenes
 from .types import (REPORT_DTYPE, AgentBody, AgentReport, AgentState, BoundaryKind, Bounds, ControlMode, Event,
                     EventKind, LightState, ModelInfo, ModelOptions, OptimizationLevel, Raster, StepProfile, StepRules,
                     StepTimings, StopLine)
@@ -35,5 +38,5 @@ __all__ = [
     "EventKind", "HEADER_VERSION",
     "LightState", "Map", "Model", "ModelInfo", "ModelOptions", "OptimizationLevel", "REPORT_DTYPE", "Raster", "Scene",
     "Status", "StepProfile", "StepRules", "StepTimings", "StopLine", "contract", "find_library", "init_runtime", "library_path",
-    "runtime_path", "version",
+    "runtime_path", "step_scenes", "version",
 ]

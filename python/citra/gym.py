@@ -9,6 +9,7 @@ Control-ITRA traffic and the library's renderer, kinematics and checks.
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
     envs = gym.vector.SyncVectorEnv([lambda: citra.gym.WaypointSuiteEnv() for _ in range(16)])
+    envs = citra.gym.BatchedVectorEnv(num_envs=16)    # the 16 scenes step in one library call, across threads
 
 What it reproduces of TorchDriveEnv 0.1.1 (`torchdriveenv/gym_env.py`,
 `WaypointSuiteEnv` on `GymEnv`; the definitions are cited where they are
@@ -87,14 +88,18 @@ used below), and where it differs:
 from __future__ import annotations
 
 import math
+from copy import deepcopy
+
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.vector.utils import concatenate, iterate
 
 from . import torchdrive as tdv
 from .errors import CitraError, Status
 from .model import Model
-from .scene import Scene
+from .scene import Scene, step_scenes
 from .types import ControlMode
 
 ENV_ID = "citra/WaypointSuite-v0"
@@ -304,13 +309,26 @@ class WaypointSuiteEnv(gymnasium.Env):
     # -- step ----------------------------------------------------------------------
 
     def step(self, action):
+        self._begin_step(action)
+        self._scene.step()
+        return self._end_step()
+
+    def _begin_step(self, action):
+        """The step up to the library's: the ego's action, the recorded
+        scenario cars' states, the lights (BatchedVectorEnv steps the scenes
+        of all its environments in one call between this and _end_step)."""
         sc = self._scene
         if sc is None:
             raise CitraError(Status.INVALID_ARGUMENT, "call reset() before step()", "citra.gym")
         a = np.asarray(action, dtype=np.float64).reshape(2)
         if not self.ego_model:
             sc.set_action(self.ego, float(a[0]), float(a[1]))
-        self._advance()
+        self._before_library_step()
+
+    def _end_step(self):
+        """The step after the library's: reward, termination, observation, info."""
+        sc = self._scene
+        self.environment_steps += 1
         r = sc.agent(self.ego)
         prev = self.ego_state
         now = np.array(tuple(r.state))
@@ -337,6 +355,12 @@ class WaypointSuiteEnv(gymnasium.Env):
     def _advance(self):
         """One 0.1 s step of the world once the host actions are set: the
         recorded scenario cars' states, the lights, the library's step."""
+        self._before_library_step()
+        self._scene.step()
+        self.environment_steps += 1
+
+    def _before_library_step(self):
+        """The recorded scenario cars' states and the lights for the coming step."""
         sc = self._scene
         t = self.environment_steps
         for agent, track in self._replays:
@@ -346,8 +370,6 @@ class WaypointSuiteEnv(gymnasium.Env):
                 sc.set_control_mode(agent, ControlMode.MODEL)   # the recording ended: the model takes over
         if len(self.map.light_ids):
             sc.set_light_states(self._lights[min(t + 1, len(self._lights) - 1)])
-        sc.step()
-        self.environment_steps += 1
 
     def _show_waypoint(self):
         """The ego's library waypoint is TorchDriveEnv's current target alone,
@@ -381,6 +403,71 @@ class WaypointSuiteEnv(gymnasium.Env):
         if self._scene is not None:
             self._scene.close()
             self._scene = None
+
+
+class BatchedVectorEnv(SyncVectorEnv):
+    """A vector of WaypointSuiteEnv whose scenes step in one library call
+    (citra.step_scenes, citra_scene_step_many) on up to `threads` threads
+    (0: one per core; 1: the calling thread, still one call), instead of one
+    environment after another as SyncVectorEnv does. Everything else is
+    SyncVectorEnv's: the spaces, reset, autoreset modes, infos, copies.
+    Each environment's episode is exactly what it would be in a
+    SyncVectorEnv with the same seeds.
+
+        envs = citra.gym.BatchedVectorEnv(num_envs=16, split="training", threads=0)
+        envs = gymnasium.make_vec("citra/WaypointSuite-v0", num_envs=16)   # the same (vector_entry_point)
+        envs = citra.gym.BatchedVectorEnv([lambda: citra.gym.WaypointSuiteEnv(ego_only=True)] * 4)
+
+    `env_fns` must make bare WaypointSuiteEnv (no wrappers: their step
+    would be bypassed); without them, `num_envs` environments are made from
+    the keywords. The Python side of the step (actions, rewards,
+    observations) still runs one environment at a time. Needs gymnasium >=
+    1.1 (SyncVectorEnv's autoreset modes)."""
+
+    def __init__(self, env_fns=None, *, num_envs: int | None = None, threads: int = 0, copy: bool = True,
+                 autoreset_mode=AutoresetMode.NEXT_STEP, **env_kwargs):
+        if env_fns is None:
+            if num_envs is None:
+                raise ValueError("give env_fns or num_envs")
+            env_fns = [lambda: WaypointSuiteEnv(**env_kwargs) for _ in range(int(num_envs))]
+        elif env_kwargs:
+            raise ValueError(f"environment keywords {sorted(env_kwargs)} go to env_fns' environments, not here")
+        super().__init__(list(env_fns), copy=copy, autoreset_mode=autoreset_mode)
+        if num_envs is not None and int(num_envs) != self.num_envs:
+            raise ValueError(f"num_envs={num_envs} but {self.num_envs} env_fns")
+        for e in self.envs:
+            if type(e) is not WaypointSuiteEnv:
+                raise TypeError(f"BatchedVectorEnv steps bare WaypointSuiteEnv; got {e!r} (wrappers and subclasses "
+                                "would be bypassed: use SyncVectorEnv for them)")
+        self.threads = int(threads)
+
+    def step(self, actions):
+        acts = list(iterate(self.action_space, actions))
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED:
+            assert not np.any(self._autoreset_envs), f"{self._autoreset_envs=}"
+        resetting = (np.asarray(self._autoreset_envs, bool) if mode == AutoresetMode.NEXT_STEP
+                     else np.zeros(self.num_envs, bool))
+        live = [i for i in range(self.num_envs) if not resetting[i]]
+        for i in live:
+            self.envs[i]._begin_step(acts[i])
+        step_scenes([self.envs[i]._scene for i in live], threads=self.threads)
+        infos = {}
+        for i, env in enumerate(self.envs):
+            if resetting[i]:
+                self._env_obs[i], info = env.reset()
+                self._rewards[i], self._terminations[i], self._truncations[i] = 0.0, False, False
+            else:
+                (self._env_obs[i], self._rewards[i], self._terminations[i], self._truncations[i],
+                 info) = env._end_step()
+                if mode == AutoresetMode.SAME_STEP and (self._terminations[i] or self._truncations[i]):
+                    infos = self._add_info(infos, {"final_obs": self._env_obs[i], "final_info": info}, i)
+                    self._env_obs[i], info = env.reset()
+            infos = self._add_info(infos, info, i)
+        self._observations = concatenate(self.single_observation_space, self._env_obs, self._observations)
+        self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
+        return (deepcopy(self._observations) if self.copy else self._observations, np.copy(self._rewards),
+                np.copy(self._terminations), np.copy(self._truncations), infos)
 
 
 class TorchDriveEnvActions(gymnasium.ActionWrapper):
@@ -461,7 +548,8 @@ def _drop_bad_traffic(m, ego_state, ego_body, others: list[dict]) -> list[dict]:
 
 def _register():
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(ENV_ID, entry_point="citra.gym:WaypointSuiteEnv")
+        gymnasium.register(ENV_ID, entry_point="citra.gym:WaypointSuiteEnv",
+                           vector_entry_point="citra.gym:BatchedVectorEnv")
 
 
 _register()

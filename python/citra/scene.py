@@ -345,5 +345,40 @@ class Scene(Handle):
         return f"Scene({self.map.path!r}, {kind}, closed={self.closed})"
 
 
+def step_scenes(scenes: Sequence[Scene], threads: int = 0) -> None:
+    """Steps every scene once in one library call (citra_scene_step_many),
+    on up to `threads` threads: 0 (the default) one per core this process
+    may use, 1 the calling thread alone; the calling thread is one of them
+    and the GIL is released meanwhile. Each scene ends exactly as
+    `scene.step()` leaves it (its seed decides, not the thread); scenes may
+    share maps and models, but a scene may appear once only.
+
+    Raises CitraError: a refused call (a closed scene, one listed twice,
+    one in use by another thread) steps none of them; a scene whose own
+    step fails (say NO_MODEL) is left unchanged while the others step, and
+    the error (the first failing scene's) has `statuses`, every scene's
+    Status in order (OK for the scenes that stepped)."""
+    scenes = list(scenes)
+    n = len(scenes)
+    if n == 0:
+        return
+    handles = (_cdefs.handle_t * n)(*(s._handle for s in scenes))
+    statuses = (_cdefs.status_t * n)()
+    lib = _library.library()
+    t = int(threads)
+    st = lib.citra_scene_step_many(handles, n, t if t >= 0 else 2 ** 32, statuses)   # negative: refused as too many
+    if st != Status.OK:
+        err = CitraError(st, lib.citra_last_error_message().decode(errors="replace"), "step scenes")
+        err.statuses = [_status(v) for v in statuses]
+        raise err
+
+
+def _status(v: int) -> Status | int:
+    try:
+        return Status(v)
+    except ValueError:          # a status newer than this binding
+        return v
+
+
 def _view(center: Sequence[float], meters_per_pixel: float, width: int, height: int) -> _cdefs.citra_view:
     return _cdefs.citra_view(float(center[0]), float(center[1]), float(meters_per_pixel), int(width), int(height))

@@ -1,13 +1,15 @@
 """Environment steps per second of citra.gym (TorchDriveEnv's waypoint suites
 on the library), for 1 and 16 environments in a gymnasium SyncVectorEnv (one
-thread) or AsyncVectorEnv (one worker process per environment), with the
-wall time, the process CPU time (all threads; for AsyncVectorEnv the
-workers' too) and the stepping thread's CPU time beside it; and, beside
+thread), citra.gym.BatchedVectorEnv (every scene stepped in one library call
+on up to --threads threads) or AsyncVectorEnv (one worker process per
+environment), with the wall time, the process CPU time (all threads; for
+AsyncVectorEnv the workers' too) and the main thread's CPU time beside it; and, beside
 them, TorchDriveEnv's own cost per step without its service: torchdrivesim's
 CPU renderer and infraction checks on a TorchDriveEnv-built simulator.
 
     python python/examples/bench_gym.py                               # 1 and 16 envs, SyncVectorEnv, default model traffic
     python python/examples/bench_gym.py --vector sync async --torchdrivesim --tds-python /tmp/tds/bin/python
+    python python/examples/bench_gym.py --envs 16 --vector sync batched --threads 0 --repeat 3
     python python/examples/bench_gym.py --envs 1 --steps 50 --ego-only
 
 One vector step steps every environment once (an environment step = one
@@ -64,14 +66,16 @@ def _proc_cpu(pid: int) -> float:
         return 0.0
 
 
-def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str = "sync") -> dict:
+def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str = "sync", threads: int = 0) -> dict:
     import gymnasium as gym
     import citra.gym as cg
 
     fns = [lambda: cg.WaypointSuiteEnv(split, ego_only=ego_only) for _ in range(n)]
+    workers = []
     if vector == "sync":
         envs = gym.vector.SyncVectorEnv(fns)
-        workers = []
+    elif vector == "batched":
+        envs = cg.BatchedVectorEnv(fns, threads=threads)
     else:
         envs = gym.vector.AsyncVectorEnv(fns, context="spawn")
         workers = [p.pid for p in envs.processes]
@@ -89,7 +93,7 @@ def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str
     for _ in range(steps):
         _, _, term, trunc, info = envs.step(action)
         episodes += int(np.sum(term | trunc))
-        if vector == "sync":
+        if vector != "async":
             for e in envs.envs:
                 p = e._scene.last_step_profile()
                 parts += (p.render_cpu, p.model_cpu, p.kinematics_and_checks_cpu, p.total_cpu)
@@ -98,12 +102,12 @@ def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str
     # the profile calls are ~10 us each: not taken out of wall and cpu
     envs.close()
     m = n * steps
-    row = {"vector": vector, "envs": n, "vector_steps": steps, "env_steps": m, "episodes_ended": episodes,
+    row = {"vector": vector, "threads": threads if vector == "batched" else 1, "envs": n, "vector_steps": steps, "env_steps": m, "episodes_ended": episodes,
            "wall_s": wall, "process_cpu_s": pcpu, "thread_cpu_s": cpu,
            "env_steps_per_s_wall": m / wall, "env_steps_per_s_process_cpu": m / pcpu,
            "ms_per_env_step_wall": 1e3 * wall / m, "ms_per_env_step_process_cpu": 1e3 * pcpu / m,
            "first_reset_wall_s": reset_wall, "first_reset_process_cpu_s": reset_cpu}
-    if vector == "sync":
+    if vector != "async":
         row.update({"mean_agents_per_env": float(np.mean(agents)) / n,
                     "env_steps_per_s_cpu": m / cpu, "ms_per_env_step_cpu": 1e3 * cpu / m,
                     "library_step_cpu_ms": {k: 1e3 * v / m for k, v in
@@ -224,7 +228,8 @@ def table(rows, tds) -> str:
         part = (f"{lib['total']:.1f} ({lib['render']:.1f} / {lib['model']:.1f} / {lib['kinematics_and_checks']:.2f})"
                 if lib else "")
         ag = f"{r['mean_agents_per_env']:.0f}" if "mean_agents_per_env" in r else ""
-        lines.append(f"| {r['envs']} | {r['vector']} | {ag} | {r['env_steps_per_s_wall']:,.0f} | "
+        vec = f"batched ({r['threads']} threads)" if r["vector"] == "batched" else r["vector"]
+        lines.append(f"| {r['envs']} | {vec} | {ag} | {r['env_steps_per_s_wall']:,.0f} | "
                      f"{r['env_steps_per_s_process_cpu']:,.0f} | {r['ms_per_env_step_process_cpu']:.2f} | {part} |")
     if tds:
         c, w = tds["cpu_ms"], tds["wall_ms"]
@@ -243,7 +248,9 @@ def table(rows, tds) -> str:
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--envs", type=int, nargs="+", default=[1, 16])
-    ap.add_argument("--vector", nargs="+", default=["sync"], choices=["sync", "async"])
+    ap.add_argument("--vector", nargs="+", default=["sync"], choices=["sync", "batched", "async"])
+    ap.add_argument("--threads", type=int, default=0, help="BatchedVectorEnv's threads (0: one per core)")
+    ap.add_argument("--repeat", type=int, default=1, help="run each configuration this many times (interleaved)")
     ap.add_argument("--steps", type=int, default=200, help="vector steps per configuration (200 = one episode)")
     ap.add_argument("--split", default="training", choices=["training", "validation"])
     ap.add_argument("--ego-only", action="store_true", help="no traffic (TorchDriveEnv's ego_only)")
@@ -266,19 +273,27 @@ def main():
             "load": os.getloadavg()[0], "python": platform.python_version()}
     print(" ".join(f"{k}={v}" for k, v in meta.items()))
     rows = []
-    for vector in a.vector:
+    # Configurations interleaved round by round, so that a change in the
+    # machine's load falls on all of them alike.
+    for rep in range(a.repeat):
         for n in a.envs:
-            r = bench(n, a.steps, a.split, a.ego_only, a.seed, vector)
-            rows.append(r)
-            print(f"{n:3d} envs ({vector}): {r['env_steps_per_s_wall']:8.1f} env steps/s wall "
-                  f"({r['ms_per_env_step_wall']:.2f} ms each), {r['env_steps_per_s_process_cpu']:8.1f} per process-CPU s "
-                  f"({r['ms_per_env_step_process_cpu']:.2f} ms each), {r['episodes_ended']} episodes ended", flush=True)
-            lib = r.get("library_step_cpu_ms")
-            if lib:
-                print(f"          {r['mean_agents_per_env']:.0f} agents per env; the library's step per env step "
-                      f"(thread CPU): render {lib['render']:.2f} ms, model {lib['model']:.2f} ms, kinematics and "
-                      f"checks {lib['kinematics_and_checks']:.2f} ms, total {lib['total']:.2f} ms; the rest (Python "
-                      f"env, observation, resets) {r['ms_per_env_step_cpu'] - lib['total']:.2f} ms", flush=True)
+            for vector in a.vector:
+                r = bench(n, a.steps, a.split, a.ego_only, a.seed, vector, a.threads)
+                r["round"] = rep
+                rows.append(r)
+                label = f"{vector}, {a.threads} threads" if vector == "batched" else vector
+                print(f"{n:3d} envs ({label}): {r['env_steps_per_s_wall']:8.1f} env steps/s wall "
+                      f"({r['ms_per_env_step_wall']:.2f} ms each), {r['env_steps_per_s_process_cpu']:8.1f} per "
+                      f"process-CPU s ({r['ms_per_env_step_process_cpu']:.2f} ms each), {r['episodes_ended']} "
+                      "episodes ended", flush=True)
+                lib = r.get("library_step_cpu_ms")
+                if lib:
+                    # batched: the library's steps ran on several threads, so the rest is the process's CPU less them
+                    cpu = r["ms_per_env_step_process_cpu" if vector == "batched" else "ms_per_env_step_cpu"]
+                    print(f"          {r['mean_agents_per_env']:.0f} agents per env; the library's step per env step "
+                          f"(thread CPU): render {lib['render']:.2f} ms, model {lib['model']:.2f} ms, kinematics and "
+                          f"checks {lib['kinematics_and_checks']:.2f} ms, total {lib['total']:.2f} ms; the rest (Python "
+                          f"env, observation, resets) {cpu - lib['total']:.2f} ms", flush=True)
     tds = torchdrivesim_row(a) if a.torchdrivesim else None
     meta["load_after"] = os.getloadavg()[0]
     print()

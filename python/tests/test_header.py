@@ -44,8 +44,10 @@ class Header:
 
     @staticmethod
     def _decl(decl: str):
-        """'const citra_point *points' -> ('citra_point', 1, True, 'points')."""
-        m = re.fullmatch(r"\s*(const\s+)?(\w+)\s*((?:\*\s*)*)(\w+)\s*", decl.replace("\n", " "))
+        """'const citra_point *points' -> ('citra_point', 1, True, 'points');
+        'citra_scene *const *scenes' -> ('citra_scene', 2, False, 'scenes')
+        (a const pointer in between, as in an array of handles, is read only)."""
+        m = re.fullmatch(r"\s*(const\s+)?(\w+)\s*((?:\*\s*(?:const\b\s*)?)*)(\w+)\s*", decl.replace("\n", " "))
         assert m, f"cannot read the declaration {decl!r}"
         return m.group(2), m.group(3).count("*"), bool(m.group(1)), m.group(4)
 

@@ -16,20 +16,27 @@ pub type CResult<T> = Result<T, CError>;
 /// Runs `f`, turning its error or panic into a status and the thread's
 /// last error message. No panic crosses into the host.
 pub fn boundary(f: impl FnOnce() -> CResult<()>) -> citra_status {
-    match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(Ok(())) => citra_status::Ok,
-        Ok(Err(e)) => {
+    match catch(f) {
+        Ok(()) => citra_status::Ok,
+        Err(e) => {
             set_last_error(&e.message);
             e.status
         }
+    }
+}
+
+/// Runs `f`, turning a panic into a CITRA_STATUS_PANIC error (the thread's
+/// last error is left alone: for work on threads other than the caller's).
+pub fn catch(f: impl FnOnce() -> CResult<()>) -> CResult<()> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r,
         Err(payload) => {
             let what = payload
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown panic".into());
-            set_last_error(&format!("internal error (please report): {what}"));
-            citra_status::Panic
+            Err(CError::new(citra_status::Panic, format!("internal error (please report): {what}")))
         }
     }
 }

@@ -28,5 +28,6 @@ pub mod runtime;
 pub mod scene;
 pub mod sized;
 pub mod status;
+pub mod step_many;
 pub mod step_profile;
 pub mod traffic;

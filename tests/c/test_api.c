@@ -298,6 +298,65 @@ static void light_programs(const char *root) {
   EXPECT_STATUS(citra_map_free(lit), CITRA_STATUS_OK);
 }
 
+/* Many scenes in one call (citra_scene_step_many): the same results as
+ * stepping each alone with the same seed; bad lists refused whole. */
+static citra_scene *seeded_scene(citra_model *model, citra_map *map, uint64_t seed) {
+  citra_scene_config cfg = {.size = sizeof cfg};
+  EXPECT_STATUS(citra_scene_config_default(&cfg), CITRA_STATUS_OK);
+  cfg.seed = seed;
+  citra_scene *scene = NULL;
+  EXPECT_STATUS(citra_scene_new(model, map, &cfg, &scene), CITRA_STATUS_OK);
+  for (int k = 0; k < 4; k++) {
+    citra_agent_state s = {-120 + 15 * k + (double)(seed % 3), -4, 0, 4 + k};
+    uint64_t id = 0;
+    EXPECT_STATUS(citra_scene_add_agent(scene, NULL, &s, CITRA_CONTROL_MODE_MODEL, &id), CITRA_STATUS_OK);
+  }
+  return scene;
+}
+
+static void step_many(citra_model *model, citra_map *map) {
+  enum { N = 4, STEPS = 15 };
+  citra_scene *alone[N], *batch[N];
+  for (int i = 0; i < N; i++) {
+    alone[i] = seeded_scene(model, map, 40 + i);
+    batch[i] = seeded_scene(model, map, 40 + i);
+  }
+  citra_status statuses[N];
+  for (int t = 0; t < STEPS; t++) {
+    for (int i = 0; i < N; i++) EXPECT_STATUS(citra_scene_step(alone[i], NULL), CITRA_STATUS_OK);
+    EXPECT_STATUS(citra_scene_step_many(batch, N, 2, statuses), CITRA_STATUS_OK);
+    for (int i = 0; i < N; i++) EXPECT(statuses[i] == CITRA_STATUS_OK);
+  }
+  int same = 1;
+  for (int i = 0; i < N; i++) {
+    citra_agent_report ra[4], rb[4];
+    for (int k = 0; k < 4; k++) ra[k].size = rb[k].size = sizeof ra[0];
+    size_t na = 0, nb = 0;
+    EXPECT_STATUS(citra_scene_get_agents(alone[i], ra, sizeof ra[0], 4, &na), CITRA_STATUS_OK);
+    EXPECT_STATUS(citra_scene_get_agents(batch[i], rb, sizeof rb[0], 4, &nb), CITRA_STATUS_OK);
+    same &= na == 4 && nb == 4;
+    for (size_t k = 0; k < na && k < nb; k++) same &= memcmp(&ra[k].state, &rb[k].state, sizeof ra[k].state) == 0;
+  }
+  EXPECT(same);
+
+  /* Refused whole: nothing steps, every entry gets the refusal's status. */
+  citra_scene *twice[3] = {batch[0], batch[1], batch[0]};
+  EXPECT_STATUS(citra_scene_step_many(twice, 3, 0, statuses), CITRA_STATUS_INVALID_ARGUMENT);
+  EXPECT(strstr(citra_last_error_message(), "scenes[2] is scenes[0] again") != NULL);
+  EXPECT(statuses[0] == CITRA_STATUS_INVALID_ARGUMENT && statuses[2] == CITRA_STATUS_INVALID_ARGUMENT);
+  citra_scene *holes[2] = {batch[0], NULL};
+  EXPECT_STATUS(citra_scene_step_many(holes, 2, 1, statuses), CITRA_STATUS_NULL_POINTER);
+  EXPECT_STATUS(citra_scene_step_many(batch, N, 0, NULL), CITRA_STATUS_NULL_POINTER);
+  EXPECT_STATUS(citra_scene_step_many(NULL, 0, 0, NULL), CITRA_STATUS_OK);
+  uint64_t steps = 0;
+  EXPECT_STATUS(citra_scene_counts(batch[0], &steps, NULL), CITRA_STATUS_OK);
+  EXPECT(steps == STEPS);
+  for (int i = 0; i < N; i++) {
+    EXPECT_STATUS(citra_scene_free(alone[i]), CITRA_STATUS_OK);
+    EXPECT_STATUS(citra_scene_free(batch[i]), CITRA_STATUS_OK);
+  }
+}
+
 int main(int argc, char **argv) {
   if (argc < 2) {
     fprintf(stderr, "usage: test_api REPO_ROOT\n");
@@ -361,6 +420,7 @@ int main(int argc, char **argv) {
   gzipped(argv[1]);
   light_programs(argv[1]);
   host_actions(model, map, &info);
+  step_many(model, map);
 
   citra_scene_config cfg = {.size = sizeof cfg};
   EXPECT_STATUS(citra_scene_config_default(&cfg), CITRA_STATUS_OK);
