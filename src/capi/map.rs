@@ -5,7 +5,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use super::ffi::{boundary, copy_string, finite, free_handle, handle, into_handle, slice, string, write_out, CResult};
-use super::sized::{read_sized, read_sized_or, write_sized};
+use super::sized::{read_sized, read_sized_or, sized_prefix, write_sized};
 use super::status::{citra_status, CError};
 use crate::geometry::Vec2;
 use crate::map::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
@@ -144,6 +144,10 @@ pub struct citra_bounds {
     pub max_y: f64,
 }
 
+/// The first published layout ends after `origin_lon` (hosts built before
+/// `junctions_from_lanes` pass 32 bytes and get its default).
+const OPTIONS_MIN_SIZE: usize = sized_prefix!(citra_map_options, origin_lon);
+
 fn default_options() -> citra_map_options {
     let d = LoadOptions::default();
     citra_map_options {
@@ -162,11 +166,11 @@ fn default_options() -> citra_map_options {
 /// `out` points to a citra_map_options whose `size` is set.
 #[no_mangle]
 pub unsafe extern "C" fn citra_map_options_default(out: *mut citra_map_options) -> citra_status {
-    boundary(|| write_sized(out, default_options(), std::mem::size_of::<citra_map_options>(), "out"))
+    boundary(|| write_sized(out, default_options(), OPTIONS_MIN_SIZE, "out"))
 }
 
 fn options(opts: *const citra_map_options) -> CResult<LoadOptions> {
-    let o = read_sized_or(opts, default_options(), std::mem::size_of::<citra_map_options>(), "options")?;
+    let o = read_sized_or(opts, default_options(), OPTIONS_MIN_SIZE, "options")?;
     Ok(LoadOptions {
         left_handed: o.left_handed,
         origin_lat: finite("origin_lat", o.origin_lat)?,
