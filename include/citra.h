@@ -2284,7 +2284,9 @@ citra_status citra_map_sample_spawns(const citra_map *map,
  * lanes' shared stretch). Copies waypoints every `spacing` metres (> 0;
  * the scene counts a waypoint reached within 2 m, so a few metres or more)
  * from the start, then the end, into `buf`. CITRA_STATUS_NOT_FOUND when
- * the lane graph has no way there. Buffer rules as citra_map_lane_points:
+ * the lane graph has no way there; CITRA_STATUS_INVALID_ARGUMENT when the
+ * spacing would give more than 100,000 waypoints (what a scene takes per
+ * agent). Buffer rules as citra_map_lane_points:
  * call with `buf` NULL and capacity 0 to learn the number.
  *
  * # Safety
@@ -2320,7 +2322,8 @@ citra_status citra_map_route_poses(const citra_map *map,
  * A random drive of `length` metres (> 0) from a pose (placed as in
  * citra_map_route_poses): along its lane, then into a successor picked at
  * random (the same `seed` gives the same drive), and so on; shorter where
- * it meets a dead end. Waypoints and buffer rules as citra_map_route_lanes.
+ * it meets a dead end (or after 100,000 lanes). Waypoints, the waypoint
+ * limit and buffer rules as citra_map_route_lanes.
  *
  * # Safety
  * `map` is live; `from` is readable; buffers as citra_map_route_lanes.

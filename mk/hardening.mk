@@ -28,7 +28,7 @@ test-valgrind: $(BUILD)/minimal_vg $(BUILD)/test_api_vg
 	$(VALGRIND) $(VALGRIND_FLAGS) ./$(BUILD)/test_api_vg $(CURDIR)
 
 # cargo-fuzz needs nightly flags; RUSTC_BOOTSTRAP=1 lets stable use them.
-FUZZ_TARGETS := lanelet2 sumo json_map model_spec capi_sequence
+FUZZ_TARGETS := lanelet2 sumo json_map model_spec capi_sequence gz light_programs lanes
 FUZZ_TIME ?= 20
 FUZZ_FLAGS ?= -rss_limit_mb=2048 -timeout=10 -max_len=16384
 FUZZ_ENV := RUSTC_BOOTSTRAP=1 CITRA_ONNXRUNTIME=$(CURDIR)/$(ORT_DIR)/libonnxruntime.so

@@ -266,3 +266,141 @@ fn deep_xml_and_device_paths_are_refused_through_the_c_api() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn gz_corpus_replays() {
+    replay("gz", fuzz_logic::gz_target);
+}
+
+#[test]
+fn light_programs_corpus_replays() {
+    replay("light_programs", fuzz_logic::light_programs_target);
+}
+
+#[test]
+fn lanes_corpus_replays() {
+    replay("lanes", fuzz_logic::lanes_target);
+}
+
+// ---------------------------------------------------------------- lanes (campaign of 16 December 2026)
+
+/// A C map from JSON text (written to a scratch file).
+fn c_map_of_json(name: &str, text: &str) -> *mut citra::capi::map::citra_map {
+    let path = fuzz_logic::scratch(name);
+    std::fs::write(&path, text).unwrap();
+    let c = std::ffi::CString::new(path.to_string_lossy().into_owned()).unwrap();
+    let mut map = null_mut();
+    assert_eq!(unsafe { citra::capi::map::citra_map_load_json(c.as_ptr(), std::ptr::null(), &mut map) }, citra_status::Ok, "{}", last_error());
+    map
+}
+
+fn lanes_json() -> *mut citra::capi::map::citra_map {
+    c_map_of_json("lanes.json", &std::fs::read_to_string(fuzz_logic::root().join("tests/fixtures/maps/lanes.json")).unwrap())
+}
+
+/// Found by the `lanes` fuzzer on its first seeds (the fuzz build has
+/// overflow checks): `SegmentGrid::nearest` for a point far outside the
+/// grid (|x| ~ 1e300, whose cell saturates to i64::MAX) overflowed `cx + r`
+/// (a PANIC status; in release a wrapped search). The query cell is now
+/// clamped to just outside the grid; every far point finds the nearest lane.
+#[test]
+fn nearest_lane_of_a_far_point_does_not_overflow() {
+    use citra::capi::lanes::*;
+    replay("lanes", fuzz_logic::lanes_target);
+    let map = lanes_json();
+    for (x, y) in [(1e300, 2.0), (-1e300, 2.0), (50.0, 1e300), (50.0, -1e300), (1e300, -1e300), (-1.7e308, 1.7e308), (1e7, 3.0)] {
+        let pose = citra_pose { x, y, heading: 0.0 };
+        let mut out = citra_lane_position { lane: usize::MAX, s: 0.0, lateral_offset: 0.0, heading_difference: 0.0 };
+        let s = unsafe { citra_map_nearest_lane(map, &pose, std::f64::consts::PI, &mut out) };
+        assert_eq!(s, citra_status::Ok, "({x}, {y}): {}", last_error());
+        assert!(out.lane < 4 && out.s.is_finite(), "({x}, {y}): {out:?}");
+        // Far east the nearest lanes are the eastern ones, ending at x = 100.
+        if x > 1e6 && y.abs() < 10.0 {
+            assert_eq!(out.s, 50.0, "({x}, {y}): {out:?}");
+        }
+    }
+    unsafe { citra::capi::map::citra_map_free(map) };
+}
+
+/// Found while writing the `lanes` target (and then by it: a timeout and an
+/// out-of-memory): waypoints every 1e-6 m of a 100 m route were 1e8 points
+/// (1.6 GB, 9 s), and every 1e-300 m practically endless. Routes now refuse
+/// a spacing that gives more than the 100,000 waypoints a scene takes.
+#[test]
+fn route_waypoints_with_a_tiny_spacing_are_refused() {
+    use citra::capi::lanes::citra_pose;
+    use citra::capi::traffic::*;
+    let map = lanes_json() as usize;
+    within(20, move || {
+        let map = map as *const citra::capi::map::citra_map;
+        for spacing in [1e-6, 5e-324, f64::MIN_POSITIVE, 1e-3 * 0.999] {
+            let mut n = usize::MAX;
+            let s = unsafe { citra_map_route_lanes(map, 0, 0.0, 1, 50.0, spacing, null_mut(), 0, &mut n) };
+            assert_eq!(s, citra_status::InvalidArgument, "spacing {spacing}: {}", last_error());
+            assert!(last_error().contains("more than the 100000"), "{}", last_error());
+            if spacing > 1e-4 {
+                continue; // 100 m of lanes, but the routes below are shorter
+            }
+            let (a, b) = (citra_pose { x: 1.0, y: 1.75, heading: 0.0 }, citra_pose { x: 99.0, y: 1.75, heading: 0.0 });
+            assert_eq!(unsafe { citra_map_route_poses(map, &a, &b, spacing, null_mut(), 0, &mut n) }, citra_status::InvalidArgument);
+            assert_eq!(unsafe { citra_map_route_random(map, &a, 90.0, 1, spacing, null_mut(), 0, &mut n) }, citra_status::InvalidArgument);
+        }
+        // 100 m every 1.001 mm: just under 100,000 waypoints, still given.
+        let mut n = 0usize;
+        assert_eq!(unsafe { citra_map_route_lanes(map, 0, 0.0, 1, 50.0, 1.001e-3, null_mut(), 0, &mut n) }, citra_status::BufferTooSmall, "{}", last_error());
+        assert!(n <= 100_000 && n > 99_000, "{n}");
+    });
+    unsafe { citra::capi::map::citra_map_free(map as *mut _) };
+}
+
+/// Found while writing the `lanes` target: a random drive of 1e300 m round
+/// a loop of lanes never ended (each lane added a leg: a hang, then out of
+/// memory). A drive now ends after 100,000 lanes.
+#[test]
+fn a_random_drive_round_a_loop_ends() {
+    use citra::capi::lanes::citra_pose;
+    use citra::capi::traffic::*;
+    let text = r#"{"format": "citra-map", "version": 1,
+      "drivable": [[[-5, -5], [55, -5], [55, 55], [-5, 55]]],
+      "lanes": [{"id": "a", "centre_line": [[0, 0], [50, 0]], "width": 3.5, "successors": ["b"]},
+                {"id": "b", "centre_line": [[50, 0], [50, 50], [0, 50], [0, 0]], "width": 3.5, "successors": ["a"]}]}"#;
+    let map = c_map_of_json("loop.json", text) as usize;
+    within(20, move || {
+        let map = map as *const citra::capi::map::citra_map;
+        let from = citra_pose { x: 1.0, y: 0.0, heading: 0.0 };
+        let mut n = 0usize;
+        // 100,000 lanes of 50 and 150 m: about 1e7 m, every 1 km.
+        let s = unsafe { citra_map_route_random(map, &from, 1e300, 7, 1000.0, null_mut(), 0, &mut n) };
+        assert_eq!(s, citra_status::BufferTooSmall, "{}", last_error());
+        assert!((9_000..=10_001).contains(&n), "{n}");
+        let mut pts = vec![citra::capi::map::citra_point { x: 0.0, y: 0.0 }; n];
+        assert_eq!(unsafe { citra_map_route_random(map, &from, 1e300, 7, 1000.0, pts.as_mut_ptr(), n, &mut n) }, citra_status::Ok);
+        // Every 1 m it is more than a scene takes.
+        assert_eq!(unsafe { citra_map_route_random(map, &from, 1e300, 7, 1.0, null_mut(), 0, &mut n) }, citra_status::InvalidArgument);
+    });
+    unsafe { citra::capi::map::citra_map_free(map as *mut _) };
+}
+
+/// Found while writing the `lanes` target: the nearest-lane index sized its
+/// grid by area only, so one lane 1e12 m long (a thin map) asked for 4.5e8
+/// cells (1.8 GB, minutes) before the map's extent check refused it. The
+/// grid now stays within ~2^21 cells whatever its shape.
+#[test]
+fn a_very_long_lane_is_refused_quickly() {
+    let out = within(20, || {
+        let mut msgs = Vec::new();
+        for len in ["1e12", "1e300", "-1.7e308"] {
+            let text = format!(
+                r#"{{"format": "citra-map", "version": 1, "drivable": [[[0, 0], [10, 0], [10, 7], [0, 7]]],
+                  "lanes": [{{"id": "a", "centre_line": [[0, 1.75], [{len}, 1.75]], "width": 3.5}}]}}"#
+            );
+            let e = citra::map::json::parse_str(&text, "long.json", &Default::default()).unwrap_err();
+            msgs.push((e.kind, e.message));
+        }
+        msgs
+    });
+    for (kind, msg) in out {
+        assert_eq!(kind, citra::error::ErrorKind::MapFormat, "{msg}");
+        assert!(msg.starts_with("long.json: ") && msg.contains("more than the 200000 m supported"), "{msg}");
+    }
+}

@@ -879,3 +879,654 @@ pub fn capi_target(data: &[u8]) {
     assert_eq!(unsafe { citra_scene_free(scene) }, S::Ok);
 }
 
+
+// ---------------------------------------------------------------- files (gz, light programs, lanes)
+
+/// A scratch directory of this process for the files the file loaders read
+/// (in memory where /dev/shm exists).
+pub fn scratch(name: &str) -> PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    let dir = DIR.get_or_init(|| {
+        let base = if std::path::Path::new("/dev/shm").is_dir() { PathBuf::from("/dev/shm") } else { std::env::temp_dir() };
+        let d = base.join(format!("citra-fuzz-{}", std::process::id()));
+        std::fs::create_dir_all(&d).expect("scratch directory");
+        d
+    });
+    dir.join(name)
+}
+
+fn write_file(path: &std::path::Path, bytes: &[u8]) {
+    std::fs::write(path, bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+}
+
+/// gzip of `data` at compression level `level` (0-9).
+pub fn gzip(data: &[u8], level: u32) -> Vec<u8> {
+    use std::io::Write;
+    let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::new(level.min(9)));
+    enc.write_all(data).unwrap();
+    enc.finish().unwrap()
+}
+
+/// A fixture map (tests/fixtures/maps), loaded once.
+fn fixture_map(name: &'static str, left_handed: bool) -> Arc<Map> {
+    static MAPS: OnceLock<std::sync::Mutex<Vec<(&'static str, bool, Arc<Map>)>>> = OnceLock::new();
+    let mut maps = MAPS.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, _, m)) = maps.iter().find(|(n, l, _)| *n == name && *l == left_handed) {
+        return m.clone();
+    }
+    let path = root().join("tests/fixtures/maps").join(name);
+    let opts = LoadOptions { left_handed, ..LoadOptions::default() };
+    let map = if name.ends_with(".osm") {
+        citra::map::lanelet2::load_file(&path, &opts)
+    } else if name.ends_with(".net.xml") {
+        citra::map::sumo::load_file(&path, &opts)
+    } else {
+        citra::map::json::load_file(&path, &opts)
+    };
+    let map = Arc::new(map.unwrap_or_else(|e| panic!("{name}: {}", e.message)));
+    maps.push((name, left_handed, map.clone()));
+    map
+}
+
+/// The same outcome: the same map (as JSON), or errors of the same kind and message.
+fn same_map(a: &citra::error::Result<Map>, b: &citra::error::Result<Map>, what: &str) {
+    match (a, b) {
+        (Ok(x), Ok(y)) => assert_eq!(citra::map::json::to_string(x), citra::map::json::to_string(y), "{what}: different maps"),
+        (Err(x), Err(y)) => assert_eq!((x.kind, &x.message), (y.kind, &y.message), "{what}: different errors"),
+        (Ok(_), Err(e)) | (Err(e), Ok(_)) => panic!("{what}: one loads, the other fails: {}", e.message),
+    }
+}
+
+/// Decodes gzip data (every member) as `gzip -d` would, stopping once more
+/// than `cap` bytes came out: (output, whether it ended in an error).
+fn gunzip_reference(bytes: &[u8], cap: usize) -> (Vec<u8>, bool) {
+    use std::io::Read;
+    let mut d = flate2::read::MultiGzDecoder::new(bytes);
+    let mut out = Vec::new();
+    let mut chunk = [0u8; 4096];
+    loop {
+        match d.read(&mut chunk) {
+            Ok(0) => return (out, false),
+            Ok(n) => {
+                out.extend_from_slice(&chunk[..n]);
+                if out.len() > cap {
+                    return (out, false);
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(_) => return (out, true),
+        }
+    }
+}
+
+/// The size caps: `gunzip_capped` and `read_maybe_gzipped` with small caps
+/// agree with a plain decoder (a bomb is refused as Io at the cap, corrupt
+/// data is MapFormat, what fits comes back whole).
+fn check_caps(gz: &[u8], path: &std::path::Path, cap: u64, file_cap: u64) {
+    use citra::files::{gunzip_capped, is_gzip, read_maybe_gzipped};
+    let (reference, failed) = gunzip_reference(gz, cap as usize);
+    match gunzip_capped(gz, cap, "fuzz.gz", "map file") {
+        Ok(v) => {
+            assert!(v.len() as u64 <= cap, "{} bytes past the cap {cap}", v.len());
+            assert!(!failed && reference == v, "capped decode differs from the reference ({} vs {} bytes, reference failed: {failed})", v.len(), reference.len());
+        }
+        Err(e) if e.kind == ErrorKind::Io => {
+            assert!(reference.len() as u64 > cap, "Io (too large) but the data decodes to {} <= {cap} bytes: {}", reference.len(), e.message);
+            assert!(e.message.starts_with("fuzz.gz: ") && e.message.contains("decompresses to more than"), "{}", e.message);
+        }
+        Err(e) => {
+            assert_eq!(e.kind, ErrorKind::MapFormat, "{}", e.message);
+            assert!(failed && reference.len() as u64 <= cap, "MapFormat but the reference decodes {} bytes (failed: {failed}): {}", reference.len(), e.message);
+            assert!(e.message.starts_with("fuzz.gz: cannot decompress"), "{}", e.message);
+        }
+    }
+    // Through a file with both caps.
+    write_file(path, gz);
+    match read_maybe_gzipped(path, file_cap, cap, "map file") {
+        Ok((v, was_gz)) => {
+            assert!(gz.len() as u64 <= file_cap);
+            assert_eq!(was_gz, is_gzip(gz));
+            if was_gz {
+                assert!(v.len() as u64 <= cap && !failed && reference == v);
+            } else {
+                assert_eq!(v, gz);
+            }
+        }
+        Err(e) => {
+            assert!(matches!(e.kind, ErrorKind::Io | ErrorKind::MapFormat), "{:?}: {}", e.kind, e.message);
+            assert!(e.message.starts_with(&path.display().to_string()), "{}", e.message);
+            if gz.len() as u64 > file_cap {
+                assert!(e.message.contains("more than the"), "{}", e.message);
+            } else {
+                assert!(is_gzip(gz), "a plain file within the cap fails: {}", e.message);
+            }
+        }
+    }
+}
+
+/// Gzipped input to every file loader: the first byte picks the loader
+/// (Lanelet2, SUMO, JSON map, light-program file) and how the rest becomes
+/// the file (taken as it is, which may be gzip data or not; or gzipped here
+/// at a fuzzed level, as one or two members, possibly cut short). A gzipped
+/// file must load exactly as its plain text does; every file also goes
+/// through the size caps with small caps (a decompression bomb is refused
+/// at the cap with an Io error).
+pub fn gz_target(data: &[u8]) {
+    let Some((&head, rest)) = data.split_first() else { return };
+    let Some((&knobs, rest)) = rest.split_first() else { return };
+    let kind = head % 4;
+    let file: Vec<u8> = match (head >> 2) % 4 {
+        0 => rest.to_vec(),
+        1 => gzip(rest, knobs as u32 % 10),
+        2 => {
+            // Two members (`cat a.gz b.gz`).
+            let cut = (knobs as usize * rest.len()) / 255;
+            [gzip(&rest[..cut], 6), gzip(&rest[cut..], 1)].concat()
+        }
+        _ => {
+            // Cut short or with one byte flipped.
+            let mut g = gzip(rest, 6);
+            let at = (knobs as usize * g.len()) / 256;
+            if head & 0x80 != 0 {
+                g.truncate(at);
+            } else if let Some(b) = g.get_mut(at) {
+                *b ^= 1 << (head >> 4 & 7);
+            }
+            g
+        }
+    };
+    let path = scratch(if kind == 3 { "programs.json.gz" } else { "map.gz" });
+    let source = path.display().to_string();
+    // The plain text the file holds, if it decodes (a map is at most 16 KB
+    // of fuzz input, so at most ~16 MB decompressed).
+    let (plain, failed) = if citra::files::is_gzip(&file) { gunzip_reference(&file, 64 << 20) } else { (file.clone(), false) };
+    let caps = [(knobs as u64) << 4, file.len() as u64 / 2, plain.len() as u64, 1 << 20];
+    check_caps(&file, &path, caps[(head as usize >> 5) % 4], if head & 0x40 != 0 { file.len() as u64 } else { file.len() as u64 / 2 });
+    write_file(&path, &file);
+    let opts = LoadOptions { left_handed: head & 0x10 != 0, ..LoadOptions::default() };
+    let text = if failed { None } else { std::str::from_utf8(&plain).ok() };
+    if kind == 3 {
+        let map = fixture_map("tiny.osm", true);
+        let loaded = citra::map::light_programs::load_programs(&map, &path, &Default::default());
+        match (&loaded, text) {
+            (Ok(p), Some(t)) => assert_eq!(Ok(p), citra::map::light_programs::parse_programs(t, &source, &map).as_ref().map_err(|e| &e.message)),
+            (Ok(_), None) => panic!("a light-program file that does not decode loads"),
+            (Err(e), Some(t)) => {
+                let plain = citra::map::light_programs::parse_programs(t, &source, &map);
+                assert_eq!(plain.as_ref().err().map(|p| (p.kind, &p.message)), Some((e.kind, &e.message)), "the gzipped programs fail, the plain text does not");
+            }
+            (Err(e), None) => assert_eq!(e.kind, ErrorKind::MapFormat, "{}", e.message),
+        }
+        return;
+    }
+    let (load, parse): (fn(&std::path::Path, &LoadOptions) -> citra::error::Result<Map>, Parse) = match kind {
+        0 => (citra::map::lanelet2::load_file, citra::map::lanelet2::parse_str),
+        1 => (citra::map::sumo::load_file, citra::map::sumo::parse_str),
+        _ => (citra::map::json::load_file, citra::map::json::parse_str),
+    };
+    let loaded = load(&path, &opts);
+    match text {
+        Some(t) => same_map(&loaded, &parse(t, &source, &opts), "gzipped file vs its text"),
+        None => {
+            let e = loaded.as_ref().err().expect("a map file that does not decode (or is not UTF-8) loads");
+            assert_eq!(e.kind, ErrorKind::MapFormat, "{}", e.message);
+            assert!(e.message.starts_with(&source), "{}", e.message);
+        }
+    }
+    if let Ok(map) = loaded {
+        check_map(map);
+    }
+}
+
+/// Light programs: our program file or torchdrivesim's controller (with its
+/// stop-line file: the part after the first NUL byte, else the fixture's),
+/// loaded onto a fixture map by `load_programs` with fuzzed options and by
+/// `citra_map_load_light_programs` on the same files; both must agree, the
+/// new map must run the programs in a scene exactly as
+/// `program_light_states` says, and save and load back the same programs.
+/// The first 24 bytes are options; the rest the file.
+pub fn light_programs_target(data: &[u8]) {
+    use citra::capi::light_programs::*;
+    use citra::map::light_programs::{load_programs, parse_programs, programs_to_string, ProgramFormat, ProgramOptions};
+    use citra::map::LightState;
+    const HEAD: usize = 24;
+    let (head, body) = data.split_at(data.len().min(HEAD));
+    let mut b = Bytes::new(head);
+    let flags = b.u8();
+    let torch = flags & 1 != 0;
+    // Maps: tiny.osm (one light "100", CARLA-style left-handed, where the
+    // torchdrivesim fixture matches), tiny.json (two lights with programs),
+    // tiny.net.xml (SUMO: its own programs replaced), lanes.json.
+    const MAPS: [(&str, bool); 4] = [("tiny.osm", true), ("tiny.json", false), ("tiny.net.xml", false), ("lanes.json", false)];
+    let (map_name, left) = MAPS[(flags >> 1) as usize % 4];
+    let map = fixture_map(map_name, left);
+    let (file_part, stops_part) = match body.iter().position(|&c| c == 0) {
+        Some(k) if torch => (&body[..k], Some(&body[k + 1..])),
+        _ => (body, None),
+    };
+    let gz = flags & 0x80 != 0;
+    let name = match (torch, gz) {
+        (true, false) => "fuzz_traffic_light_controller.json",
+        (true, true) => "fuzz_traffic_light_controller.json.gz",
+        (false, false) => "fuzz_programs.json",
+        (false, true) => "fuzz_programs.json.gz",
+    };
+    let path = scratch(name);
+    write_file(&path, &if gz { gzip(file_part, 1) } else { file_part.to_vec() });
+    let sibling = scratch("fuzz_stoplines.json");
+    match stops_part {
+        Some(s) => write_file(&sibling, s),
+        None => {
+            let fixture = std::fs::read(root().join("tests/fixtures/maps/tiny_stoplines.json")).unwrap();
+            write_file(&sibling, &fixture);
+        }
+    }
+    let explicit_stops = flags & 0x40 != 0;
+    let offsets: Option<Vec<f64>> = if flags & 0x20 != 0 { Some((0..b.u8() % 4).map(|_| b.f64()).collect()) } else { None };
+    let match_radius = match b.u8() % 4 {
+        0 => 3.0,
+        1 => 0.0,
+        _ => b.f64(),
+    };
+    let opts = ProgramOptions {
+        format: if torch { ProgramFormat::Torchdrivesim } else { ProgramFormat::Citra },
+        stop_lines: explicit_stops.then(|| sibling.clone()),
+        left_handed: flags & 0x10 != 0,
+        match_radius,
+        offsets: offsets.clone(),
+        random_start: flags & 0x08 != 0,
+        seed: b.u64(),
+    };
+    let t = b.f64();
+    let source = path.display().to_string();
+    let loaded = load_programs(&map, &path, &opts);
+    // The same through the C API.
+    let cmap = c_map(map_name, left);
+    let cpath = CString::new(source.clone()).unwrap();
+    let cstops = CString::new(sibling.display().to_string()).unwrap();
+    let offs = offsets.clone().unwrap_or_default();
+    let copts = citra_light_program_options {
+        size: std::mem::size_of::<citra_light_program_options>(),
+        format: torch as u32,
+        stop_lines_path: if explicit_stops { cstops.as_ptr() } else { null() },
+        left_handed: opts.left_handed,
+        match_radius,
+        offsets: if offsets.is_some() { offs.as_ptr() } else { null() },
+        offset_count: offs.len(),
+        random_start: opts.random_start,
+        seed: opts.seed,
+    };
+    let mut cout = null_mut();
+    let cstatus = unsafe { citra_map_load_light_programs(cmap, cpath.as_ptr(), &copts, &mut cout) };
+    assert_ne!(cstatus, S::Panic, "load_light_programs panicked: {}", last_error());
+    let with = loaded.and_then(|p| map.with_light_programs(p, &source));
+    match &with {
+        Err(e) => {
+            assert!(matches!(e.kind, ErrorKind::MapFormat | ErrorKind::InvalidArgument), "{:?}: {}", e.kind, e.message);
+            assert!(!e.message.is_empty());
+            let want = if e.kind == ErrorKind::MapFormat { S::MapFormat } else { S::InvalidArgument };
+            assert_eq!(cstatus, want, "Rust: {:?} {}; C: {}", e.kind, e.message, last_error());
+            assert!(cout.is_null());
+            return;
+        }
+        Ok(_) => assert_eq!(cstatus, S::Ok, "Rust loads; C: {}", last_error()),
+    }
+    let with = Arc::new(with.unwrap());
+    // Programs are checked: every phase finite and > 0, states one per light.
+    for p in &with.programs {
+        assert!(!p.phases.is_empty() && p.offset.is_finite() && p.lights.iter().all(|&l| l < with.light_ids.len()));
+        for ph in &p.phases {
+            assert!(ph.duration.is_finite() && ph.duration > 0.0, "phase duration {}", ph.duration);
+            assert_eq!(ph.states.len(), p.lights.len());
+        }
+    }
+    // The C map shows what the Rust map does.
+    let n = with.light_ids.len();
+    let mut count = 0usize;
+    assert_eq!(unsafe { citra_map_light_program_count(cout, &mut count) }, S::Ok);
+    assert_eq!(count, with.programs.len());
+    let mut mine = vec![LightState::Off; n];
+    let mut theirs = vec![0u32; n];
+    for time in [0.0, 1.0, 29.9, 1e6, -7.5, t] {
+        let st = unsafe { citra_map_light_states_at(cout, time, theirs.as_mut_ptr(), n) };
+        if !time.is_finite() {
+            assert_eq!(st, S::InvalidArgument);
+            continue;
+        }
+        assert_eq!(st, S::Ok, "light_states_at({time}): {}", last_error());
+        with.program_light_states(time, &mut mine);
+        let mine_c: Vec<u32> = mine.iter().map(|&s| citra::capi::lights::citra_light_state::from(s) as u32).collect();
+        assert_eq!(mine_c, theirs, "t = {time}");
+    }
+    assert_eq!(unsafe { citra_map_free(cout) }, S::Ok);
+    // Saved as our file, the programs load back the same (offsets included).
+    let saved = programs_to_string(&with);
+    let back = parse_programs(&saved, "saved", &with).unwrap_or_else(|e| panic!("saved programs do not load back: {}", e.message));
+    assert_eq!(back, with.programs);
+    // A scene running them shows the programs' states every step (lights
+    // no program controls stay Off: the host set none).
+    if with.programs.is_empty() {
+        return;
+    }
+    let mut scene = Scene::without_model(with.clone(), RasterSpec::standard(), SceneConfig::default());
+    scene.run_light_programs(true).expect("run programs");
+    for _ in 0..4 {
+        // A step sets the lights to the programs' states at its start.
+        let t0 = scene.time();
+        scene.step().expect("a step without agents");
+        with.program_light_states(t0, &mut mine);
+        assert_eq!(scene.light_states(), &mine[..], "scene lights in the step from t = {t0}");
+    }
+}
+
+/// The C map of a fixture (for the C calls beside the Rust ones), loaded once.
+fn c_map(name: &'static str, left_handed: bool) -> *const citra_map {
+    static MAPS: OnceLock<std::sync::Mutex<Vec<(&'static str, bool, usize)>>> = OnceLock::new();
+    let mut maps = MAPS.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, _, m)) = maps.iter().find(|(n, l, _)| *n == name && *l == left_handed) {
+        return *m as *const citra_map;
+    }
+    let path = CString::new(root().join("tests/fixtures/maps").join(name).to_string_lossy().into_owned()).unwrap();
+    let mut o = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: false, origin_lat: 0.0, origin_lon: 0.0, junctions_from_lanes: false };
+    assert_eq!(unsafe { citra_map_options_default(&mut o) }, S::Ok);
+    o.left_handed = left_handed;
+    let mut m = null_mut();
+    let s = unsafe {
+        if name.ends_with(".osm") {
+            citra_map_load_lanelet2(path.as_ptr(), &o, &mut m)
+        } else if name.ends_with(".net.xml") {
+            citra_map_load_sumo(path.as_ptr(), &o, &mut m)
+        } else {
+            citra_map_load_json(path.as_ptr(), &o, &mut m)
+        }
+    };
+    assert_eq!(s, S::Ok, "{name}: {}", last_error());
+    maps.push((name, left_handed, m as usize));
+    m as *const citra_map
+}
+
+/// Statuses of a map query: Ok or one of `allowed`; never PANIC; a failure
+/// leaves a message.
+fn expect_map(status: citra_status, allowed: &[citra_status], what: &str) {
+    expect(status, allowed, what);
+}
+
+fn finite_point(p: &citra_point) -> bool {
+    p.x.is_finite() && p.y.is_finite()
+}
+
+/// Calls a waypoint-returning route function twice, as the header says a
+/// host does (first NULL and capacity 0 to learn the count, then a buffer
+/// of that size); checks the statuses and that every point is finite.
+fn route_points(what: &str, mut call: impl FnMut(*mut citra_point, usize, *mut usize) -> citra_status) {
+    let mut n = usize::MAX;
+    let s = call(null_mut(), 0, &mut n);
+    expect_map(s, &[S::BufferTooSmall, S::InvalidArgument, S::NotFound], what);
+    if s != S::Ok && s != S::BufferTooSmall {
+        return;
+    }
+    assert!(n != usize::MAX && (s == S::Ok) == (n == 0), "{what}: {s:?} with count {n}");
+    assert!(n <= 1 << 22, "{what}: {n} waypoints");
+    let mut pts = vec![citra_point { x: f64::NAN, y: f64::NAN }; n];
+    let mut m = 0usize;
+    let s = call(pts.as_mut_ptr(), n, &mut m);
+    assert_eq!(s, S::Ok, "{what} with room for {n}: {}", last_error());
+    assert_eq!(m, n, "{what}: the count changed between calls");
+    assert!(pts.iter().all(finite_point), "{what}: a waypoint is not finite");
+}
+
+/// Lane data and the lane queries and routing of the C API: the bytes after
+/// a 96-byte header are a map (the header's first byte picks JSON, SUMO,
+/// SUMO with `junctions_from_lanes`, or Lanelet2, and left-handed); a map
+/// that loads must have checked lanes (finite centre lines of 2+ points,
+/// positive widths, in-range successors, predecessors that mirror them, ids
+/// that find their lane), the C map from the same file must report the same
+/// lanes, and the rest of the header drives lane queries, nearest-lane,
+/// routes (shortest between lanes and poses, random drives) and spawn
+/// sampling with fuzzed arguments: documented statuses only, finite
+/// results, positions on their lanes.
+pub fn lanes_target(data: &[u8]) {
+    use citra::capi::agents::citra_agent_state;
+    use citra::capi::lanes::*;
+    use citra::capi::traffic::*;
+    const HEAD: usize = 96;
+    let (head, body) = data.split_at(data.len().min(HEAD));
+    let mut b = Bytes::new(head);
+    let flags = b.u8();
+    let kind = flags % 4;
+    let opts = LoadOptions { left_handed: flags & 4 != 0, junctions_from_lanes: kind == 2, origin_lat: 49.0, origin_lon: 8.4 };
+    let text = String::from_utf8_lossy(body);
+    let parse: Parse = match kind {
+        0 => citra::map::json::parse_str,
+        1 | 2 => citra::map::sumo::parse_str,
+        _ => citra::map::lanelet2::parse_str,
+    };
+    let map = match parse(&text, "fuzz", &opts) {
+        Ok(m) => m,
+        Err(e) => {
+            assert!(matches!(e.kind, ErrorKind::MapFormat | ErrorKind::InvalidArgument), "unexpected error kind {:?}: {}", e.kind, e.message);
+            assert!(e.message.starts_with("fuzz"), "the message does not name the source: {}", e.message);
+            return;
+        }
+    };
+    // The lanes as Map::new promises them.
+    let n = map.lanes.len();
+    for (i, l) in map.lanes.iter().enumerate() {
+        assert!(l.centre.len() >= 2 && l.centre.iter().all(|p| p.is_finite()), "lane {i}: centre line");
+        assert!(l.width.is_finite() && l.width > 0.0, "lane {i}: width {}", l.width);
+        assert!(l.speed_limit.map_or(true, |v| v.is_finite() && v > 0.0));
+        let len = map.lane_length(i);
+        assert!(len.is_finite() && len > 0.0, "lane {i}: length {len}");
+        assert!(l.successors.iter().chain(l.left.iter()).chain(l.right.iter()).all(|&j| j < n));
+        for &s in &l.successors {
+            assert!(map.lane_predecessors(s).contains(&i), "lane {i} -> {s} but {s} does not list {i} as predecessor");
+        }
+        assert_eq!(map.lane_index(&l.id), Some(i), "lane id '{}'", l.id);
+    }
+    // The same file through the C loader, with the same options.
+    let ext = ["json", "net.xml", "net.xml", "osm"][kind as usize];
+    let path = scratch(&format!("lanes.{ext}"));
+    write_file(&path, text.as_bytes());
+    let cpath = CString::new(path.display().to_string()).unwrap();
+    let mut o = citra_map_options { size: std::mem::size_of::<citra_map_options>(), left_handed: false, origin_lat: 0.0, origin_lon: 0.0, junctions_from_lanes: false };
+    assert_eq!(unsafe { citra_map_options_default(&mut o) }, S::Ok);
+    o.left_handed = opts.left_handed;
+    o.junctions_from_lanes = opts.junctions_from_lanes;
+    o.origin_lat = opts.origin_lat;
+    o.origin_lon = opts.origin_lon;
+    let mut cm = null_mut();
+    let st = unsafe {
+        match kind {
+            0 => citra_map_load_json(cpath.as_ptr(), &o, &mut cm),
+            1 | 2 => citra_map_load_sumo(cpath.as_ptr(), &o, &mut cm),
+            _ => citra_map_load_lanelet2(cpath.as_ptr(), &o, &mut cm),
+        }
+    };
+    assert_eq!(st, S::Ok, "the Rust loader loads the text, the C loader does not: {}", last_error());
+    let cmap = cm as *const citra_map;
+    let mut count = usize::MAX;
+    assert_eq!(unsafe { citra_map_lane_count(cmap, &mut count) }, S::Ok);
+    assert_eq!(count, n);
+    let lane_arg = |b: &mut Bytes| -> usize {
+        match b.u8() % 8 {
+            0 => b.len(n + 2),
+            _ => b.u8() as usize % (n + 2),
+        }
+    };
+    let pose_arg = |b: &mut Bytes| -> citra_pose {
+        // Near a lane point mostly, else anywhere.
+        let (x, y) = if n > 0 && b.u8() % 4 != 0 {
+            let l = &map.lanes[b.u8() as usize % n];
+            let p = l.centre[b.u8() as usize % l.centre.len()];
+            (p.x + (b.u8() as f64 - 128.0) / 16.0, p.y + (b.u8() as f64 - 128.0) / 16.0)
+        } else {
+            (b.f64(), b.f64())
+        };
+        citra_pose { x, y, heading: if b.u8() % 4 == 0 { b.f64() } else { (b.u8() as f64 - 128.0) / 20.0 } }
+    };
+    let mut ops = 0;
+    while !b.done() && ops < 16 {
+        ops += 1;
+        match b.u8() % 8 {
+            0 => {
+                let lane = lane_arg(&mut b);
+                let mut info: citra_lane_info = unsafe { std::mem::zeroed() };
+                info.size = std::mem::size_of::<citra_lane_info>();
+                let s = unsafe { citra_map_lane_info(cmap, lane, &mut info) };
+                expect_map(s, &[S::InvalidArgument], "lane_info");
+                assert_eq!(s == S::Ok, lane < n, "lane_info({lane}) of {n}: {s:?}");
+                if s != S::Ok {
+                    continue;
+                }
+                let l = &map.lanes[lane];
+                assert_eq!((info.point_count, info.successor_count, info.predecessor_count), (l.centre.len(), l.successors.len(), map.lane_predecessors(lane).len()));
+                assert_eq!(info.length, map.lane_length(lane));
+                assert_eq!((info.has_left, info.has_right), (l.left.is_some(), l.right.is_some()));
+                let cap = b.u8() as usize % (l.centre.len() + 2);
+                let mut pts = vec![citra_point { x: 0.0, y: 0.0 }; cap];
+                let mut len = 0usize;
+                let s = unsafe { citra_map_lane_points(cmap, lane, if cap == 0 { null_mut() } else { pts.as_mut_ptr() }, cap, &mut len) };
+                expect_map(s, &[S::BufferTooSmall], "lane_points");
+                assert_eq!(len, l.centre.len());
+                if s == S::Ok {
+                    assert!(pts[..len].iter().zip(&l.centre).all(|(a, c)| a.x == c.x && a.y == c.y));
+                }
+                let mut succ = vec![0usize; l.successors.len()];
+                assert_eq!(unsafe { citra_map_lane_successors(cmap, lane, succ.as_mut_ptr(), succ.len(), &mut len) }, S::Ok);
+                assert_eq!(succ, l.successors);
+                let mut pred = vec![0usize; info.predecessor_count];
+                assert_eq!(unsafe { citra_map_lane_predecessors(cmap, lane, pred.as_mut_ptr(), pred.len(), &mut len) }, S::Ok);
+                assert_eq!(pred, map.lane_predecessors(lane));
+                // The id, copied out, finds the lane again (ids without NUL).
+                let mut idlen = 0usize;
+                let s = unsafe { citra_map_lane_id(cmap, lane, null_mut(), 0, &mut idlen) };
+                expect_map(s, &[S::BufferTooSmall, S::InvalidArgument, S::NullPointer], "lane_id");
+                if !l.id.contains('\0') {
+                    let mut buf = vec![0 as c_char; l.id.len() + 1];
+                    let s = unsafe { citra_map_lane_id(cmap, lane, buf.as_mut_ptr(), buf.len(), &mut idlen) };
+                    assert_eq!(s, S::Ok, "lane_id: {}", last_error());
+                    assert_eq!(idlen, l.id.len());
+                    let mut found = usize::MAX;
+                    assert_eq!(unsafe { citra_map_lane_find(cmap, buf.as_ptr(), &mut found) }, S::Ok, "lane_find('{}'): {}", l.id, last_error());
+                    assert_eq!(found, lane);
+                }
+            }
+            1 => {
+                let lane = lane_arg(&mut b);
+                let s_arg = b.f64();
+                let mut pose = citra_pose { x: f64::NAN, y: f64::NAN, heading: f64::NAN };
+                let s = unsafe { citra_map_lane_pose_at(cmap, lane, s_arg, &mut pose) };
+                expect_map(s, &[S::InvalidArgument], "lane_pose_at");
+                assert_eq!(s == S::Ok, lane < n && s_arg.is_finite(), "lane_pose_at({lane}, {s_arg}): {s:?}");
+                if s == S::Ok {
+                    assert!(pose.x.is_finite() && pose.y.is_finite() && pose.heading.is_finite(), "{pose:?}");
+                    // On the lane's bounding box.
+                    let c = &map.lanes[lane].centre;
+                    let (lo_x, hi_x) = c.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), p| (a.min(p.x), z.max(p.x)));
+                    let (lo_y, hi_y) = c.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), p| (a.min(p.y), z.max(p.y)));
+                    let tol = 1e-6 * (1.0 + hi_x.abs().max(lo_x.abs()).max(hi_y.abs()).max(lo_y.abs()));
+                    assert!(pose.x >= lo_x - tol && pose.x <= hi_x + tol && pose.y >= lo_y - tol && pose.y <= hi_y + tol, "pose {pose:?} off lane {lane}");
+                }
+            }
+            2 => {
+                let pose = pose_arg(&mut b);
+                let max = match b.u8() % 4 {
+                    0 => b.f64(),
+                    1 => std::f64::consts::PI,
+                    _ => std::f64::consts::FRAC_PI_2,
+                };
+                let mut out = citra_lane_position { lane: usize::MAX, s: f64::NAN, lateral_offset: f64::NAN, heading_difference: f64::NAN };
+                let s = unsafe { citra_map_nearest_lane(cmap, &pose, max, &mut out) };
+                expect_map(s, &[S::InvalidArgument, S::NotFound], "nearest_lane");
+                if s == S::Ok {
+                    assert!(out.lane < n, "lane {} of {n}", out.lane);
+                    let len = map.lane_length(out.lane);
+                    assert!(out.s >= 0.0 && out.s <= len * (1.0 + 1e-9) + 1e-9, "s {} on a lane of {len}", out.s);
+                    assert!(out.lateral_offset.is_finite() && out.heading_difference.abs() <= max + 1e-9, "{out:?} (max {max})");
+                } else {
+                    assert_eq!(out.lane, usize::MAX, "nearest_lane wrote its out-parameter on failure");
+                }
+            }
+            3 => {
+                let (from, fs, to, ts) = (lane_arg(&mut b), b.f64(), lane_arg(&mut b), b.f64());
+                let spacing = spacing_arg(&mut b);
+                route_points("route_lanes", |buf, cap, len| unsafe { citra_map_route_lanes(cmap, from, fs, to, ts, spacing, buf, cap, len) });
+            }
+            4 => {
+                let (from, to) = (pose_arg(&mut b), pose_arg(&mut b));
+                let spacing = spacing_arg(&mut b);
+                route_points("route_poses", |buf, cap, len| unsafe { citra_map_route_poses(cmap, &from, &to, spacing, buf, cap, len) });
+            }
+            5 => {
+                let from = pose_arg(&mut b);
+                let length = match b.u8() % 4 {
+                    0 => b.f64(),
+                    _ => b.u8() as f64 * 4.0,
+                };
+                let (seed, spacing) = (b.u64(), spacing_arg(&mut b));
+                route_points("route_random", |buf, cap, len| unsafe { citra_map_route_random(cmap, &from, length, seed, spacing, buf, cap, len) });
+            }
+            6 => {
+                let mut so: citra_spawn_options = unsafe { std::mem::zeroed() };
+                so.size = std::mem::size_of::<citra_spawn_options>();
+                assert_eq!(unsafe { citra_spawn_options_default(&mut so) }, S::Ok);
+                so.count = match b.u8() % 8 {
+                    0 => b.len(64),
+                    _ => b.u8() as usize % 16,
+                };
+                so.seed = b.u64();
+                let k = b.u8();
+                if k & 1 != 0 {
+                    so.min_gap = b.f64();
+                }
+                if k & 2 != 0 {
+                    so.length = b.f64();
+                    so.width = b.f64();
+                }
+                if k & 4 != 0 {
+                    so.speed = b.f64();
+                }
+                if k & 8 != 0 {
+                    so.speed_without_limit = b.f64();
+                }
+                if k & 16 != 0 {
+                    so.use_region = true;
+                    so.region = citra_bounds { min_x: b.f64(), min_y: b.f64(), max_x: b.f64(), max_y: b.f64() };
+                }
+                let cap = if so.count <= 64 { so.count } else { 64 };
+                let mut states = vec![citra_agent_state::default(); cap];
+                let mut lanes = vec![usize::MAX; cap];
+                let mut len = usize::MAX;
+                let s = unsafe { citra_map_sample_spawns(cmap, &so, states.as_mut_ptr(), if k & 32 != 0 { null_mut() } else { lanes.as_mut_ptr() }, cap, &mut len) };
+                expect_map(s, &[S::InvalidArgument, S::BufferTooSmall], "sample_spawns");
+                if s == S::Ok {
+                    assert!(len <= so.count && (n > 0 || len == 0), "{len} spawns of {}", so.count);
+                    for st in &states[..len] {
+                        assert!(st.x.is_finite() && st.y.is_finite() && st.heading.is_finite() && st.speed.is_finite() && st.speed >= 0.0, "{st:?}");
+                    }
+                    if k & 32 == 0 {
+                        assert!(lanes[..len].iter().all(|&l| l < n));
+                    }
+                } else if s == S::BufferTooSmall {
+                    assert!(cap < so.count && len == so.count);
+                }
+            }
+            _ => {
+                // On-road tests beside the lanes.
+                let p = pose_arg(&mut b);
+                let mut on = false;
+                let s = unsafe { citra_map_point_on_road(cmap, p.x, p.y, &mut on) };
+                expect_map(s, &[S::InvalidArgument], "point_on_road");
+            }
+        }
+    }
+    assert_eq!(unsafe { citra_map_free(cm) }, S::Ok);
+}
+
+/// A waypoint spacing: mostly a few metres, sometimes anything.
+fn spacing_arg(b: &mut Bytes) -> f64 {
+    match b.u8() % 4 {
+        0 => b.f64(),
+        _ => 1.0 + b.u8() as f64 / 8.0,
+    }
+}

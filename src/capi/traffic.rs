@@ -12,6 +12,7 @@ use crate::geometry::{Aabb, Vec2};
 use crate::map::route::{self, Route};
 use crate::map::spawn::{self, SpawnOptions};
 use crate::map::Map;
+use crate::scene::MAX_WAYPOINTS;
 
 /// What citra_map_sample_spawns places. This struct may grow in later
 /// versions: set `size = sizeof(citra_spawn_options)`, then fill it with
@@ -138,6 +139,15 @@ pub unsafe extern "C" fn citra_map_sample_spawns(
 }
 
 fn waypoints(m: &Map, route: &Route, spacing: f64, buf: *mut citra_point, capacity: usize, out_len: *mut usize) -> CResult<()> {
+    // A tiny spacing on a long route was billions of points (memory ran
+    // out); a scene takes at most MAX_WAYPOINTS per agent anyway.
+    let n = route.waypoint_count(spacing);
+    if n > MAX_WAYPOINTS as f64 {
+        return Err(CError::new(
+            citra_status::InvalidArgument,
+            format!("a waypoint every {spacing} m of this {:.1} m route is {n:.0} waypoints, more than the {MAX_WAYPOINTS} a scene takes: use a larger spacing", route.length()),
+        ));
+    }
     let pts: Vec<citra_point> = route.waypoints(m, spacing).into_iter().map(|p| citra_point { x: p.x, y: p.y }).collect();
     copy_items(&pts, buf, capacity, out_len)
 }
@@ -178,7 +188,9 @@ fn snap(m: &Map, pose: *const citra_pose, what: &str) -> CResult<(usize, f64)> {
 /// lanes' shared stretch). Copies waypoints every `spacing` metres (> 0;
 /// the scene counts a waypoint reached within 2 m, so a few metres or more)
 /// from the start, then the end, into `buf`. CITRA_STATUS_NOT_FOUND when
-/// the lane graph has no way there. Buffer rules as citra_map_lane_points:
+/// the lane graph has no way there; CITRA_STATUS_INVALID_ARGUMENT when the
+/// spacing would give more than 100,000 waypoints (what a scene takes per
+/// agent). Buffer rules as citra_map_lane_points:
 /// call with `buf` NULL and capacity 0 to learn the number.
 ///
 /// # Safety
@@ -233,7 +245,8 @@ pub unsafe extern "C" fn citra_map_route_poses(
 /// A random drive of `length` metres (> 0) from a pose (placed as in
 /// citra_map_route_poses): along its lane, then into a successor picked at
 /// random (the same `seed` gives the same drive), and so on; shorter where
-/// it meets a dead end. Waypoints and buffer rules as citra_map_route_lanes.
+/// it meets a dead end (or after 100,000 lanes). Waypoints, the waypoint
+/// limit and buffer rules as citra_map_route_lanes.
 ///
 /// # Safety
 /// `map` is live; `from` is readable; buffers as citra_map_route_lanes.

@@ -64,7 +64,11 @@ impl SegmentGrid {
             return SegmentGrid::default();
         }
         let (w, h) = (bounds.max.x - bounds.min.x, bounds.max.y - bounds.min.y);
-        let cell = CELL.max(((w + CELL) * (h + CELL) / MAX_CELLS).sqrt());
+        // Both terms bound the cell count (w/c + 1)(h/c + 1) = wh/c^2 +
+        // (w + h)/c + 1 by about 2 MAX_CELLS: the area term alone let a long,
+        // thin map (one lane 1e12 m long) ask for 4.5e8 cells before the
+        // map's extent check refused it.
+        let cell = CELL.max(((w + CELL) * (h + CELL) / MAX_CELLS).sqrt()).max((w + h) / MAX_CELLS);
         let nx = (w / cell).floor() as i64 + 1;
         let ny = (h / cell).floor() as i64 + 1;
         let mut grid = SegmentGrid { origin: bounds.min, cell, nx, ny, starts: Vec::new(), items: Vec::new(), segments };
@@ -117,7 +121,14 @@ impl SegmentGrid {
         if self.segments.is_empty() {
             return None;
         }
+        // A point outside the grid searches from the nearest cell just
+        // outside it: the cell of a far point (|x| ~ 1e300 saturates to
+        // i64::MAX) made `cx + r` overflow (a panic with overflow checks, a
+        // wrapped, wrong search without). Rings around the clamped cell still
+        // cover the grid, and the early stop below never fires for a point
+        // outside the searched box, so the answer is the same.
         let (cx, cy) = self.cell_of(p);
+        let (cx, cy) = (cx.clamp(-1, self.nx), cy.clamp(-1, self.ny));
         // Rings closer to p than r0 lie wholly outside the grid.
         let r0 = 0.max(-cx).max(cx - (self.nx - 1)).max(-cy).max(cy - (self.ny - 1));
         let r_all = r0.max(cx).max(self.nx - 1 - cx).max(cy).max(self.ny - 1 - cy);

@@ -36,20 +36,36 @@ impl Route {
         self.legs.iter().map(|l| l.s1 - l.s0).sum()
     }
 
+    /// How many points [`Route::waypoints`] gives for `spacing` (at most;
+    /// f64::INFINITY for a spacing that is not > 0): hosts check it first,
+    /// as a tiny spacing on a long route would be billions of points.
+    pub fn waypoint_count(&self, spacing: f64) -> f64 {
+        if spacing > 0.0 {
+            (self.length() / spacing).floor() + 1.0
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// Points every `spacing` metres along the route from its start (the
     /// start itself left out), then its end. A lane change shows as a step
-    /// sideways between two consecutive points.
+    /// sideways between two consecutive points. About
+    /// [`Route::waypoint_count`] points: check it before a tiny spacing.
     pub fn waypoints(&self, map: &Map, spacing: f64) -> Vec<Vec2> {
         let mut out = Vec::new();
+        // The k-th point at k * spacing (not a running sum, which stops
+        // growing once spacing is below an ulp of it).
+        let mut k = 1.0f64;
         let mut next = spacing;
         let mut travelled = 0.0;
         for leg in &self.legs {
             let len = leg.s1 - leg.s0;
-            while next <= travelled + len && next.is_finite() {
+            while next <= travelled + len && next.is_finite() && spacing > 0.0 {
                 if let Some((p, _)) = map.lane_pose_at(leg.lane, leg.s0 + (next - travelled)) {
                     out.push(p);
                 }
-                next += spacing;
+                k += 1.0;
+                next = k * spacing;
             }
             travelled += len;
         }
@@ -200,10 +216,14 @@ fn legs(map: &Map, chain: &[(Node, Step)], f0: f64, s_to: f64) -> Vec<Leg> {
     out
 }
 
+/// The most lanes a random drive enters: a drive of 1e300 m round a loop
+/// of lanes used to run (and grow) until memory ran out.
+pub const MAX_RANDOM_LEGS: usize = 100_000;
+
 /// A random drive of `length` metres from arc position `from.1` of lane
 /// `from.0`: along the lane, then into a successor picked uniformly at
-/// random (seeded), and so on. Shorter when it meets a dead end. No lane
-/// changes.
+/// random (seeded), and so on. Shorter when it meets a dead end or has
+/// entered [`MAX_RANDOM_LEGS`] lanes. No lane changes.
 pub fn random(map: &Map, from: (usize, f64), length: f64, seed: u64) -> Route {
     let mut route = Route::default();
     if from.0 >= map.lanes.len() || !(length > 0.0) {
@@ -226,7 +246,7 @@ pub fn random(map: &Map, from: (usize, f64), length: f64, seed: u64) -> Route {
         route.legs.push(Leg { lane, s0: s, s1 });
         left -= s1 - s;
         let succ = &map.lanes[lane].successors;
-        if left <= 0.0 || succ.is_empty() {
+        if left <= 0.0 || succ.is_empty() || route.legs.len() >= MAX_RANDOM_LEGS {
             break;
         }
         lane = succ[pick(succ.len())];
