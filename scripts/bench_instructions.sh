@@ -13,6 +13,9 @@
 #     AGENTS: default 100
 #   MODEL=FILE.onnx to bench another model (default: the embedded one).
 #   PARTS="render step" to count only some parts (default: render model step);
+#     PARTS=pyort adds Python onnxruntime's batch-1 call of the same model
+#     (benches/support/ort_python_calls.py; PYTHON=... with onnxruntime,
+#     default build/pyenv/bin/python): compare it with PARTS=model at AGENTS=1.
 #   WARMUP=N warm-up steps before counting (default 3; fewer for big scenes).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -47,6 +50,16 @@ lo, hi = [int(v) for v in '$lo'.split()], [int(v) for v in '$hi'.split()]
 u = ($3 - $2) * $4
 print(round((hi[0] - lo[0]) / u), round(((hi[0] - hi[1]) - (lo[0] - lo[1])) / u))"
 }
+pyort() { # Python onnxruntime: instructions per batch-1 call (whole process, two call counts differenced)
+  local py="${PYTHON:-$root/build/pyenv/bin/python}" model="${MODEL:-$root/onnx/models/default.onnx}" a b
+  for n in 50 150; do
+    valgrind --tool=callgrind --callgrind-out-file="$tmp/py$n.out" "$py" "$root/benches/support/ort_python_calls.py" "$model" "$n" >"$tmp/py.stdout" 2>"$tmp/py.log" \
+      || { cat "$tmp/py.log" >&2; exit 1; }
+  done
+  a=$(awk '/^summary:/ {print $2}' "$tmp/py50.out"); b=$(awk '/^summary:/ {print $2}' "$tmp/py150.out")
+  python3 -c "print(f'Python onnxruntime, batch 1: {($b - $a) / 100:,.0f} instructions per call (model $model)')"
+}
+case " $parts " in *" pyort "*) pyort;; esac
 view=0; call=0; step=0; step_rest=0
 case " $parts " in *" render "*) read -r view _ < <(per render 1 3 "$agents");; esac
 case " $parts " in *" model "*) read -r call _ < <(per model 1 3 1);; esac

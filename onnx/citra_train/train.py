@@ -52,6 +52,8 @@ def parse(argv=None):
     p.add_argument("--variant", choices=list(VARIANTS), default="control-itra")
     p.add_argument("--steps", type=int, default=None, help="total optimiser-step budget of the run (schedules use it)")
     p.add_argument("--minutes", type=float, default=None, help="wall-clock limit of THIS invocation (then checkpoint and stop)")
+    p.add_argument("--pause-at", type=int, default=None,
+                   help="stop THIS invocation at this step (checkpoint, resumable) without changing the budget or its schedules")
     p.add_argument("--quick", action="store_true", help="about a minute on a tiny subset, end to end incl. export")
     p.add_argument("--fresh", action="store_true", help="start over even if the run directory holds a checkpoint")
     p.add_argument("--run-dir", default=None, help="default onnx/runs/<variant> (onnx/runs/quick/<variant> with --quick)")
@@ -289,7 +291,8 @@ def main(argv=None):
     agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
     limit = args.minutes * 60.0 if args.minutes else float("inf")
     steps = recipe["steps"]
-    while state["step"] < steps and time.time() - t_inv < limit:
+    stop_at = min(steps, args.pause_at) if args.pause_at else steps
+    while state["step"] < stop_at and time.time() - t_inv < limit:
         frac = state["step"] / steps
         beta = min(1.0, frac / recipe["kl_warmup"]) if recipe["kl_warmup"] > 0 else 1.0
         rec = trainer.step(rng, lr_at(frac, recipe["lr"]), beta)
