@@ -4,7 +4,13 @@
 //!
 //!   cargo bench --bench step -- [--map FILE] [--model FILE] [--steps N] [--long N]
 //!                               [--sizes 1,10,100] [--warmup STEPS] [--crowd METRES]
-//!                               [--intra-threads N] [--no-spinning]
+//!                               [--intra-threads N] [--no-spinning] [--parallel N]
+//!
+//! `--parallel N` (issue 15 item 6) instead steps N scenes of each size on
+//! N threads at once, sharing one model (its session pool opens one
+//! session per concurrent call), against the same scenes one after another
+//! on one thread, and prints the throughput ratio in wall time: it needs N
+//! free cores to mean anything.
 //!
 //! FILE ending in .net.xml is read as SUMO, .osm as Lanelet2 (CARLA towns:
 //! add --left-handed), .json as our format. Steps on one thread, as the
@@ -38,10 +44,11 @@ struct Args {
     /// Spawn in a square of this side (metres) at the map's centre: a crowd.
     crowd: Option<f64>,
     session: citra::model::SessionOptions,
+    parallel: usize,
 }
 
 fn args() -> Args {
-    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500], warmup: 5, crowd: None, session: Default::default() };
+    let mut a = Args { map: None, model: None, left_handed: false, steps: 50, long: 10_000, sizes: vec![1, 10, 100, 500], warmup: 5, crowd: None, session: Default::default(), parallel: 0 };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         match k.as_str() {
@@ -52,6 +59,7 @@ fn args() -> Args {
             "--long" => a.long = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.long),
             "--intra-threads" => a.session.intra_op_threads = it.next().and_then(|v| v.parse().ok()).unwrap_or(1),
             "--no-spinning" => a.session.allow_spinning = false,
+            "--parallel" => a.parallel = it.next().and_then(|v| v.parse().ok()).unwrap_or(2),
             "--crowd" => a.crowd = it.next().and_then(|v| v.parse().ok()),
             "--warmup" => a.warmup = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.warmup),
             "--sizes" => a.sizes = it.next().map(|v| v.split(',').filter_map(|s| s.parse().ok()).collect()).unwrap_or(a.sizes),
@@ -80,6 +88,10 @@ fn main() {
     println!("map: {} ({} polygons, {:.0} x {:.0} m)", map.source, map.drivable.len(), map.bounds.max.x - map.bounds.min.x, map.bounds.max.y - map.bounds.min.y);
     println!("model: {} (raster {}x{}x{}), ONNX Runtime {:?}", model.spec.variant, model.spec.raster.channels.len(), model.spec.raster.height, model.spec.raster.width, model.options);
     println!();
+    if a.parallel > 0 {
+        parallel(&a, &map, &model);
+        return;
+    }
     println!("| agents | render us/agent | model us/agent | model wall us/agent | kinematics+checks us/agent | total us/agent | step ms (CPU) | non-model share | peak RSS MiB |");
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &a.sizes {
@@ -158,5 +170,63 @@ fn main() {
         if let (Some(first), Some(last)) = (marks.first(), marks.last()) {
             println!("  RSS growth after warm-up (step {} to {}): {:+.2}%", first.0, last.0, (last.1 as f64 / first.1 as f64 - 1.0) * 100.0);
         }
+    }
+}
+
+/// N scenes stepped on N threads at once against the same N scenes stepped
+/// one after another on this thread (same seeds: the same work).
+fn parallel(a: &Args, map: &Arc<Map>, model: &Arc<Model>) {
+    let k = a.parallel;
+    let make = |n: usize, i: usize| {
+        let mut scene = Scene::new(map.clone(), model.clone(), SceneConfig { seed: 1 + i as u64 });
+        for st in support::spawn(map, n, (n + i) as u64) {
+            scene.add_agent(AgentConfig::default(), st, ControlMode::Model).unwrap();
+        }
+        for _ in 0..a.warmup {
+            scene.step().unwrap();
+        }
+        scene
+    };
+    println!("| agents per scene | scenes | one thread: agent-steps/s | {k} threads: agent-steps/s | ratio | sessions opened | RSS before / after the first parallel step, MiB |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    for &n in &a.sizes {
+        let mut scenes: Vec<Scene> = (0..k).map(|i| make(n, i)).collect();
+        let agents: usize = scenes.iter().map(|s| s.agent_count()).sum();
+        let t = Instant::now();
+        for s in scenes.iter_mut() {
+            for _ in 0..a.steps {
+                s.step().unwrap();
+            }
+        }
+        let one = t.elapsed().as_secs_f64();
+        // One step at once first: opens the sessions the parallel calls need.
+        let rss0 = rss_kib("VmRSS:");
+        std::thread::scope(|sc| {
+            for s in scenes.iter_mut() {
+                sc.spawn(move || s.step().unwrap());
+            }
+        });
+        let rss1 = rss_kib("VmRSS:");
+        let t = Instant::now();
+        std::thread::scope(|sc| {
+            for s in scenes.iter_mut() {
+                sc.spawn(move || {
+                    for _ in 0..a.steps {
+                        s.step().unwrap();
+                    }
+                });
+            }
+        });
+        let many = t.elapsed().as_secs_f64();
+        let work = (agents * a.steps) as f64;
+        println!(
+            "| {n} | {k} | {:.0} | {:.0} | {:.2}x | {} | {:.1} / {:.1} |",
+            work / one,
+            work / many,
+            one / many,
+            model.open_sessions(),
+            rss0 as f64 / 1024.0,
+            rss1 as f64 / 1024.0
+        );
     }
 }

@@ -291,7 +291,10 @@ typedef struct citra_map citra_map;
 
 /**
  * A loaded, checked model. Immutable: one model may serve any number of
- * scenes on any threads at once (inference calls take turns internally).
+ * scenes on any threads at once: it keeps a pool of ONNX Runtime sessions,
+ * one per concurrent inference call up to the process's cores (calls past
+ * that wait for a free session), so scenes on several threads run their
+ * model calls in parallel.
  * Scenes keep the model alive, so it may be freed while scenes use it.
  */
 typedef struct citra_model citra_model;
@@ -2203,9 +2206,9 @@ citra_status citra_last_error(char *buf, size_t capacity, size_t *out_len);
  * citra_scene_step gives it (its seed decides, not the thread or the
  * order): its agents, reports, events (citra_scene_events) and step
  * profile (citra_scene_last_step_profile, the CPU times of the thread that
- * stepped it). Scenes may share maps and models; model calls of scenes on
- * one model take turns, the rest of their steps (birdviews, kinematics,
- * checks) runs in parallel.
+ * stepped it). Scenes may share maps and models: a model opens one ONNX
+ * Runtime session per concurrent call (up to the process's cores), so
+ * model calls of scenes on one model run in parallel too.
  *
  * `statuses` receives one status per scene: CITRA_STATUS_OK exactly for
  * the scenes that stepped. The call first checks every entry and locks

@@ -9,7 +9,10 @@ use super::status::citra_status;
 use crate::model::Model;
 
 /// A loaded, checked model. Immutable: one model may serve any number of
-/// scenes on any threads at once (inference calls take turns internally).
+/// scenes on any threads at once: it keeps a pool of ONNX Runtime sessions,
+/// one per concurrent inference call up to the process's cores (calls past
+/// that wait for a free session), so scenes on several threads run their
+/// model calls in parallel.
 /// Scenes keep the model alive, so it may be freed while scenes use it.
 pub struct citra_model {
     pub(crate) inner: Arc<Model>,

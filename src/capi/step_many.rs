@@ -27,9 +27,9 @@ const WORKER_STACK: usize = 8 << 20;
 /// citra_scene_step gives it (its seed decides, not the thread or the
 /// order): its agents, reports, events (citra_scene_events) and step
 /// profile (citra_scene_last_step_profile, the CPU times of the thread that
-/// stepped it). Scenes may share maps and models; model calls of scenes on
-/// one model take turns, the rest of their steps (birdviews, kinematics,
-/// checks) runs in parallel.
+/// stepped it). Scenes may share maps and models: a model opens one ONNX
+/// Runtime session per concurrent call (up to the process's cores), so
+/// model calls of scenes on one model run in parallel too.
 ///
 /// `statuses` receives one status per scene: CITRA_STATUS_OK exactly for
 /// the scenes that stepped. The call first checks every entry and locks

@@ -3,10 +3,11 @@
 //! the runtime checks before it accepts a model.
 
 pub mod options;
+mod pool;
 pub mod runtime;
 pub mod spec;
 
-use std::sync::Mutex;
+use std::borrow::Cow;
 
 use ort::session::Session;
 use ort::value::TensorRef;
@@ -44,14 +45,24 @@ pub struct StepOutputs {
     pub next_recurrent_state: Vec<f32>,
 }
 
-/// A loaded, checked model. Shareable across threads and scenes (`Arc<Model>`):
-/// ONNX Runtime sessions are run one call at a time, so calls from several
-/// scenes at once take turns on an internal lock.
+/// A loaded, checked model. Shareable across threads and scenes (`Arc<Model>`).
+///
+/// An ONNX Runtime session (through ort) runs one call at a time, so the
+/// model keeps a small pool of sessions of the same graph: a call takes an
+/// idle one, and when every session is busy it opens another, up to
+/// [`Model::max_sessions`] (the cores this process may run on); past that,
+/// calls wait for one to come back. Calls on several threads at once
+/// therefore run in parallel, and a single-threaded host opens one session
+/// only. Every session computes the same outputs bit for bit (same graph,
+/// same options), so which one serves a call never shows.
 pub struct Model {
     pub spec: ModelSpec,
     /// The ONNX Runtime settings it was loaded with.
     pub options: SessionOptions,
-    session: Mutex<Session>,
+    /// The graph, to open more sessions from (borrowed for the embedded model).
+    bytes: Cow<'static, [u8]>,
+    source: String,
+    sessions: pool::Pool<Session>,
 }
 
 impl std::fmt::Debug for Model {
@@ -69,17 +80,28 @@ impl Model {
 
     /// Loads and checks a model from ONNX bytes with the given session options.
     pub fn from_bytes_with(bytes: &[u8], source: &str, options: &SessionOptions) -> Result<Model> {
+        Self::load(Cow::Owned(bytes.to_vec()), source, options)
+    }
+
+    fn load(bytes: Cow<'static, [u8]>, source: &str, options: &SessionOptions) -> Result<Model> {
         options.check()?;
-        let env = runtime::environment()?;
         if bytes.is_empty() {
             return Err(Error::new(ErrorKind::ModelFormat, format!("{source}: empty model file")));
         }
-        let session = Session::builder(env)
-            .and_then(|b| options.apply(b))
-            .and_then(|mut b| b.commit_from_memory(bytes))
-            .map_err(|e| Error::new(ErrorKind::ModelFormat, format!("{source}: not a usable ONNX model: {e}")))?;
+        let session = open_session(&bytes, source, options)?;
         let spec = spec::check_session(&session, source)?;
-        Ok(Model { spec, options: *options, session: Mutex::new(session) })
+        let max_sessions = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Ok(Model { spec, options: *options, bytes, source: source.to_string(), sessions: pool::Pool::new(session, max_sessions) })
+    }
+
+    /// The most sessions this model opens (calls beyond that many at once wait).
+    pub fn max_sessions(&self) -> usize {
+        self.sessions.max()
+    }
+
+    /// How many sessions it has opened so far (1 until calls overlap).
+    pub fn open_sessions(&self) -> usize {
+        self.sessions.open()
     }
 
     /// Loads and checks a model file.
@@ -90,7 +112,7 @@ impl Model {
     /// Loads and checks a model file with the given session options.
     pub fn from_file_with(path: &std::path::Path, options: &SessionOptions) -> Result<Model> {
         let bytes = crate::files::read_regular_file(path, crate::files::MAX_MODEL_FILE_BYTES, "model file")?;
-        Self::from_bytes_with(&bytes, &path.display().to_string(), options)
+        Self::load(Cow::Owned(bytes), &path.display().to_string(), options)
     }
 
     /// The embedded default model.
@@ -100,7 +122,7 @@ impl Model {
 
     /// The embedded default model with the given session options.
     pub fn default_model_with(options: &SessionOptions) -> Result<Model> {
-        Self::from_bytes_with(DEFAULT_MODEL, "embedded default model", options)
+        Self::load(Cow::Borrowed(DEFAULT_MODEL), "embedded default model", options)
     }
 
     /// Runs one step for a batch. Fails without side effects; refuses NaN or
@@ -126,7 +148,6 @@ impl Model {
             return Ok(StepOutputs { action: Vec::new(), next_recurrent_state: Vec::new() });
         }
         let (c, h, w) = (s.raster.channels.len(), s.raster.height as usize, s.raster.width as usize);
-        let infer = |e: ort::Error| Error::new(ErrorKind::Inference, format!("ONNX Runtime failed: {e}"));
         fn t(shape: Vec<usize>, data: &[f32]) -> Result<TensorRef<'_, f32>> {
             TensorRef::from_array_view((shape, data)).map_err(|e| Error::new(ErrorKind::Inference, format!("ONNX Runtime failed: {e}")))
         }
@@ -138,7 +159,18 @@ impl Model {
             "target_speed" => t(vec![n, 1], x.target_speed)?,
             "target_speed_mask" => t(vec![n, 1], x.target_speed_mask)?,
         ];
-        let mut session = self.session.lock().unwrap_or_else(|e| e.into_inner());
+        let mut session = self.sessions.take(|| {
+            open_session(&self.bytes, &self.source, &self.options).map_err(|e| {
+                Error::new(ErrorKind::Inference, format!("could not open another ONNX Runtime session for a concurrent call: {}", e.message))
+            })
+        })?;
+        let result = Self::run_on(&mut session, inputs, n, r);
+        self.sessions.give_back(session);
+        result
+    }
+
+    fn run_on(session: &mut Session, inputs: Vec<(Cow<'_, str>, ort::session::SessionInputValue<'_>)>, n: usize, r: usize) -> Result<StepOutputs> {
+        let infer = |e: ort::Error| Error::new(ErrorKind::Inference, format!("ONNX Runtime failed: {e}"));
         let outputs = session.run(inputs).map_err(infer)?;
         let take = |name: &str, want: usize| -> Result<Vec<f32>> {
             let v = outputs.get(name).ok_or_else(|| Error::new(ErrorKind::Inference, format!("model gave no output '{name}'")))?;
@@ -156,4 +188,13 @@ impl Model {
         };
         Ok(StepOutputs { action: take("action", n * 2)?, next_recurrent_state: take("next_recurrent_state", n * r)? })
     }
+}
+
+/// One ONNX Runtime session of the graph with the given settings.
+fn open_session(bytes: &[u8], source: &str, options: &SessionOptions) -> Result<Session> {
+    let env = runtime::environment()?;
+    Session::builder(env)
+        .and_then(|b| options.apply(b))
+        .and_then(|mut b| b.commit_from_memory(bytes))
+        .map_err(|e| Error::new(ErrorKind::ModelFormat, format!("{source}: not a usable ONNX model: {e}")))
 }
