@@ -2161,6 +2161,31 @@ citra_status citra_scene_step(citra_scene *scene, citra_step_timings *timings);
 citra_status citra_scene_get_step_rules(const citra_scene *scene, citra_step_rules *out);
 
 /**
+ * Scales the latent noise the scene's model-driven agents draw each step
+ * (z = `scale` x N(0, I)). 1, the default, samples the model's prior as
+ * it was trained (the paper's behaviour: varied, human-like); 0 uses the
+ * prior's mean, so each agent acts on what it sees alone and runs no
+ * longer depend on the seed; values between give less varied driving.
+ * On the shipped model, 0 left the road and collided somewhat less on
+ * the evaluation gate and reached slightly fewer waypoints (onnx/EVAL.md,
+ * "Latent scale"). `scale` must lie in [0, 4]; anything else (NaN
+ * included) is CITRA_STATUS_INVALID_ARGUMENT and changes nothing. Takes
+ * effect from the next step.
+ *
+ * # Safety
+ * `scene` is live.
+ */
+citra_status citra_scene_set_latent_scale(citra_scene *scene, double scale);
+
+/**
+ * The scene's latent scale (citra_scene_set_latent_scale).
+ *
+ * # Safety
+ * `scene` is live; `out` is writable.
+ */
+citra_status citra_scene_get_latent_scale(const citra_scene *scene, double *out);
+
+/**
  * Steps taken and the number of agents.
  *
  * # Safety

@@ -200,3 +200,41 @@ fn render_only_scene_refuses_model_agents() {
     s.add_agent(AgentConfig::default(), east(-40.0, 3.0), ControlMode::Model).unwrap();
     assert_eq!(s.step().unwrap_err().kind, ErrorKind::NoModel);
 }
+
+/// 30 steps of one agent driven by the shipped model (the fixture ignores
+/// its latent noise) at the given latent scale (None: the default).
+fn drive_shipped(seed: u64, scale: Option<f64>) -> Vec<State> {
+    let model = Arc::new(Model::default_model().unwrap());
+    let mut s = Scene::new(common::junction(), model, SceneConfig { seed });
+    if let Some(k) = scale {
+        s.set_latent_scale(k).unwrap();
+    }
+    let id = s.add_agent(AgentConfig::default(), east(-90.0, 6.0), ControlMode::Model).unwrap();
+    (0..30)
+        .map(|_| {
+            s.step().unwrap();
+            s.agent(id).unwrap().state
+        })
+        .collect()
+}
+
+#[test]
+fn latent_scale_zero_takes_the_prior_mean_whatever_the_seed() {
+    assert_eq!(drive_shipped(1, Some(0.0)), drive_shipped(2, Some(0.0)));
+    // The default samples the prior: seeds differ, and 1 is the default.
+    assert_ne!(drive_shipped(1, None), drive_shipped(2, None));
+    assert_eq!(drive_shipped(1, Some(1.0)), drive_shipped(1, None));
+    assert_ne!(drive_shipped(1, Some(0.5)), drive_shipped(1, None));
+}
+
+#[test]
+fn latent_scale_outside_its_range_is_refused_and_changes_nothing() {
+    let mut s = Scene::new(common::junction(), common::fixture_model(), SceneConfig { seed: 1 });
+    assert_eq!(s.latent_scale(), 1.0);
+    s.set_latent_scale(0.25).unwrap();
+    for bad in [-0.01, 4.01, f64::NAN, f64::INFINITY] {
+        assert_eq!(s.set_latent_scale(bad).unwrap_err().kind, ErrorKind::InvalidArgument, "{bad}");
+        assert_eq!(s.latent_scale(), 0.25);
+    }
+    s.set_latent_scale(citra::scene::MAX_LATENT_SCALE).unwrap();
+}

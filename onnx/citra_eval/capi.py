@@ -15,6 +15,7 @@ own checks. Nothing here imports torch or onnxruntime.
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 
@@ -55,6 +56,12 @@ class Citra:
         return Map.load(path, left_handed=left_handed, junctions_from_lanes=junctions_from_lanes)
 
 
+def latent_scale() -> float:
+    """The latent scale every evaluation scene with a model uses: evaluate.py
+    --latent-scale, passed to its worker processes as CITRA_EVAL_LATENT_SCALE."""
+    return float(os.environ.get("CITRA_EVAL_LATENT_SCALE", "1"))
+
+
 class Scene:
     """A scene stepped by `model`, or replay-only when model is None (host
     agents only: infraction checks, pictures; two cheap birdview channels)."""
@@ -64,6 +71,8 @@ class Scene:
         if model is None:
             raster = dataclasses.replace(citra.Raster.standard(), channels=("drivable_area", "ego"))
         self.scene = citra.Scene(m, model, raster=raster, seed=int(seed) & 0xFFFFFFFFFFFFFFFF)
+        if model is not None and latent_scale() != 1.0:
+            self.scene.latent_scale = latent_scale()
         self.map, self.model = m, model
 
     def add_agent(self, body, state, mode) -> int:

@@ -515,6 +515,7 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
     cpu = ru_self.ru_utime + ru_self.ru_stime + ru_kids.ru_utime + ru_kids.ru_stime
     report = {
         "model": meta, "quick": bool(quick), "processes": procs, "seed": SEED, "sizes": sizes,
+        "latent_scale": capi.latent_scale(),
         "pass": all(g["pass"] for g in gates), "gates": gates,
         "timing": {"wall_s": round(time.time() - t_start, 1), "cpu_s": round(cpu, 1),
                    "cpu_s_by_part": {k: round(v, 1) for k, v in part_cpu.items()}},

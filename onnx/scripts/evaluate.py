@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import os
 import time
 from pathlib import Path
 
@@ -52,10 +53,15 @@ def main(argv=None):
                     "lanelet2 (torchdrivesim's maps, TorchDriveEnv's initialisation), or both: net,lanelet2")
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default 1; gate: 2)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--latent-scale", type=float, default=None,
+                    help="scale of the models' latent noise in every scene (Scene.latent_scale; default 1, the prior)")
     ap.add_argument("--quick", action="store_true", help="gate: smoke sizes (a few episodes of every part)")
     ap.add_argument("--parts", default="indist,ood,towns,tde,sumo", help="gate: the parts to run (ood: the held-out split, reported only)")
     ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v2)")
     a = ap.parse_args(argv)
+    if a.latent_scale is not None:
+        # Environment, so that worker processes (--jobs) see it too (citra_eval.capi.latent_scale).
+        os.environ["CITRA_EVAL_LATENT_SCALE"] = repr(float(a.latent_scale))
     t0 = time.time()
     if a.what == "compare":
         from citra_eval import gate

@@ -48,6 +48,14 @@ def export_variant(variant, ckpt, out=None, training_data=None):
     return info
 
 
+def dataset_version_of(root):
+    """The version string of the dataset at `root` (None: let the checkpoint say)."""
+    if root is None:
+        return None
+    from citra_train.data import dataset_version
+    return dataset_version(root)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variant", choices=list(VARIANTS))
@@ -55,6 +63,8 @@ def main():
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--out", default=None)
     ap.add_argument("--runs", default=str(ROOT / "onnx" / "runs"))
+    ap.add_argument("--data", default=None,
+                    help="dataset root whose version the spec names (default: the one the checkpoint recorded, else onnx/datasets/v2)")
     ap.add_argument("--default", action="store_true", help="copy onnx/models/control_itra.onnx to onnx/models/default.onnx")
     ap.add_argument("--plots", action="store_true", help="training curves into onnx/training_plots/")
     args = ap.parse_args()
@@ -64,7 +74,7 @@ def main():
     if args.all:
         todo += [(v, Path(args.runs) / v / "ckpt.pt") for v in VARIANTS if (Path(args.runs) / v / "ckpt.pt").exists()]
     for v, ck in todo:
-        export_variant(v, ck, args.out if args.variant else None)
+        export_variant(v, ck, args.out if args.variant else None, dataset_version_of(args.data))
     if args.default:
         src = ROOT / "onnx/models/control_itra.onnx"
         if not src.exists():

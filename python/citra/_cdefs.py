@@ -273,6 +273,8 @@ FUNCTIONS: dict[str, tuple[object, list]] = {
     "citra_scene_counts": (_S, [_H, _p(_u64), _p(_sz)]),
     "citra_scene_step_many": (_S, [_p(_H), _sz, _sz, _p(_S)]),
     "citra_scene_get_step_rules": (_S, [_H, _p(citra_step_rules)]),
+    "citra_scene_set_latent_scale": (_S, [_H, C.c_double]),
+    "citra_scene_get_latent_scale": (_S, [_H, _p(C.c_double)]),
     "citra_scene_get_agent": (_S, [_H, _u64, _p(citra_agent_report)]),
     "citra_scene_get_agents": (_S, [_H, _p(citra_agent_report), _sz, _sz, _p(_sz)]),
     "citra_scene_events": (_S, [_H, _p(citra_event), _sz, _sz, _p(_sz)]),

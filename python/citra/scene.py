@@ -199,6 +199,19 @@ class Scene(Handle):
         _library.check(self._lib.citra_scene_get_step_rules(self._handle, C.byref(r)), "step rules")
         return StepRules(r.dt, r.waypoint_radius, r.target_speed_tolerance)
 
+    @property
+    def latent_scale(self) -> float:
+        """The scale of the latent noise model-driven agents draw (z = scale x N(0, I)):
+        1 (default) samples the model's prior as trained; 0 its mean (deterministic given
+        the states); in [0, 4], anything else raises and changes nothing."""
+        v = C.c_double()
+        _library.check(self._lib.citra_scene_get_latent_scale(self._handle, C.byref(v)), "latent scale")
+        return v.value
+
+    @latent_scale.setter
+    def latent_scale(self, scale: float) -> None:
+        _library.check(self._lib.citra_scene_set_latent_scale(self._handle, float(scale)), "set latent scale")
+
     def step(self) -> StepTimings:
         """Advances one step of `step_rules.dt` seconds (the model's dt; 0.1 s, the
         contract's, for the shipped models). On any error the scene is unchanged."""

@@ -227,3 +227,14 @@ def test_the_last_step_profile_has_wall_and_cpu_times(scene):
     assert isinstance(p, citra.StepProfile) and p.step == 2 and p.model_agents == 1
     assert p.total > 0 and 0 < p.total_cpu <= p.total + 2e-3
     assert p.total == pytest.approx(p.render + p.model + p.kinematics_and_checks)
+
+
+def test_latent_scale_round_trips_and_refuses_out_of_range_values(scene):
+    assert scene.latent_scale == 1.0
+    scene.latent_scale = 0.0
+    assert scene.latent_scale == 0.0
+    for bad in (-0.5, 4.5, math.nan):
+        with pytest.raises(CitraError) as e:
+            scene.latent_scale = bad
+        assert e.value.status == Status.INVALID_ARGUMENT
+        assert scene.latent_scale == 0.0

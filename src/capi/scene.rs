@@ -248,6 +248,39 @@ pub unsafe extern "C" fn citra_scene_get_step_rules(scene: *const citra_scene, o
     })
 }
 
+/// Scales the latent noise the scene's model-driven agents draw each step
+/// (z = `scale` x N(0, I)). 1, the default, samples the model's prior as
+/// it was trained (the paper's behaviour: varied, human-like); 0 uses the
+/// prior's mean, so each agent acts on what it sees alone and runs no
+/// longer depend on the seed; values between give less varied driving.
+/// On the shipped model, 0 left the road and collided somewhat less on
+/// the evaluation gate and reached slightly fewer waypoints (onnx/EVAL.md,
+/// "Latent scale"). `scale` must lie in [0, 4]; anything else (NaN
+/// included) is CITRA_STATUS_INVALID_ARGUMENT and changes nothing. Takes
+/// effect from the next step.
+///
+/// # Safety
+/// `scene` is live.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_set_latent_scale(scene: *mut citra_scene, scale: f64) -> citra_status {
+    boundary(|| {
+        self::scene(scene)?.set_latent_scale(scale)?;
+        Ok(())
+    })
+}
+
+/// The scene's latent scale (citra_scene_set_latent_scale).
+///
+/// # Safety
+/// `scene` is live; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn citra_scene_get_latent_scale(scene: *const citra_scene, out: *mut f64) -> citra_status {
+    boundary(|| {
+        let v = self::scene(scene)?.latent_scale();
+        write_out(out, v, "out")
+    })
+}
+
 /// Steps taken and the number of agents.
 ///
 /// # Safety

@@ -69,7 +69,13 @@ pub struct Scene {
     events: Vec<Event>,
     /// The kinds of events the step records.
     record_events: EventKinds,
+    /// The latent noise's scale (1: the model's prior, as trained).
+    latent_scale: f32,
 }
+
+/// The largest latent scale a scene takes (beyond it the model sees noise
+/// far outside anything it was trained on).
+pub const MAX_LATENT_SCALE: f64 = 4.0;
 
 #[derive(Default)]
 struct Scratch {
@@ -121,7 +127,7 @@ impl Scene {
     fn build(map: Arc<Map>, model: Option<Arc<Model>>, raster: RasterSpec, rules: StepRules, config: SceneConfig) -> Scene {
         let lights = vec![LightState::Off; map.light_ids.len()];
         let tiles = TileCache::for_map(&map);
-        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default(), last_timings: StepTimings::default(), events: Vec::new(), record_events: EventKinds::ALL }
+        Scene { map, tiles, model, raster, rules, config, agents: BTreeMap::new(), next_id: 1, steps: 0, lights, run_programs: false, scratch: Scratch::default(), last_timings: StepTimings::default(), events: Vec::new(), record_events: EventKinds::ALL, latent_scale: 1.0 }
     }
 
     pub fn map(&self) -> &Arc<Map> {
@@ -140,6 +146,23 @@ impl Scene {
     /// Map tiles rendered so far (shared by every scene on this map).
     pub fn tiles_cached(&self) -> usize {
         self.tiles.len()
+    }
+    /// Scales the latent noise every model-driven agent draws (z = scale x
+    /// N(0, I)): 1 (the default) samples the model's prior as it was trained;
+    /// 0 takes the prior's mean, so agents act on what they see alone
+    /// (deterministic given the states: same seed or not); between, less
+    /// varied behaviour. Takes [0, MAX_LATENT_SCALE]; anything else (NaN
+    /// included) is refused and changes nothing.
+    pub fn set_latent_scale(&mut self, scale: f64) -> Result<()> {
+        if !(0.0..=MAX_LATENT_SCALE).contains(&scale) {
+            return Err(Error::invalid(format!("latent scale {scale} is outside [0, {MAX_LATENT_SCALE}]")));
+        }
+        self.latent_scale = scale as f32;
+        Ok(())
+    }
+    /// The latent noise's scale (see [`Scene::set_latent_scale`]).
+    pub fn latent_scale(&self) -> f64 {
+        self.latent_scale as f64
     }
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
@@ -525,7 +548,11 @@ impl Scene {
                 self.render_one(*id, &s.others, &mut s.birdview[k * px..(k + 1) * px]);
                 let a = &self.agents[id];
                 s.recurrent[k * r..(k + 1) * r].copy_from_slice(&a.recurrent);
-                noise::latent_noise(self.config.seed, *id, self.steps, &mut s.noise[k * z..(k + 1) * z]);
+                let zk = &mut s.noise[k * z..(k + 1) * z];
+                noise::latent_noise(self.config.seed, *id, self.steps, zk);
+                if self.latent_scale != 1.0 {
+                    zk.iter_mut().for_each(|v| *v *= self.latent_scale);
+                }
                 s.speed[k] = a.state.speed as f32;
                 s.target[k] = a.target_speed.unwrap_or(0.0) as f32;
                 s.mask[k] = a.target_speed.is_some() as u8 as f32;
