@@ -24,9 +24,9 @@ from citra import AgentReport, CitraError, ControlMode, LightState, Map, Model
 from citra_data.conventions import PARK_X, PARK_Y
 
 __all__ = ["AgentReport", "Citra", "CitraError", "LIGHT_GREEN", "LIGHT_OFF", "LIGHT_RED", "LIGHT_YELLOW", "MODE_HOST",
-           "MODE_MODEL", "Map", "Model", "PARK_X", "PARK_Y", "Scene", "default_lib_path", "library_available"]
+           "MODE_HOST_ACTION", "MODE_MODEL", "Map", "Model", "PARK_X", "PARK_Y", "Scene", "default_lib_path", "library_available"]
 
-MODE_MODEL, MODE_HOST = ControlMode.MODEL, ControlMode.HOST
+MODE_MODEL, MODE_HOST, MODE_HOST_ACTION = ControlMode.MODEL, ControlMode.HOST, ControlMode.HOST_ACTION
 LIGHT_OFF, LIGHT_RED, LIGHT_YELLOW, LIGHT_GREEN = LightState.OFF, LightState.RED, LightState.YELLOW, LightState.GREEN
 
 

@@ -338,7 +338,7 @@ def _summarise_towns(results):
 
 # --- TorchDriveEnv on torchdrivesim's maps --------------------------------------------
 
-def _tde_jobs(model_path, sizes, whl):
+def _tde_jobs(model_path, sizes, whl, ego_policy=None):
     jobs = []
     for multi, ni, ns in [(False, sizes["tde_single_inits"], sizes["tde_single_samples"]),
                           (True, sizes["tde_multi_inits"], sizes["tde_multi_samples"])]:
@@ -348,7 +348,8 @@ def _tde_jobs(model_path, sizes, whl):
                 inits = list(range(ni))[p::parts]
                 jobs.append({"part": "tde", "multi": multi,
                              "job": {"model_path": str(model_path), "wheel": str(whl), "maps": "lanelet2", "multi": multi,
-                                     "case": case, "inits": inits, "samples": ns, "conds": [("W", None)], "seed": SEED},
+                                     "case": case, "inits": inits, "samples": ns, "conds": [("W", None)], "seed": SEED,
+                                     "ego_policy": ego_policy},
                              "cost": len(inits) * ns * (2.0 if multi else 0.1)})
     return jobs
 
@@ -451,7 +452,14 @@ def judge(values):
     return rows
 
 
-def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "ood", "towns", "tde", "sumo")):
+def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "ood", "towns", "tde", "sumo"),
+             ego_policy=None):
+    """ego_policy ("ppo:PATH", "sac:PATH"; the TorchDriveEnv part only): that
+    policy drives the ego of every TorchDriveEnv episode (ood.load_ego_policy)
+    while `model_path` drives the traffic, on the same starts and seeds as
+    the model's own row: an RL agent's row beside Control-ITRA's."""
+    if ego_policy and set(parts) != {"tde"}:
+        raise ValueError("an ego policy is evaluated on the TorchDriveEnv part alone: --parts tde")
     t_start = time.time()
     model_path = Path(model_path).resolve()
     out = Path(out) if out else default_out(model_path)
@@ -488,7 +496,7 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
         whl = ood.fetch_wheel()
         for t in set(ood.load_cases(whl)["locations"]):
             towns.town_files(t)
-        specs += _tde_jobs(model_path, sizes, whl)
+        specs += _tde_jobs(model_path, sizes, whl, ego_policy)
     specs.sort(key=lambda s: -s["cost"])         # longest first (cost: estimated seconds): the pool ends together
     log(f"gate: {len(specs)} jobs on {procs} process(es), {'quick' if quick else 'full'} sizes, model {meta['path']}")
     results = {"indist": [], "ood": [], "towns": [], "tde": []}
@@ -514,7 +522,7 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
     ru_self, ru_kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = ru_self.ru_utime + ru_self.ru_stime + ru_kids.ru_utime + ru_kids.ru_stime
     report = {
-        "model": meta, "quick": bool(quick), "processes": procs, "seed": SEED, "sizes": sizes,
+        "model": meta, "ego_policy": ego_policy, "quick": bool(quick), "processes": procs, "seed": SEED, "sizes": sizes,
         "latent_scale": capi.latent_scale(),
         "pass": all(g["pass"] for g in gates), "gates": gates,
         "timing": {"wall_s": round(time.time() - t_start, 1), "cpu_s": round(cpu, 1),
@@ -588,7 +596,9 @@ def gate_lines(report):
 def markdown(report):
     m = report["model"]
     t = report["timing"]
-    md = [f"# Gate: {m['path']}", "",
+    ego = (f"; **ego driven by {report['ego_policy']}** (the model drives the traffic)"
+           if report.get("ego_policy") else "")
+    md = [f"# Gate: {m['path']}{ego}", "",
           f"Model sha256 {m['sha256'][:16]}…, variant {m['variant']}, libcitra {m['library_version']}; "
           f"{'QUICK (smoke sizes, not a gate result)' if report['quick'] else 'full sizes'}; "
           f"{t['wall_s']:.0f} s wall, {t['cpu_s']:.0f} s CPU on {report['processes']} process(es) "

@@ -331,14 +331,48 @@ def start_check(lib, m, init) -> dict:
     return {"off_road": bool(r.off_road), "red_light": bool(r.red_light)}
 
 
+def load_ego_policy(spec: str, limits):
+    """An ego policy for the harness, from "ppo:PATH" or "sac:PATH": a
+    stable-baselines3 model saved by python/examples/train_ppo.py, trained on
+    citra.gym.WaypointSuiteEnv behind gymnasium's RescaleAction to [-1, 1].
+    Returns policy(obs) -> (acceleration, steering) in the library's units,
+    obs as the environment gives it ({"birdview": [C, H, W], "speed": [1]});
+    the policy acts deterministically. `limits`: the model's info (action
+    bounds)."""
+    kind, _, path = spec.partition(":")
+    if kind not in ("ppo", "sac") or not path:
+        raise ValueError(f"ego policy {spec!r}: expected ppo:PATH or sac:PATH")
+    import stable_baselines3 as sb3   # only a policy evaluation needs it (pip install -e "./python[rl]")
+    algo = sb3.PPO if kind == "ppo" else sb3.SAC
+    agent = algo.load(path, device="cpu")
+    low = np.array([-limits.max_deceleration, -limits.max_steering])
+    high = np.array([limits.max_acceleration, limits.max_steering])
+
+    def policy(obs):
+        unit, _ = agent.predict(obs, deterministic=True)
+        unit = np.clip(np.asarray(unit, dtype=np.float64).reshape(2), -1.0, 1.0)
+        return tuple(low + 0.5 * (unit + 1.0) * (high - low))     # RescaleAction's inverse
+    return policy
+
+
 def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None, frame_every=2, view=None,
-                distance_cutoffs=(0.25, 0.5), lights=None):
+                distance_cutoffs=(0.25, 0.5), lights=None, ego_policy=None):
     """cond: "-", "W" or "TS" (target_speed m/s). Returns a result dict.
     frames: a list to receive top-down RGBA frames (for GIFs).
     lights: uint32 [EPISODE_STEPS, map lights] set before each step (None:
-    the map's own light programs run)."""
+    the map's own light programs run).
+    ego_policy: None (the model drives the ego) or a callable obs -> (a, steer)
+    (load_ego_policy): the ego is then a host-action agent, driven through the
+    library's kinematics by the policy, which sees what citra.gym gives it:
+    the ego's birdview (its current waypoint drawn) and its speed, rendered
+    before each step once the recorded cars and lights of that step are set.
+    The traffic, starts, lights and seeds are the same either way."""
     sc = capi.Scene(model, m, seed=seed)
-    ego = sc.add_agent(init["ego"]["body"], init["ego"]["state"], capi.MODE_MODEL)
+    ego_mode = capi.MODE_MODEL if ego_policy is None else capi.MODE_HOST_ACTION
+    ego = sc.add_agent(init["ego"]["body"], init["ego"]["state"], ego_mode)
+    if ego_policy is not None:
+        birdview = np.zeros(sc.scene.birdview_shape, np.float32)
+        max_speed = float(model.info.max_speed)
     host_ids, host_tracks = [], []
     for o in init["others"]:
         i = sc.add_agent(o["body"], o["state"], o["mode"])
@@ -365,6 +399,11 @@ def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None,
             sc.set_states(host_ids, st)
         if lights is not None:
             sc.set_lights(lights[t])
+        if ego_policy is not None:
+            sc.scene.render_birdview(ego, out=birdview)
+            acc, steer = ego_policy({"birdview": birdview.copy(),
+                                     "speed": np.array([min(prev[3], max_speed)], dtype=np.float32)})
+            sc.scene.set_action(ego, float(acc), float(steer))
         sc.step()
         steps += 1
         r = sc.report(ego)
@@ -399,6 +438,7 @@ def run_job(job):
     maps ("net": our SUMO nets under maps_root, the default; "lanelet2": torchdrivesim's files)."""
     lib = capi.Citra()
     model = lib.load_model(job["model_path"])
+    ego_policy = load_ego_policy(job["ego_policy"], model.info) if job.get("ego_policy") else None
     cases = load_cases(Path(job["wheel"]))
     town = cases["locations"][job["case"]]
     m, lanes, program = load_env(lib, job, town)
@@ -420,7 +460,7 @@ def run_job(job):
             for k in range(job["samples"]):
                 seed = (job.get("seed", 0) * 1_000_003 + job["case"] * 10007 + i * 101 + k) & 0xFFFFFFFF
                 try:
-                    ep = run_episode(model, m, init, seed, cond, ts, lights=lights)
+                    ep = run_episode(model, m, init, seed, cond, ts, lights=lights, ego_policy=ego_policy)
                 except capi.CitraError as e:   # counted and reported, left out of the rates
                     errors.append(f"case {job['case']} init {i} {cond} {ts} sample {k}: {e}")
                     continue

@@ -44,7 +44,7 @@ RUNS = ROOT / "onnx" / "runs"
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight",
-               "junctions_from_lanes")
+               "junctions_from_lanes", "ema_decay")
 
 
 def parse(argv=None):
@@ -90,6 +90,9 @@ def parse(argv=None):
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
+    p.add_argument("--ema-decay", type=float, default=None,
+                   help="keep an exponential moving average of the weights with this decay per step (0: off); "
+                        "saved in the checkpoint as 'ema', exported with export.py --weights ema")
     p.add_argument("--eval-segments", type=int, default=120, help="val segments for the final closed-loop evaluation (0: skip)")
     return p.parse_args(argv)
 
@@ -122,10 +125,11 @@ def loss_config(recipe) -> LossConfig:
 class Trainer:
     """One optimiser step = one batch of closed-loop posterior rollouts."""
 
-    def __init__(self, core, opt, pool, maps, ccfg, lcfg, batch, device="cpu", bf16=False):
+    def __init__(self, core, opt, pool, maps, ccfg, lcfg, batch, device="cpu", bf16=False, ema=None):
         self.core, self.opt, self.pool, self.maps = core, opt, pool, maps
         self.ccfg, self.lcfg, self.batch = ccfg, lcfg, batch
         self.device, self.bf16 = torch.device(device), bf16
+        self.ema = ema
 
     def autocast(self):
         if not self.bf16:
@@ -151,6 +155,8 @@ class Trainer:
         gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
         if torch.isfinite(loss):
             self.opt.step()
+            if self.ema is not None:
+                self.ema.update(self.core)
         rec = {k: float(v.detach()) for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
                                                   ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn),
                                                   ("offroad", r["offroad"]), ("collision", r["collision"]),
@@ -158,6 +164,34 @@ class Trainer:
         rec["ade_post"] = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
         rec["segments"] = len(segs)
         return rec
+
+
+class WeightAverage:
+    """Exponential moving average of a model's weights (Polyak averaging):
+    after every optimiser step avg = decay * avg + (1 - decay) * weights.
+    Checkpoints of one run differ by more than the A/B effects measured
+    (the model card's "How much to trust these A/Bs"); the average over the
+    last ~1 / (1 - decay) steps is the candidate that noise hurts less.
+    Buffers (none in Core today) are copied, not averaged."""
+
+    def __init__(self, core, decay, state=None):
+        self.decay = float(decay)
+        self.avg = {k: v.detach().clone() for k, v in core.state_dict().items()}
+        if state is not None:
+            for k, v in state.items():
+                self.avg[k].copy_(v)
+
+    @torch.no_grad()
+    def update(self, core):
+        for k, v in core.state_dict().items():
+            a = self.avg[k]
+            if a.dtype.is_floating_point:
+                a.mul_(self.decay).add_(v.detach(), alpha=1.0 - self.decay)
+            else:
+                a.copy_(v)
+
+    def state_dict(self):
+        return self.avg
 
 
 def build_core(mcfg, device):
@@ -242,7 +276,14 @@ def main(argv=None):
             f"fractions of the training segments {frac} ({time.time() - t_w:.1f} s)")
     ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0))
     lcfg = loss_config(recipe)
-    trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]))
+    ema = None
+    if float(recipe.get("ema_decay") or 0.0) > 0:
+        # a run that turns the average on later starts it from its current weights
+        ema = WeightAverage(core, recipe["ema_decay"], ck.get("ema") if resumed else None)
+        if "ema_since" not in state or not (resumed and ck.get("ema") is not None):
+            state["ema_since"] = state["step"]
+            log(f"[ema] weight average (decay {recipe['ema_decay']}) starts at step {state['step']} from the current weights")
+    trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]), ema)
     log(f"[model] {args.variant}: {count_params(core)} exported parameters, {macs_per_agent(mcfg)['total'] / 1e6:.2f} M MACs/agent; "
         f"conditions {asdict(ccfg)}; loss {asdict(lcfg)}; recipe {recipe}; device {phase['device']}, threads {args.threads}")
 
@@ -252,7 +293,9 @@ def main(argv=None):
         tmp = run_dir / "ckpt.tmp"
         torch.save({"model": core.state_dict(), "opt": opt.state_dict(), "state": state, "rng": rng.bit_generator.state,
                     "torch_rng": torch.get_rng_state(), "model_cfg": mcfg.to_dict(), "variant": args.variant,
-                    "recipe": recipe, "data_hash": data_hash, "data_version": data_version}, tmp)
+                    "recipe": recipe, "data_hash": data_hash, "data_version": data_version,
+                    **({"ema": ema.state_dict()} if ema else {})},
+                   tmp)
         os.replace(tmp, ckpt)
         write_history(run_dir, args.variant, state, recipe)
 

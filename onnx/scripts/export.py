@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT / "onnx"))
 from citra_train.train import VARIANTS  # noqa: E402
 
 
-def export_variant(variant, ckpt, out=None, training_data=None):
+def export_variant(variant, ckpt, out=None, training_data=None, weights="model"):
     import torch
     from citra_train.data import dataset_version
     from citra_train.export import bench, check_export, export_onnx, make_spec
@@ -30,12 +30,16 @@ def export_variant(variant, ckpt, out=None, training_data=None):
     if ck.get("variant") not in (None, variant):
         raise SystemExit(f"{ckpt} holds variant {ck['variant']!r}, not {variant!r}")
     core = Core(ModelConfig.from_dict(ck["model_cfg"]))
-    core.load_state_dict(ck["model"])
+    if weights == "ema" and "ema" not in ck:
+        raise SystemExit(f"{ckpt} holds no weight average (train with --ema-decay)")
+    core.load_state_dict(ck[weights])
     core.eval()
     out = Path(out) if out else ROOT / "onnx" / "models" / VARIANTS[variant][1]
     data = training_data or dataset_version((ck.get("args") or {}).get("data"))
     from citra_train.train import training_record
     training = training_record(ck["state"], ck.get("recipe", {}), ck.get("data_hash", "unknown")) if "recipe" in ck else None
+    if training is not None:
+        training["weights"] = weights if weights == "model" else f"ema (decay {ck['recipe'].get('ema_decay')}, since step {ck['state'].get('ema_since')})"
     export_onnx(core, out, make_spec(core, variant, data, training=training))
     err = check_export(core, out)
     b = bench(out)
@@ -43,7 +47,7 @@ def export_variant(variant, ckpt, out=None, training_data=None):
     if size > 10 * 1024 * 1024:
         raise SystemExit(f"{out} is {size / 1e6:.1f} MB, over the 10 MB limit")
     info = {"variant": variant, "onnx": str(out), "bytes": size, "max_abs_err_torch_vs_ort": err, "bench": b,
-            "steps": ck["state"]["step"], "train_minutes": ck["state"]["elapsed"] / 60}
+            "steps": ck["state"]["step"], "train_minutes": ck["state"]["elapsed"] / 60, "weights": weights}
     print(json.dumps(info))
     return info
 
@@ -62,6 +66,8 @@ def main():
     ap.add_argument("--all", action="store_true", help="every variant with a checkpoint in runs/<variant>/")
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--weights", choices=["model", "ema"], default="model",
+                    help="the optimiser's weights (default) or their moving average (runs trained with --ema-decay)")
     ap.add_argument("--runs", default=str(ROOT / "onnx" / "runs"))
     ap.add_argument("--data", default=None,
                     help="dataset root whose version the spec names (default: the one the checkpoint recorded, else onnx/datasets/v2)")
@@ -74,7 +80,7 @@ def main():
     if args.all:
         todo += [(v, Path(args.runs) / v / "ckpt.pt") for v in VARIANTS if (Path(args.runs) / v / "ckpt.pt").exists()]
     for v, ck in todo:
-        export_variant(v, ck, args.out if args.variant else None, dataset_version_of(args.data))
+        export_variant(v, ck, args.out if args.variant else None, dataset_version_of(args.data), args.weights)
     if args.default:
         src = ROOT / "onnx/models/control_itra.onnx"
         if not src.exists():

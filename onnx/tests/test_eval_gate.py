@@ -323,3 +323,56 @@ def test_gate_quick_writes_every_gate(tmp_path):
     rep2 = gate.run_gate(FIXTURE_MODEL, tmp_path / "again", quick=True, procs=1, parts=("towns",))
     assert [g["value"] for g in rep2["gates"] if g["id"].startswith("towns")] == \
         [g["value"] for g in on_disk["gates"] if g["id"].startswith("towns")]
+
+
+def test_tde_episode_with_an_ego_policy(lib):
+    """The harness takes a policy for the ego (an RL agent's row beside the
+    model's): the ego becomes a host-action agent driven by the policy's
+    actions through the library's kinematics; the policy sees the ego's
+    birdview with its current waypoint drawn, and its speed."""
+    cases = ood.load_cases()
+    m, lanes, program = ood.load_env(lib, {"maps": "lanelet2"}, cases["locations"][1])
+    init = ood.make_init_lanelet2(cases, 1, 1, False, lanes, seed=0)     # starts on the road at ~6 m/s
+    lights = program.states(ood.EPISODE_STEPS, np.random.default_rng(0))
+    model = lib.load_model(FIXTURE_MODEL)
+    seen = []
+
+    def brake(obs):
+        seen.append(obs)
+        return -model.info.max_deceleration, 0.0
+
+    ep = ood.run_episode(model, m, init, 1, "W", lights=lights, ego_policy=brake)
+    wp = capi.citra.Raster.standard().channels.index("waypoint")
+    assert len(seen) == ep["steps"] >= 1
+    assert seen[0]["birdview"].shape == tuple(model.info.raster.shape) and seen[0]["birdview"][wp].max() > 0
+    v0 = float(init["ego"]["state"][3])
+    assert seen[0]["speed"][0] == pytest.approx(min(v0, model.info.max_speed), abs=1e-5)
+    # full braking: the speed the policy sees falls by max_deceleration * dt per step until the car stands
+    speeds = [float(o["speed"][0]) for o in seen]
+    assert ep["steps"] == ood.EPISODE_STEPS and ep["termination"] is None and v0 > 2.0
+    assert all(b <= a + 1e-6 for a, b in zip(speeds, speeds[1:])) and speeds[-1] == 0.0
+    assert speeds[1] == pytest.approx(v0 - 0.8, abs=1e-3) and speeds[2] == pytest.approx(v0 - 1.6, abs=1e-3)
+    with pytest.raises(ValueError, match="ppo:PATH"):
+        ood.load_ego_policy("policy.zip", model.info)
+
+
+def test_a_saved_sb3_policy_acts_in_the_library_units(tmp_path, lib):
+    """load_ego_policy maps a stable-baselines3 policy trained behind
+    RescaleAction([-1, 1]) back to the library's action bounds."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    import citra.gym as cg
+    env = gym.wrappers.RescaleAction(cg.WaypointSuiteEnv("validation", cases=[4], model=str(FIXTURE_MODEL)),
+                                     np.full(2, -1.0, np.float32), np.full(2, 1.0, np.float32))
+    agent = PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, seed=0, device="cpu")
+    agent.save(tmp_path / "ppo.zip")
+    obs, _ = env.reset(seed=3)
+    info = env.unwrapped.limits
+    policy = ood.load_ego_policy(f"ppo:{tmp_path / 'ppo.zip'}", info)
+    acc, steer = policy(obs)
+    unit, _ = agent.predict(obs, deterministic=True)
+    unit = np.clip(unit, -1, 1)
+    want_acc = -info.max_deceleration + 0.5 * (unit[0] + 1) * (info.max_acceleration + info.max_deceleration)
+    assert acc == pytest.approx(want_acc, abs=1e-4) and steer == pytest.approx(unit[1] * info.max_steering, abs=1e-4)
+    env.close()

@@ -79,6 +79,25 @@ def test_shipped_models(name, variant):
     assert [o.name for o in sess.get_outputs()] == [o["name"] for o in CONTRACT["outputs"]]
 
 
+def test_weight_average_follows_its_definition():
+    """avg <- d avg + (1 - d) w after each update, starting from the weights."""
+    torch = pytest.importorskip("torch")
+    from citra_train.model import Core, ModelConfig
+    from citra_train.train import WeightAverage
+    core = Core(ModelConfig())
+    w0 = {k: v.clone() for k, v in core.state_dict().items()}
+    avg = WeightAverage(core, 0.75)
+    with torch.no_grad():
+        for p in core.parameters():
+            p.add_(1.0)
+    avg.update(core)
+    for k, v in core.state_dict().items():
+        assert torch.allclose(avg.state_dict()[k], 0.75 * w0[k] + 0.25 * v, atol=1e-6), k
+    # resumed from a saved average, it continues from that average
+    again = WeightAverage(core, 0.75, avg.state_dict())
+    assert all(torch.equal(again.state_dict()[k], avg.state_dict()[k]) for k in w0)
+
+
 def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
     """train.py --quick end to end (dataset -> closed-loop training ->
     checkpoint -> resume -> export -> onnxruntime parity), then the library
@@ -88,11 +107,21 @@ def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
     run = tmp_path / "run"
     s1 = main(["--quick", "--run-dir", str(run), "--steps", "6", "--eval-segments", "0"])
     assert s1["done"] and s1["steps"] == 6 and (run / "ckpt.pt").exists() and s1["onnx_max_abs_err"] < 1e-4
-    # the budget raised: the run resumes from its checkpoint and records a second phase
-    s2 = main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0"])
+    # the budget raised: the run resumes from its checkpoint and records a
+    # second phase, which turns the weight average on
+    s2 = main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0", "--ema-decay", "0.5"])
     assert s2["steps"] == 10 and s2["segments"] == 10 * 8
     hist = json.loads((run / "history.json").read_text())
     assert [(p["start_step"], p["end_step"]) for p in hist["phases"]] == [(0, 6), (6, 10)]
+    ck = torch.load(run / "ckpt.pt", weights_only=False)
+    assert ck["state"]["ema_since"] == 6 and ck["recipe"]["ema_decay"] == 0.5
+    assert any(not torch.equal(ck["ema"][k], ck["model"][k]) for k in ck["model"])
+    sys.path.insert(0, str(ROOT / "onnx" / "scripts"))
+    from export import export_variant
+    info = export_variant("control-itra", run / "ckpt.pt", tmp_path / "ema.onnx", weights="ema")
+    assert info["max_abs_err_torch_vs_ort"] < 1e-4
+    ema_spec = json.loads(__import__("onnx").load(str(tmp_path / "ema.onnx")).metadata_props[0].value)
+    assert ema_spec["training"]["weights"].startswith("ema (decay 0.5, since step 6)")
     from citra_eval import capi
     lib = capi.Citra()
     model = lib.load_model(run / "control_itra.onnx")
