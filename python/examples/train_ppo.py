@@ -24,6 +24,12 @@ phases), the deterministic policy, each until its first infraction or 200
 steps; "control-itra" is WaypointSuiteEnv(ego_model=True): the model drives
 the ego toward its current waypoint. Returns with both distance cutoffs
 (TorchDriveEnv's 0.5 m, the paper's 0.25 m).
+
+The repository's out-of-domain harness (the gate's TorchDriveEnv part) takes
+the saved policy as the ego beside the model's own row (docs/gym.md):
+
+    build/pyenv/bin/python onnx/scripts/evaluate.py gate --model onnx/models/default.onnx --parts tde \
+        --ego-policy ppo:runs/ppo/ppo_waypoint_suite.zip --out runs/ppo/harness
 """
 from __future__ import annotations
 
