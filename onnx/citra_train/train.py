@@ -279,8 +279,9 @@ def main(argv=None):
     ema = None
     if float(recipe.get("ema_decay") or 0.0) > 0:
         # a run that turns the average on later starts it from its current weights
-        ema = WeightAverage(core, recipe["ema_decay"], ck.get("ema") if resumed else None)
-        if "ema_since" not in state or not (resumed and ck.get("ema") is not None):
+        saved = ck.get("ema") if resumed else None
+        ema = WeightAverage(core, recipe["ema_decay"], saved)
+        if saved is None:
             state["ema_since"] = state["step"]
             log(f"[ema] weight average (decay {recipe['ema_decay']}) starts at step {state['step']} from the current weights")
     trainer = Trainer(core, opt, train, maps, ccfg, lcfg, recipe["batch"], device, bool(recipe["bf16"]), ema)
