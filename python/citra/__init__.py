@@ -28,7 +28,7 @@ from .map import Map
 from .model import Model
 from .scene import Scene, step_scenes
 from .types import (REPORT_DTYPE, AgentBody, AgentReport, AgentState, BoundaryKind, Bounds, ControlMode, Event,
-                    EventKind, LightState, ModelInfo, ModelOptions, OptimizationLevel, Raster, StepProfile, StepRules,
+                    EventKind, Lane, LanePosition, LightState, ModelInfo, ModelOptions, OptimizationLevel, Raster, StepProfile, StepRules,
                     StepTimings, StopLine)
 
 __version__ = "0.1.0"
@@ -36,7 +36,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AgentBody", "AgentReport", "AgentState", "BoundaryKind", "Bounds", "CitraError", "ControlMode", "Event",
     "EventKind", "HEADER_VERSION",
-    "LightState", "Map", "Model", "ModelInfo", "ModelOptions", "OptimizationLevel", "REPORT_DTYPE", "Raster", "Scene",
+    "Lane", "LanePosition", "LightState", "Map", "Model", "ModelInfo", "ModelOptions", "OptimizationLevel", "REPORT_DTYPE", "Raster", "Scene",
     "Status", "StepProfile", "StepRules", "StepTimings", "StopLine", "contract", "find_library", "init_runtime", "library_path",
     "runtime_path", "step_scenes", "version",
 ]

@@ -45,6 +45,8 @@ used below), and where it differs:
   seeded latent noise; a scenario agent with a recorded sequence
   (`car_sequence_suite`) replays it as a host-driven agent and is handed to
   the model when the recording ends (TorchDriveEnv's `IAIWrapper` replay).
+  With traffic="rules" citra.traffic's lane-following drivers drive the
+  same cars instead (host-action agents; docs/gym.md).
 - Lights: torchdrivesim's controller of the town played by the library's
   light programs (citra.torchdrive.LightProgram, citra_map_load_light_programs),
   a random phase per state machine at reset (TrafficLightStateMachine.reset),
@@ -100,9 +102,11 @@ from . import torchdrive as tdv
 from .errors import CitraError, Status
 from .model import Model
 from .scene import Scene, step_scenes
+from .traffic import LaneFollowers, LaneGraph
 from .types import ControlMode
 
 ENV_ID = "citra/WaypointSuite-v0"
+TRAFFIC_DRIVERS = ("model", "rules")   # who drives the other cars
 
 # What the birdview planes show (the runtime's standard channels; a model's
 # raster lists its own in model.info.raster.channels, in plane order).
@@ -148,7 +152,10 @@ class WaypointSuiteEnv(gymnasium.Env):
     render_mode "rgb_array" gives render() a north-up picture around the ego;
     topdown=N adds one of N x N pixels to the observation; ego_model=True:
     the model drives the ego too (shown its current waypoint, the action is
-    ignored): Control-ITRA's own row beside a policy's."""
+    ignored): Control-ITRA's own row beside a policy's. traffic: "model"
+    (Control-ITRA drives the other cars) or "rules" (citra.traffic's
+    lane-following drivers: IDM car following, stops at red, first come
+    first served at junctions), the same cars and starts either way."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -157,9 +164,12 @@ class WaypointSuiteEnv(gymnasium.Env):
                  waypoint_bonus: float = 100.0, heading_penalty: float = 25.0, distance_bonus: float = 1.0,
                  distance_cutoff: float = 0.5, terminated_at_infraction: bool = True,
                  render_mode: str | None = None, topdown: int | None = None, topdown_meters_per_pixel: float = 0.3,
-                 render_size: int = 512, ego_model: bool = False):
+                 render_size: int = 512, ego_model: bool = False, traffic: str = "model"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r}: one of {self.metadata['render_modes']}")
+        if traffic not in TRAFFIC_DRIVERS:
+            raise ValueError(f"traffic {traffic!r}: one of {TRAFFIC_DRIVERS}")
+        self.traffic = traffic
         all_cases = tdv.load_cases(split)
         if cases is None:
             self.cases = list(all_cases)
@@ -198,6 +208,8 @@ class WaypointSuiteEnv(gymnasium.Env):
         self.observation_space = spaces.Dict(obs)
 
         self._scene: Scene | None = None
+        self._drivers: LaneFollowers | None = None
+        self._lane_graphs: dict[str, LaneGraph] = {}
         self._lights_ctl: dict[str, tdv.LightProgram] = {}
         self._birdview = np.zeros(info.raster.shape, np.float32)
 
@@ -237,7 +249,7 @@ class WaypointSuiteEnv(gymnasium.Env):
         body = (rng.random() * (5.5 - 4.8) + 4.8, rng.random() * (2.2 - 1.8) + 1.8, rng.random() * (0.97 - 0.82) + 0.82)
 
         others: list[dict] = []
-        self._replays: list[tuple[int, np.ndarray]] = []
+        self._replays: list[tuple[int, np.ndarray, tuple]] = []
         ego_state = (float(start[0]), float(start[1]), heading, float(speed))
         if not self.ego_only:
             body, others = self._traffic(case, start, rng)
@@ -246,10 +258,22 @@ class WaypointSuiteEnv(gymnasium.Env):
         self._scene = sc = Scene(m, self.model, seed=int(rng.integers(2 ** 63)))
         self.ego = sc.add_agent(ego_state, body=body,
                                 mode=ControlMode.MODEL if self.ego_model else ControlMode.HOST_ACTION)
+        rules = self.traffic == "rules"
+        self._drivers = None
+        if rules:
+            if case.town not in self._lane_graphs:
+                self._lane_graphs[case.town] = LaneGraph(m)
+            self._drivers = LaneFollowers(m, limits=self.limits, seed=int(rng.integers(2 ** 63)),
+                                          graph=self._lane_graphs[case.town])
         for o in others:
+            if rules and o["mode"] == ControlMode.MODEL:
+                o["mode"] = ControlMode.HOST_ACTION
             o["id"] = sc.add_agent(o["state"], body=o["body"], mode=o["mode"])
+            o["traffic"] = o.get("replay") is None        # driven by the traffic's driver (not replayed)
+            if rules and o["traffic"]:
+                self._drivers.add(o["id"], o["state"], o["body"])
             if o.get("replay") is not None:
-                self._replays.append((o["id"], o["replay"]))
+                self._replays.append((o["id"], o["replay"], o["body"]))
         self.agent_bodies = [body] + [o["body"] for o in others]
         self.others = others        # the other agents as placed: body, state, mode, kind, id (citra.pettingzoo picks egos here)
         self._lights = self._controller(case.town).states(self.max_environment_steps + 1, rng)
@@ -363,13 +387,28 @@ class WaypointSuiteEnv(gymnasium.Env):
         """The recorded scenario cars' states and the lights for the coming step."""
         sc = self._scene
         t = self.environment_steps
-        for agent, track in self._replays:
+        for agent, track, body in self._replays:
             if t < len(track):
                 sc.set_agent_state(agent, track[t])
-            elif t == len(track):
-                sc.set_control_mode(agent, ControlMode.MODEL)   # the recording ended: the model takes over
-        if len(self.map.light_ids):
-            sc.set_light_states(self._lights[min(t + 1, len(self._lights) - 1)])
+            elif t == len(track):                               # the recording ended: the traffic's driver takes over
+                if self._drivers is None:
+                    sc.set_control_mode(agent, ControlMode.MODEL)
+                else:
+                    sc.set_control_mode(agent, ControlMode.HOST_ACTION)
+                    self._drivers.add(agent, tuple(sc.agent(agent).state), body)
+        lights = self._lights[min(t + 1, len(self._lights) - 1)] if len(self.map.light_ids) else None
+        if lights is not None:
+            sc.set_light_states(lights)
+        if self._drivers is not None and len(self._drivers.ids):
+            ids, states = sc.agent_states()
+            sc.set_actions(self._drivers.ids, self._drivers.actions(ids, states, lights))
+
+    def release_traffic_agent(self, agent_id: int) -> None:
+        """Hands a traffic car to the host (citra.pettingzoo makes egos of
+        them): it becomes a host-action agent that no driver steers."""
+        if self._drivers is not None and np.any(self._drivers.ids == np.uint64(agent_id)):
+            self._drivers.remove(agent_id)
+        self._scene.set_control_mode(agent_id, ControlMode.HOST_ACTION)
 
     def _show_waypoint(self):
         """The ego's library waypoint is TorchDriveEnv's current target alone,

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes as C
+import math
 import os
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -11,7 +12,7 @@ import numpy as np
 from . import _cdefs, _library
 from ._handle import Handle
 from .errors import CitraError, Status
-from .types import BoundaryKind, Bounds, StopLine
+from .types import BoundaryKind, Bounds, Lane, LanePosition, StopLine
 
 # File name endings and their loaders.
 _FORMATS = {"sumo": ".net.xml", "lanelet2": ".osm", "json": ".json"}
@@ -221,6 +222,80 @@ class Map(Handle):
         Ids compare as strings."""
         pos = {str(k): j for j, k in enumerate(other_ids)}
         return np.array([pos.get(k, -1) for k in self.light_ids], dtype=np.int64)
+
+    # -- lanes (maps from SUMO, Lanelet2 and JSON have them; host geometry has none) --
+
+    @property
+    def lane_count(self) -> int:
+        n = C.c_size_t()
+        _library.check(_library.library().citra_map_lane_count(self._handle, C.byref(n)), "lane count")
+        return n.value
+
+    def lane(self, index: int) -> Lane:
+        """Lane `index` (0 .. lane_count - 1): centre line, width, length,
+        speed limit, successors, predecessors, neighbours."""
+        lib = _library.library()
+        i = int(index)
+        info = _cdefs.sized(_cdefs.citra_lane_info)
+        _library.check(lib.citra_map_lane_info(self._handle, i, C.byref(info)), f"lane {i}")
+        pts = (_cdefs.citra_point * info.point_count)()
+        n = C.c_size_t()
+        _library.check(lib.citra_map_lane_points(self._handle, i, pts, info.point_count, C.byref(n)), f"lane {i} points")
+        succ = (C.c_size_t * max(info.successor_count, 1))()
+        _library.check(lib.citra_map_lane_successors(self._handle, i, succ, info.successor_count, C.byref(n)),
+                       f"lane {i} successors")
+        pred = (C.c_size_t * max(info.predecessor_count, 1))()
+        _library.check(lib.citra_map_lane_predecessors(self._handle, i, pred, info.predecessor_count, C.byref(n)),
+                       f"lane {i} predecessors")
+        return Lane(index=i, id=_library.read_string(lib.citra_map_lane_id, self._handle, i, context=f"lane {i} id"),
+                    width=info.width, length=info.length, speed_limit=info.speed_limit,
+                    points=np.array([(p.x, p.y) for p in pts], dtype=np.float64).reshape(-1, 2),
+                    successors=tuple(succ[k] for k in range(info.successor_count)),
+                    predecessors=tuple(pred[k] for k in range(info.predecessor_count)),
+                    left=info.left if info.has_left else None, right=info.right if info.has_right else None)
+
+    def lane_pose_at(self, lane: int, s: float) -> tuple[float, float, float]:
+        """(x, y, heading) of lane `lane`'s centre line at arc length `s` m
+        (clamped to the lane), the heading being the lane's direction there."""
+        out = _cdefs.citra_pose()
+        _library.check(_library.library().citra_map_lane_pose_at(self._handle, int(lane), float(s), C.byref(out)),
+                       f"lane {lane} pose at {s}")
+        return out.x, out.y, out.heading
+
+    def nearest_lane(self, x: float, y: float, heading: float,
+                     max_heading_difference: float = math.pi) -> LanePosition | None:
+        """The lane nearest to the pose among those whose direction differs
+        from `heading` by at most `max_heading_difference` (rad), or None."""
+        pose = _cdefs.citra_pose(float(x), float(y), float(heading))
+        out = _cdefs.citra_lane_position()
+        st = _library.library().citra_map_nearest_lane(self._handle, C.byref(pose), float(max_heading_difference),
+                                                       C.byref(out))
+        if st == Status.NOT_FOUND:
+            return None
+        _library.check(st, "nearest lane")
+        return LanePosition(out.lane, out.s, out.lateral_offset, out.heading_difference)
+
+    def point_on_road(self, x: float, y: float) -> bool:
+        """Whether (x, y) lies on the drivable area."""
+        out = C.c_bool()
+        _library.check(_library.library().citra_map_point_on_road(self._handle, float(x), float(y), C.byref(out)),
+                       "point on road")
+        return bool(out.value)
+
+    def light_stop_lines(self, light: int) -> list[StopLine]:
+        """The stop lines of light index `light` (as `light_ids`): none for a
+        Lanelet2 light without `ref_line`, one per incoming lane in SUMO."""
+        lib = _library.library()
+        i = int(light)
+        n = C.c_size_t()
+        st = lib.citra_map_light_stop_lines(self._handle, i, None, 0, C.byref(n))
+        if st not in (Status.OK, Status.BUFFER_TOO_SMALL):
+            _library.check(st, f"stop lines of light {i}")
+        buf = (_cdefs.citra_light_stop_line * max(n.value, 1))()
+        _library.check(lib.citra_map_light_stop_lines(self._handle, i, buf, n.value, C.byref(n)),
+                       f"stop lines of light {i}")
+        return [StopLine((b.a.x, b.a.y), (b.b.x, b.b.y), (b.direction.x, b.direction.y), self.light_ids[i])
+                for b in buf[:n.value]]
 
     def __repr__(self) -> str:
         return f"Map({self.path!r}, lights={len(self.light_ids)}, bounds={tuple(self.bounds)})"

@@ -137,7 +137,7 @@ class WaypointSuiteParallelEnv(ParallelEnv):
             if len(pts) < 1:
                 return False
             name = f"ego_{len(self._ids)}"
-            sc.set_control_mode(agent_id, ControlMode.HOST_ACTION)
+            e.release_traffic_agent(agent_id)
             self._ids[name] = agent_id
             self._rewards[name] = cgym.tdv.TDEReward(np.vstack([np.asarray(state[:2])[None], pts]),
                                                       **e.reward_config)
@@ -148,7 +148,7 @@ class WaypointSuiteParallelEnv(ParallelEnv):
         # the model's cars nearest to ego_0
         cands = []
         for o in getattr(e, "others", []):
-            if o["mode"] != ControlMode.MODEL or o.get("id") not in reports:
+            if not o.get("traffic") or o.get("id") not in reports:
                 continue
             s = tuple(reports[o["id"]].state)
             d = math.hypot(s[0] - ego0[0], s[1] - ego0[1])

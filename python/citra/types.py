@@ -163,6 +163,37 @@ class StopLine(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
+class Lane:
+    """One lane of a map (citra_map_lane_info and friends): its centre line
+    `points` [n >= 2, 2] in the travel direction, width and length in
+    metres, speed limit in m/s (NaN where the source has none), the lanes
+    one may drive into from its end (`successors`) and that lead into it
+    (`predecessors`), its same-direction neighbours (None where there is none)."""
+
+    index: int
+    id: str
+    width: float
+    length: float
+    speed_limit: float
+    points: "object"            # numpy float64 [n, 2]
+    successors: tuple
+    predecessors: tuple
+    left: int | None
+    right: int | None
+
+
+class LanePosition(NamedTuple):
+    """Where a pose lies relative to its nearest lane (citra_map_nearest_lane):
+    arc length `s` along the lane, `lateral_offset` (m, positive left of the
+    lane's direction), `heading_difference` (the pose's heading minus the lane's, rad)."""
+
+    lane: int
+    s: float
+    lateral_offset: float
+    heading_difference: float
+
+
+@dataclasses.dataclass(frozen=True)
 class Raster:
     """A birdview raster: size, resolution, the ego's pixel, channels in plane order."""
 

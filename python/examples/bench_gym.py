@@ -66,11 +66,12 @@ def _proc_cpu(pid: int) -> float:
         return 0.0
 
 
-def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str = "sync", threads: int = 0) -> dict:
+def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str = "sync", threads: int = 0,
+          traffic: str = "model") -> dict:
     import gymnasium as gym
     import citra.gym as cg
 
-    fns = [lambda: cg.WaypointSuiteEnv(split, ego_only=ego_only) for _ in range(n)]
+    fns = [lambda: cg.WaypointSuiteEnv(split, ego_only=ego_only, traffic=traffic) for _ in range(n)]
     workers = []
     if vector == "sync":
         envs = gym.vector.SyncVectorEnv(fns)
@@ -102,7 +103,7 @@ def bench(n: int, steps: int, split: str, ego_only: bool, seed: int, vector: str
     # the profile calls are ~10 us each: not taken out of wall and cpu
     envs.close()
     m = n * steps
-    row = {"vector": vector, "threads": threads if vector == "batched" else 1, "envs": n, "vector_steps": steps, "env_steps": m, "episodes_ended": episodes,
+    row = {"traffic": "none" if ego_only else traffic, "vector": vector, "threads": threads if vector == "batched" else 1, "envs": n, "vector_steps": steps, "env_steps": m, "episodes_ended": episodes,
            "wall_s": wall, "process_cpu_s": pcpu, "thread_cpu_s": cpu,
            "env_steps_per_s_wall": m / wall, "env_steps_per_s_process_cpu": m / pcpu,
            "ms_per_env_step_wall": 1e3 * wall / m, "ms_per_env_step_process_cpu": 1e3 * pcpu / m,
@@ -220,16 +221,16 @@ def torchdrivesim_row(a) -> dict | None:
 
 
 def table(rows, tds) -> str:
-    lines = ["| environments | vector env | agents per scene | env steps/s (wall) | env steps/s (process CPU) | "
+    lines = ["| environments | vector env | traffic | agents per scene | env steps/s (wall) | env steps/s (process CPU) | "
              "CPU ms per env step | of which the library's step (render / model / rest), thread CPU |",
-             "|---:|---|---:|---:|---:|---:|---|"]
+             "|---:|---|---|---:|---:|---:|---:|---|"]
     for r in rows:
         lib = r.get("library_step_cpu_ms")
         part = (f"{lib['total']:.1f} ({lib['render']:.1f} / {lib['model']:.1f} / {lib['kinematics_and_checks']:.2f})"
                 if lib else "")
         ag = f"{r['mean_agents_per_env']:.0f}" if "mean_agents_per_env" in r else ""
         vec = f"batched ({r['threads']} threads)" if r["vector"] == "batched" else r["vector"]
-        lines.append(f"| {r['envs']} | {vec} | {ag} | {r['env_steps_per_s_wall']:,.0f} | "
+        lines.append(f"| {r['envs']} | {vec} | {r.get('traffic', '')} | {ag} | {r['env_steps_per_s_wall']:,.0f} | "
                      f"{r['env_steps_per_s_process_cpu']:,.0f} | {r['ms_per_env_step_process_cpu']:.2f} | {part} |")
     if tds:
         c, w = tds["cpu_ms"], tds["wall_ms"]
@@ -254,6 +255,8 @@ def main():
     ap.add_argument("--steps", type=int, default=200, help="vector steps per configuration (200 = one episode)")
     ap.add_argument("--split", default="training", choices=["training", "validation"])
     ap.add_argument("--ego-only", action="store_true", help="no traffic (TorchDriveEnv's ego_only)")
+    ap.add_argument("--traffic", nargs="+", default=["model"], choices=["model", "rules"],
+                    help="who drives the traffic (citra.gym's traffic=): the model, citra.traffic's rules, or both")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--torchdrivesim", action="store_true", help="also time TorchDriveEnv's step (see the docs)")
     ap.add_argument("--tds-python", help="an interpreter with torchdrivesim==0.2.3 (when this one has none)")
@@ -277,11 +280,11 @@ def main():
     # machine's load falls on all of them alike.
     for rep in range(a.repeat):
         for n in a.envs:
-            for vector in a.vector:
-                r = bench(n, a.steps, a.split, a.ego_only, a.seed, vector, a.threads)
+            for vector, traffic in [(v, t) for v in a.vector for t in a.traffic]:
+                r = bench(n, a.steps, a.split, a.ego_only, a.seed, vector, a.threads, traffic)
                 r["round"] = rep
                 rows.append(r)
-                label = f"{vector}, {a.threads} threads" if vector == "batched" else vector
+                label = (f"{vector}, {a.threads} threads" if vector == "batched" else vector) + f", traffic {r['traffic']}"
                 print(f"{n:3d} envs ({label}): {r['env_steps_per_s_wall']:8.1f} env steps/s wall "
                       f"({r['ms_per_env_step_wall']:.2f} ms each), {r['env_steps_per_s_process_cpu']:8.1f} per "
                       f"process-CPU s ({r['ms_per_env_step_process_cpu']:.2f} ms each), {r['episodes_ended']} "

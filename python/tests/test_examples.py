@@ -50,3 +50,16 @@ def test_the_ppo_example_trains_and_evaluates_a_few_hundred_steps(tmp_path, lib_
     assert [x["driver"] for x in rows] == ["ppo", "control-itra"] and all(x["episodes"] == 1 for x in rows)
     assert all(0 <= x["collision"] + x["offroad"] + x["red_light"] <= 1 and 1 <= x["length"] <= 200 for x in rows)
     assert "| ppo |" in (out / "eval.md").read_text()
+
+
+def test_the_traffic_comparison_runs(lib_available):
+    """python/examples/compare_traffic.py at a toy size: one episode, 30
+    steps, both kinds of traffic, one table row each."""
+    import os
+    import citra.torchdrive as tdv
+    r = subprocess.run([sys.executable, str(EXAMPLES / "compare_traffic.py"), "--episodes", "1", "--steps", "30",
+                        "--split", "validation"], capture_output=True, text=True, timeout=300,
+                       env=dict(os.environ, PYTHONPATH=str(REPO / "python"), CITRA_CACHE=str(tdv.cache_dir())))
+    assert r.returncode == 0, r.stderr
+    rows = [line for line in r.stdout.splitlines() if line.startswith("| model |") or line.startswith("| rules |")]
+    assert len(rows) == 2 and all(int(line.split("|")[2]) > 10 for line in rows), r.stdout

@@ -40,7 +40,8 @@ def test_the_env_checker_passes(lib_available):
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=NORMALISED_HINT)
         for kw in [dict(split="validation", render_mode="rgb_array", topdown=48, model=str(FIXTURE_MODEL)),
-                   dict(split="training", ego_only=True)]:
+                   dict(split="training", ego_only=True),
+                   dict(split="validation", traffic="rules", model=str(FIXTURE_MODEL))]:
             env = gym.make(cg.ENV_ID, **kw)
             check_env(env.unwrapped)
             env.close()
@@ -402,11 +403,12 @@ def test_the_benchmark_runs(tmp_path, lib_available):
     from conftest import REPO
     out = tmp_path / "bench.json"
     r = subprocess.run([sys.executable, str(REPO / "python" / "examples" / "bench_gym.py"), "--envs", "1", "2",
-                        "--steps", "5", "--split", "validation", "--json", str(out)],
+                        "--steps", "5", "--split", "validation", "--traffic", "model", "rules", "--json", str(out)],
                        capture_output=True, text=True, timeout=300,
                        env=dict(os.environ, PYTHONPATH=str(REPO / "python"), CITRA_CACHE=str(tdv.cache_dir())))
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
     assert res["meta"]["model"] == citra.Model.default().variant
-    assert [x["envs"] for x in res["results"]] == [1, 2] and all(x["env_steps_per_s_cpu"] > 0 for x in res["results"])
+    assert [(x["envs"], x["traffic"]) for x in res["results"]] == [(1, "model"), (1, "rules"), (2, "model"), (2, "rules")]
+    assert all(x["env_steps_per_s_cpu"] > 0 for x in res["results"])
     assert all(x["mean_agents_per_env"] > 10 for x in res["results"]), "traffic"
