@@ -343,15 +343,13 @@ def load_ego_policy(spec: str, limits):
     if kind not in ("ppo", "sac") or not path:
         raise ValueError(f"ego policy {spec!r}: expected ppo:PATH or sac:PATH")
     import stable_baselines3 as sb3   # only a policy evaluation needs it (pip install -e "./python[rl]")
+    from citra.gym import action_from_unit
     algo = sb3.PPO if kind == "ppo" else sb3.SAC
     agent = algo.load(path, device="cpu")
-    low = np.array([-limits.max_deceleration, -limits.max_steering])
-    high = np.array([limits.max_acceleration, limits.max_steering])
 
     def policy(obs):
         unit, _ = agent.predict(obs, deterministic=True)
-        unit = np.clip(np.asarray(unit, dtype=np.float64).reshape(2), -1.0, 1.0)
-        return tuple(low + 0.5 * (unit + 1.0) * (high - low))     # RescaleAction's inverse
+        return action_from_unit(unit, limits)                     # RescaleAction's inverse
     return policy
 
 
@@ -371,6 +369,7 @@ def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None,
     ego_mode = capi.MODE_MODEL if ego_policy is None else capi.MODE_HOST_ACTION
     ego = sc.add_agent(init["ego"]["body"], init["ego"]["state"], ego_mode)
     if ego_policy is not None:
+        from citra.gym import ego_observation      # what citra.gym's policies are trained on
         birdview = np.zeros(sc.scene.birdview_shape, np.float32)
         max_speed = float(model.info.max_speed)
     host_ids, host_tracks = [], []
@@ -400,9 +399,7 @@ def run_episode(model, m, init, seed, cond: str, target_speed=None, frames=None,
         if lights is not None:
             sc.set_lights(lights[t])
         if ego_policy is not None:
-            sc.scene.render_birdview(ego, out=birdview)
-            acc, steer = ego_policy({"birdview": birdview.copy(),
-                                     "speed": np.array([min(prev[3], max_speed)], dtype=np.float32)})
+            acc, steer = ego_policy(ego_observation(sc.scene, ego, prev[3], max_speed, birdview))
             sc.scene.set_action(ego, float(acc), float(steer))
         sc.step()
         steps += 1

@@ -417,10 +417,7 @@ class WaypointSuiteEnv(gymnasium.Env):
         self._scene.set_waypoints(self.ego, [] if w is None else [w])
 
     def _obs(self) -> dict:
-        sc = self._scene
-        sc.render_birdview(self.ego, out=self._birdview)
-        obs = {"birdview": self._birdview.copy(),
-               "speed": np.array([min(self.ego_state[3], float(self.limits.max_speed))], dtype=np.float32)}
+        obs = ego_observation(self._scene, self.ego, self.ego_state[3], self.limits.max_speed, self._birdview)
         if self.topdown is not None:
             obs["topdown"] = self._picture(self.topdown, self.topdown_meters_per_pixel)
         return obs
@@ -524,6 +521,29 @@ class TorchDriveEnvActions(gymnasium.ActionWrapper):
     def action(self, action):
         a = np.asarray(action, dtype=np.float64).reshape(2)
         return np.array([5.0 * a[0], -math.pi / 2 * a[1]])
+
+
+# --- what a policy sees and gives: one definition for the env and the evaluation harness ---
+
+def ego_observation(scene: Scene, agent_id: int, speed: float, max_speed: float, out: np.ndarray) -> dict:
+    """The observation of agent `agent_id` as WaypointSuiteEnv gives it:
+    its birdview rendered into `out` (then copied) and its speed clipped at
+    the model's max_speed (the observation space's bound)."""
+    scene.render_birdview(agent_id, out=out)
+    return {"birdview": out.copy(), "speed": np.array([min(float(speed), float(max_speed))], dtype=np.float32)}
+
+
+def action_from_unit(unit, limits) -> tuple[float, float]:
+    """A policy's action in [-1, 1]^2 (trained behind gymnasium's
+    RescaleAction(env, -1, 1), as python/examples/train_ppo.py does) in the
+    library's units: the inverse map onto WaypointSuiteEnv's action box
+    [-max_deceleration, max_acceleration] x [-max_steering, max_steering]
+    of `limits` (a citra.ModelInfo)."""
+    low = np.array([-limits.max_deceleration, -limits.max_steering], dtype=np.float64)
+    high = np.array([limits.max_acceleration, limits.max_steering], dtype=np.float64)
+    u = np.clip(np.asarray(unit, dtype=np.float64).reshape(2), -1.0, 1.0)
+    a = low + 0.5 * (u + 1.0) * (high - low)
+    return float(a[0]), float(a[1])
 
 
 # --- the map's lanes and on-road test through the C API ---------------------------------
