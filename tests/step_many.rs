@@ -31,12 +31,7 @@ struct World {
 
 impl World {
     fn new() -> World {
-        let path = CString::new(common::root().join("onnx/models/fixture.onnx").to_string_lossy().into_owned()).unwrap();
-        let mut model = null_mut();
-        assert_eq!(unsafe { citra_model_load_file(path.as_ptr(), &mut model) }, citra_status::Ok, "{}", last_error());
-        let json = CString::new(common::root().join("tests/fixtures/maps/tiny.json").to_string_lossy().into_owned()).unwrap();
-        let mut map = null_mut();
-        assert_eq!(unsafe { citra_map_load_json(json.as_ptr(), null(), &mut map) }, citra_status::Ok, "{}", last_error());
+        let (model, map) = common::c_fixture_model_and_map();
         let mut info = common::sized::<citra_model_info>();
         assert_eq!(unsafe { citra_model_get_info(model, &mut info) }, citra_status::Ok);
         World { model, map, recurrent: info.recurrent_size as usize }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::ffi::{CStr, CString};
+use std::ffi::CStr;
 use std::ptr::{null, null_mut};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Barrier};
@@ -89,12 +89,7 @@ struct Handles {
 }
 
 fn c_handles() -> Handles {
-    let path = CString::new(common::root().join("onnx/models/fixture.onnx").to_string_lossy().into_owned()).unwrap();
-    let mut model = null_mut();
-    assert_eq!(unsafe { citra_model_load_file(path.as_ptr(), &mut model) }, citra_status::Ok, "{}", last_error());
-    let json = CString::new(common::root().join("tests/fixtures/maps/tiny.json").to_string_lossy().into_owned()).unwrap();
-    let mut map = null_mut();
-    assert_eq!(unsafe { citra_map_load_json(json.as_ptr(), null(), &mut map) }, citra_status::Ok, "{}", last_error());
+    let (model, map) = common::c_fixture_model_and_map();
     Handles { model: model as usize, map: map as usize }
 }
 

@@ -52,3 +52,24 @@ pub fn fixture_model() -> Arc<Model> {
 pub fn bad_model_path(name: &str) -> PathBuf {
     root().join("tests/fixtures/models").join(name)
 }
+
+/// The library's last error message (the C API's), for assertion messages.
+pub fn c_last_error() -> String {
+    // SAFETY: the library returns a NUL-terminated string that lives until the next call.
+    unsafe { std::ffi::CStr::from_ptr(citra::capi::status::citra_last_error_message()) }.to_string_lossy().into_owned()
+}
+
+/// The fixture model and the tiny JSON map, loaded through the C API (the
+/// caller frees them with citra_model_free / citra_map_free).
+pub fn c_fixture_model_and_map() -> (*mut citra::capi::model::citra_model, *mut citra::capi::map::citra_map) {
+    use citra::capi::{map::*, model::*, status::citra_status};
+    use std::ffi::CString;
+    use std::ptr::{null, null_mut};
+    let path = CString::new(root().join("onnx/models/fixture.onnx").to_string_lossy().into_owned()).unwrap();
+    let mut model = null_mut();
+    assert_eq!(unsafe { citra_model_load_file(path.as_ptr(), &mut model) }, citra_status::Ok, "{}", c_last_error());
+    let json = CString::new(root().join("tests/fixtures/maps/tiny.json").to_string_lossy().into_owned()).unwrap();
+    let mut map = null_mut();
+    assert_eq!(unsafe { citra_map_load_json(json.as_ptr(), null(), &mut map) }, citra_status::Ok, "{}", c_last_error());
+    (model, map)
+}
