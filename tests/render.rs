@@ -164,3 +164,56 @@ fn scenes_on_one_map_share_its_tiles_and_the_tiles_go_with_the_map() {
     assert_eq!(std::sync::Arc::strong_count(&cache), 1, "the map is gone: the renderer let go of its tiles");
     drop((c, other_map));
 }
+
+/// Cars on a 2.5 m grid around (cx, cy), nudged so that no two lie at the
+/// same distance from it: `n` boxes, the nearest first.
+fn crowd(cx: f64, cy: f64, n: usize) -> Vec<OrientedBox> {
+    let mut v: Vec<OrientedBox> = (-20..=20)
+        .flat_map(|i: i32| (-20..=20).map(move |j: i32| (i, j)))
+        .filter(|&(i, j)| (i, j) != (0, 0))
+        .map(|(i, j)| {
+            let nudge = 0.011 * ((i * 7 + j * 13).rem_euclid(17)) as f64 + 0.0007 * (i + 21) as f64;
+            OrientedBox { center: Vec2::new(cx + 2.5 * i as f64 + nudge, cy + 2.5 * j as f64), heading: 0.3, length: 4.5, width: 1.9 }
+        })
+        .collect();
+    v.sort_by(|a, b| {
+        let (da, db) = ((a.center.x - cx).hypot(a.center.y - cy), (b.center.x - cx).hypot(b.center.y - cy));
+        da.total_cmp(&db).then(a.center.x.total_cmp(&b.center.x)).then(a.center.y.total_cmp(&b.center.y))
+    });
+    v.truncate(n);
+    v
+}
+
+#[test]
+fn a_view_draws_at_most_the_nearest_64_other_agents() {
+    use citra::render::MAX_DRAWN_AGENTS;
+    let map = common::junction();
+    let s = spec();
+    let (cx, cy) = (-50.0, -3.5);
+    let render = |others: &[OrientedBox]| {
+        let mut out = vec![0.0; s.len()];
+        let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: ego(cx, cy, 0.0), others, waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+        render_birdview(&s, &input, &mut out);
+        out
+    };
+    // 400 overlapping cars in view (a benchmark crowd): the picture is that of the 64 nearest,
+    // whatever order the host lists them in (taking the first 64 listed would differ)
+    let all = crowd(cx, cy, 400);
+    assert_eq!(MAX_DRAWN_AGENTS, 64);
+    let nearest = render(&all[..MAX_DRAWN_AGENTS]);
+    let mut shuffled = all.clone();
+    shuffled.reverse();
+    shuffled.rotate_left(77);
+    assert_eq!(render(&shuffled), nearest);
+    assert_eq!(render(&all[..MAX_DRAWN_AGENTS + 40]), nearest);
+    // at or under the cap nothing is left out: 64 in view draw as 64, and boxes
+    // out of view (here 300 m away) change nothing
+    let mut with_far = all[..MAX_DRAWN_AGENTS].to_vec();
+    with_far.extend(crowd(cx + 300.0, cy, 200));
+    assert_eq!(render(&with_far), nearest);
+    let fewer = render(&all[..30]);
+    assert_ne!(fewer, nearest);
+    let mut fewer_far = all[..30].to_vec();
+    fewer_far.extend(crowd(cx + 300.0, cy, 200));
+    assert_eq!(render(&fewer_far), fewer);
+}

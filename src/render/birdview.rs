@@ -116,11 +116,19 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         plane!(k).fill_convex(&frame.quad(front_part(&input.ego.corners())), 1.0);
     }
     if others_k.is_some() || fronts_k.is_some() {
-        for o in input.others {
-            // The box lies within half its diagonal of its centre; coverage
-            // reaches half a pixel beyond it.
+        // The box lies within half its diagonal of its centre; coverage
+        // reaches half a pixel beyond it.
+        let in_view = |o: &AgentShape| {
             let reach = 0.5 * (o.length * o.length + o.width * o.width).sqrt() * frame.inv_mpp + 1.0;
-            if !frame.touches_image(o.center, reach, w, h) {
+            frame.touches_image(o.center, reach, w, h)
+        };
+        let crowded = nearest_in_view(input.ego.center, input.others, &in_view);
+        for (i, o) in input.others.iter().enumerate() {
+            let drawn = match &crowded {
+                Some(keep) => keep.binary_search(&i).is_ok(),
+                None => in_view(o),
+            };
+            if !drawn {
                 continue;
             }
             let corners = o.corners();
@@ -176,4 +184,37 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCac
     let step_col = frame.left * -mpp;
     let step_row = frame.forward * -mpp;
     window.sample_rows(start, step_col, step_row, out, planes[0], planes[1], w, h);
+}
+
+/// The most other agents one view draws: the training data never shows more
+/// (a segment holds at most 64 agents within 50 m of its ego, the ego
+/// included). A view with more in it (cars overlapping by the hundred, as
+/// in a benchmark crowd) draws the nearest MAX_DRAWN_AGENTS; every other
+/// view is drawn exactly as without the cap.
+pub const MAX_DRAWN_AGENTS: usize = 64;
+
+/// None when `others` are too few to need the cap (draw those in view);
+/// else the indices, ascending, of those in view, or of the
+/// MAX_DRAWN_AGENTS in view nearest to `ego` when there are more (ties by
+/// index, so the choice is deterministic).
+fn nearest_in_view(ego: Vec2, others: &[AgentShape], in_view: &dyn Fn(&AgentShape) -> bool) -> Option<Vec<usize>> {
+    if others.len() <= MAX_DRAWN_AGENTS {
+        return None;
+    }
+    let mut seen: Vec<(f64, usize)> = others
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| in_view(o))
+        .map(|(i, o)| {
+            let d = o.center - ego;
+            (d.x * d.x + d.y * d.y, i)
+        })
+        .collect();
+    if seen.len() > MAX_DRAWN_AGENTS {
+        seen.select_nth_unstable_by(MAX_DRAWN_AGENTS - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        seen.truncate(MAX_DRAWN_AGENTS);
+    }
+    let mut keep: Vec<usize> = seen.iter().map(|p| p.1).collect();
+    keep.sort_unstable();
+    Some(keep)
 }

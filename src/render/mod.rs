@@ -14,5 +14,5 @@ pub mod spec;
 pub mod tiles;
 pub mod topdown;
 
-pub use birdview::{render_birdview, AgentShape, BirdviewInput};
+pub use birdview::{render_birdview, AgentShape, BirdviewInput, MAX_DRAWN_AGENTS};
 pub use spec::{Channel, RasterSpec};
