@@ -1963,6 +1963,8 @@ citra_status citra_scene_birdview_len(const citra_scene *scene_ptr, size_t *out)
  * `len` floats (must be the birdview length: less is
  * CITRA_STATUS_BUFFER_TOO_SMALL, more CITRA_STATUS_INVALID_ARGUMENT), planes in channel order, each
  * plane row-major with row 0 at the top (ahead of the ego), values in [0, 1].
+ * A view draws at most the 64 other agents nearest to the ego (no training
+ * segment holds more; only views of cars packed by the hundred have more).
  *
  * # Safety
  * `scene` is live; `out` holds `len` floats.

@@ -40,6 +40,8 @@ pub unsafe extern "C" fn citra_scene_birdview_len(scene_ptr: *const citra_scene,
 /// `len` floats (must be the birdview length: less is
 /// CITRA_STATUS_BUFFER_TOO_SMALL, more CITRA_STATUS_INVALID_ARGUMENT), planes in channel order, each
 /// plane row-major with row 0 at the top (ahead of the ego), values in [0, 1].
+/// A view draws at most the 64 other agents nearest to the ego (no training
+/// segment holds more; only views of cars packed by the hundred have more).
 ///
 /// # Safety
 /// `scene` is live; `out` holds `len` floats.
