@@ -243,7 +243,7 @@ class WaypointSuiteEnv(gymnasium.Env):
         p0, p1 = wps[0], wps[1]
         start = p0 + rng.random() * (p1 - p0)
         speed = rng.random() * 10.0
-        if not _point_on_road(m, start):
+        if not m.point_on_road(float(start[0]), float(start[1])):
             start = p0.copy()
         heading = float(tdv.wrap(_lane_direction(m, start, p1 - p0) + rng.normal(0.0, 0.1)))
         body = (rng.random() * (5.5 - 4.8) + 4.8, rng.random() * (2.2 - 1.8) + 1.8, rng.random() * (0.97 - 0.82) + 0.82)
@@ -546,31 +546,19 @@ def action_from_unit(unit, limits) -> tuple[float, float]:
     return float(a[0]), float(a[1])
 
 
-# --- the map's lanes and on-road test through the C API ---------------------------------
+# --- spawns and checks through the C API --------------------------------------------------
 
 def _lib():
     from . import _library
     return _library.library()
 
 
-def _point_on_road(m, p) -> bool:
-    import ctypes as C
-    from . import _library
-    out = C.c_bool()
-    _library.check(_lib().citra_map_point_on_road(m._handle, float(p[0]), float(p[1]), C.byref(out)), "point on road")
-    return bool(out.value)
-
-
 def _lane_direction(m, p, hint) -> float:
     """The direction of the nearest lane within 90 degrees of `hint` at p
     (the hint's own direction on a map without such a lane)."""
-    import ctypes as C
-    from . import _cdefs
     h = math.atan2(hint[1], hint[0])
-    pose = _cdefs.citra_pose(float(p[0]), float(p[1]), h)
-    out = _cdefs.citra_lane_position()
-    st = _lib().citra_map_nearest_lane(m._handle, C.byref(pose), math.pi / 2, C.byref(out))
-    return h - out.heading_difference if st == Status.OK else h
+    pos = m.nearest_lane(float(p[0]), float(p[1]), h, math.pi / 2)
+    return h if pos is None else h - pos.heading_difference
 
 
 def _spawns(m, count: int, seed: int, centre, radius: float) -> np.ndarray:

@@ -13,10 +13,10 @@ A baseline and a cheap background for hosts and environments (citra.gym's
 - Route: the lane nearest to its start (within 90 degrees of its heading),
   continued at each lane's end by a successor drawn with the driver's own
   seeded generator, kept >= 80 m ahead.
-- Steering: pure pursuit of a point on the route 2.5-10 m ahead of the rear
-  axle (shorter in curves, so the box does not cut the inner kerb), turned
-  into the library's steering (slip angle at the box centre) by
-  tan(beta) = lr * curvature.
+- Steering: the box centre tracks the route's centre line (the route's
+  curvature fed forward, heading and lateral errors fed back), aiming up to
+  0.5 m inside curves so that the front corner stays on the road; the
+  library's steering is the slip angle at the box centre.
 - Speed: the intelligent driver model (IDM; Treiber, Hennecke & Helbing
   2000) toward the lane's speed limit (10 m/s where the map has none) times
   a per-driver factor U(0.85, 1.05), lowered in curves to a lateral
@@ -41,7 +41,6 @@ import numpy as np
 from .map import Map
 
 DEFAULT_SPEED = 10.0       # m/s where a lane has no speed limit
-LOOKAHEAD = (2.5, 10.0)    # m: pure-pursuit lookahead, shortest and longest
 SCAN = 60.0                # m of route scanned for leaders and stop lines
 SWEPT_MARGIN = 0.3         # m beside a driver's half width: a box point this close to its path is in the way
 CANDIDATES = 8             # nearest agents (not behind) tested as leaders
@@ -156,20 +155,6 @@ class _Route:
         if len(w) < n:
             w = np.vstack([w, np.repeat(w[-1:], n - len(w), axis=0)])
         return w, i0
-
-    def progress(self, p) -> float:
-        """Arc length of the route point nearest to p, searched near the last
-        one (monotone: a route that crosses itself does not snap back)."""
-        lo = max(0, int(np.searchsorted(self.cum, self.s - 2.0)) - 1)
-        hi = min(len(self.pts) - 1, int(np.searchsorted(self.cum, self.s + 15.0)) + 1)
-        hi = max(hi, lo + 1)
-        a, d = self.pts[lo:hi], self.pts[lo + 1:hi + 1] - self.pts[lo:hi]
-        L2 = np.maximum((d * d).sum(1), 1e-12)
-        t = np.clip(((p - a) * d).sum(1) / L2, 0.0, 1.0)
-        dist = np.hypot(*(a + t[:, None] * d - p).T)
-        k = int(np.argmin(dist))
-        self.s = max(self.s, float(self.cum[lo + k] + t[k] * math.sqrt(L2[k])))
-        return self.s
 
     def point(self, s):
         """Route points [len(s), 2] at arc lengths s (clamped to the route)."""
