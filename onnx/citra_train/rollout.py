@@ -22,6 +22,8 @@ from .data import SceneBatch
 from .render import CHANNELS, EGO_COL, EGO_ROW, METERS_PER_PIXEL
 
 CH_OTHERS, CH_RED = CHANNELS.index("other_agents"), CHANNELS.index("light_red")
+# the planes the auxiliary losses sample: drivable area, other agents, red lights
+AUX_CHANNELS = [CHANNELS.index("drivable_area"), CH_OTHERS, CH_RED]
 
 
 @dataclass
@@ -85,43 +87,70 @@ def box_corners_px(s_prev, s_next, length, width, mpp=METERS_PER_PIXEL, ego_col=
     s_next as continuous (col, row) image coordinates of the birdview
     rendered at s_prev (the renderer's frame: col = ego_col - left / mpp,
     row = ego_row - forward / mpp, see src/render/birdview.rs).
-    Differentiable in s_next."""
+    Differentiable in s_next. All points in one set of tensor operations
+    (a loop over them cost more than the model's forward pass)."""
     dx, dy = s_next[:, 0] - s_prev[:, 0], s_next[:, 1] - s_prev[:, 1]
     c0, s0 = torch.cos(s_prev[:, 2]), torch.sin(s_prev[:, 2])
-    fwd, left = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
+    fwd, left = (c0 * dx + s0 * dy)[:, None], (-s0 * dx + c0 * dy)[:, None]
     rel = s_next[:, 2] - s_prev[:, 2]
-    cr, sr = torch.cos(rel), torch.sin(rel)
-    out = []
-    for kf, kl in offsets:
-        cf, cl = kf * length, kl * width
-        f = fwd + cf * cr - cl * sr
-        l = left + cf * sr + cl * cr
-        out.append(torch.stack([ego_col - l / mpp, ego_row - f / mpp], -1))
-    return torch.stack(out, 1)
+    cr, sr = torch.cos(rel)[:, None], torch.sin(rel)[:, None]
+    off = torch.as_tensor(offsets, dtype=s_next.dtype, device=s_next.device)     # [P, 2]
+    cf, cl = off[:, 0] * length[:, None], off[:, 1] * width[:, None]             # [B, P]
+    f = fwd + cf * cr - cl * sr
+    l = left + cf * sr + cl * cr
+    return torch.stack([ego_col - l / mpp, ego_row - f / mpp], -1)
 
 
-def box_means(channel, points_px, radii):
-    """Means of `channel` [B, H, W] over square boxes of half-size r pixels
-    (for each r in `radii`) around continuous (col, row) points [B, P, 2]:
-    a list of [B, P] tensors. The means come from an integral image sampled
-    bilinearly at the box corners: cost per point, not per pixel (a
-    full-image blur cost as much as the rest of the step)."""
+def integral_image(channels):
+    """[B, C, H, W] -> [B, C, H+1, W+1] with S[..., i, j] = sum x[..., :i, :j]."""
     import torch.nn.functional as F
-    B, H, W = channel.shape
-    S = F.pad(channel.cumsum(-1).cumsum(-2), (1, 0, 1, 0))[:, None]       # [B, 1, H+1, W+1]: S[i, j] = sum x[:i, :j]
-    u, v = points_px[..., 0], points_px[..., 1]
+    return F.pad(channels.cumsum(-1).cumsum(-2), (1, 0, 1, 0))
 
-    def at(uu, vv):   # S at continuous edge coordinates (bilinear)
-        grid = torch.stack([uu / W * 2 - 1, vv / H * 2 - 1], -1)[:, :, None].to(S.dtype)
-        return F.grid_sample(S, grid, align_corners=True, padding_mode="border")[:, 0, :, 0]
 
-    out = []
-    for r in radii:
-        u1, u2 = (u - r).clamp(0, W), (u + r).clamp(0, W)
-        v1, v2 = (v - r).clamp(0, H), (v + r).clamp(0, H)
-        total = at(u2, v2) - at(u1, v2) - at(u2, v1) + at(u1, v1)
-        out.append(total / ((u2 - u1) * (v2 - v1)).clamp(min=1e-3))
-    return out
+def box_means(S, points_px, radii):
+    """Means of every channel of the integral image `S` [B, C, H+1, W+1]
+    over square boxes of half-size r pixels (each r in `radii`) around
+    continuous (col, row) points [B, P, 2]: [B, C, P, R]. S is sampled
+    bilinearly at the boxes' corners (cost per point, not per pixel: a
+    full-image blur cost as much as the rest of the step), all points,
+    radii and corners in one grid_sample."""
+    import torch.nn.functional as F
+    B, _, H1, W1 = S.shape
+    H, W = H1 - 1, W1 - 1
+    r = torch.as_tensor(radii, dtype=points_px.dtype, device=points_px.device)
+    u, v = points_px[..., 0, None], points_px[..., 1, None]                   # [B, P, 1]
+    u1, u2 = (u - r).clamp(0, W), (u + r).clamp(0, W)                         # [B, P, R]
+    v1, v2 = (v - r).clamp(0, H), (v + r).clamp(0, H)
+    uu, vv = torch.stack([u2, u1, u2, u1], -1), torch.stack([v2, v2, v1, v1], -1)   # [B, P, R, 4]
+    grid = torch.stack([uu / W * 2 - 1, vv / H * 2 - 1], -1).reshape(B, -1, 1, 2).to(S.dtype)
+    g = F.grid_sample(S, grid, align_corners=True, padding_mode="border")[..., 0]
+    g = g.reshape(B, S.shape[1], *uu.shape[1:])                                # [B, C, P, R, 4]
+    total = g[..., 0] - g[..., 1] - g[..., 2] + g[..., 3]
+    return total / ((u2 - u1) * (v2 - v1)).clamp(min=1e-3)[:, None]
+
+
+# The box radii (pixels) each penalty averages over, and all of them for
+# the one sampling pass of a training step (rollout()).
+OFFROAD_RADII, NEAR_RADII = (3.5, 7.5), (1.5, 3.5)
+ALL_RADII = (1.5, 3.5, 7.5)
+
+
+def offroad_from_means(m):
+    """Off-road penalty from the drivable-area means [B, P, 2] over OFFROAD_RADII."""
+    d = 0.5 * (m[..., 0] + m[..., 1])
+    return (torch.relu(0.5 - d) ** 2).sum(1).mean()
+
+
+def collision_from_means(m):
+    """Collision penalty from the other-agents means [B, P, 2] over NEAR_RADII."""
+    d = (m[..., 0] + m[..., 1]) / 2
+    return (d ** 2).sum(1).mean()
+
+
+def redlight_from_means(m):
+    """Red-light penalty from the red-light means [B, P, 2] over NEAR_RADII."""
+    d = (m[..., 0] + m[..., 1]) / 2
+    return d.sum(1).mean()
 
 
 def offroad_penalty(drivable, corners_px):
@@ -129,19 +158,16 @@ def offroad_penalty(drivable, corners_px):
     the drivable-area channel [B, H, W] over a 7x7 and a 15x15 pixel box
     around each corner (averaged), so d = 0.5 on the road's edge and the
     gradient reaches ~4 m beyond it."""
-    m7, m15 = box_means(drivable, corners_px, (3.5, 7.5))
-    d = 0.5 * (m7 + m15)
-    return (torch.relu(0.5 - d) ** 2).sum(1).mean()
+    return offroad_from_means(box_means(integral_image(drivable[:, None]), corners_px, OFFROAD_RADII)[:, 0])
 
 
 def collision_penalty(others, points_px):
-    """Mean over boxes of sum over the box's points of d^2, d the mean of the
-    other-agents channel over 3x3 and 7x7 pixels (1.8 and 4.2 m) around each
+    """Mean over boxes of sum over the box's points of d^2, d the mean of
+    the other-agents channel over 3x3 and 7x7 pixels (1.8 and 4.2 m) around each
     point, averaged (a tent-like kernel: no flat top): zero while every point
     is more than ~2 m from any other box (a queue keeps 2.5 m), growing as
     the box overlaps one."""
-    d = sum(box_means(others, points_px, (1.5, 3.5))) / 2
-    return (d ** 2).sum(1).mean()
+    return collision_from_means(box_means(integral_image(others[:, None]), points_px, NEAR_RADII)[:, 0])
 
 
 def redlight_penalty(red, front_px):
@@ -149,8 +175,7 @@ def redlight_penalty(red, front_px):
     the red-light channel (1 m thick stop lines) over 3x3 and 7x7 pixels
     around each point, averaged (a box filter alone is flat while the line
     lies inside it): a push back from a red stop line felt within ~2 m of it."""
-    d = sum(box_means(red, front_px, (1.5, 3.5))) / 2
-    return d.sum(1).mean()
+    return redlight_from_means(box_means(integral_image(red[:, None]), front_px, NEAR_RADII)[:, 0])
 
 
 def kl_std_normal(mu, logstd):
@@ -200,15 +225,7 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 collide |= (ego * bv_np[:, 2]).sum((1, 2)) > 2.0
                 offroad |= (ego * (1.0 - bv_np[:, 0])).sum((1, 2)) > 4.0
             bv = torch.from_numpy(bv_np).to(dev)       # a fresh array per step (SceneBatch.render)
-            if interact and t > 0:
-                # bv was rendered at s (detached), with the others at frame t: the
-                # box's points are the ego's own pixels, differentiable in s
-                if lc.collision_weight > 0:
-                    pts = box_corners_px(s.detach(), s, dims[:, 0], dims[:, 1], offsets=BOX_POINTS)
-                    coll_pen.append(collision_penalty(bv[:, CH_OTHERS].float(), pts))
-                if lc.redlight_weight > 0:
-                    pts = box_corners_px(s.detach(), s, dims[:, 0], dims[:, 1], offsets=FRONT_POINTS)
-                    red_pen.append(redlight_penalty(bv[:, CH_RED].float(), pts))
+            s_rendered = s                             # the (undetached) state bv was rendered at
             ts_np, m_np = tracker.target_speed()
             ts = torch.from_numpy(ts_np)[:, None].to(dev)
             m = torch.from_numpy(m_np)[:, None].to(dev)
@@ -236,9 +253,25 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 a, h, _ = core.step(bv, h, speed, ts, m, z=z)
             s_in = s.detach() if (post and lc.detach_every and (t + 1) % lc.detach_every == 0) else s
             s = K.step(s_in, a.float(), lr, K.DT, cfg.max_speed, wrap=False)   # kinematics in fp32 under bf16 autocast
-            if post and lc.offroad_weight > 0:
-                corners = box_corners_px(s_in.detach(), s, dims[:, 0], dims[:, 1])
-                offroad_pen.append(offroad_penalty(bv[:, 0].float(), corners))
+            if post and (lc.offroad_weight > 0 or interact):
+                # The auxiliary losses, sampled on bv in one pass: the next box's
+                # corners on the drivable area (differentiable in s^_{t+1}); and
+                # from t = 1 on, as bv was rendered at s^_t with the others at
+                # frame t, the current box's points (the ego's own pixels,
+                # differentiable in s^_t) on the other-agents and red-light planes.
+                frame = s_rendered.detach()
+                corners = box_corners_px(frame, s, dims[:, 0], dims[:, 1])
+                box = box_corners_px(frame, s_rendered, dims[:, 0], dims[:, 1], offsets=BOX_POINTS + FRONT_POINTS)
+                S = integral_image(bv[:, AUX_CHANNELS].float())
+                m = box_means(S, torch.cat([corners, box], 1), ALL_RADII)      # [B, 3, 4 + 9 + 3, 3]
+                n_box = len(BOX_POINTS)
+                if lc.offroad_weight > 0:
+                    offroad_pen.append(offroad_from_means(m[:, 0, :4, 1:]))
+                if interact and t > 0:
+                    if lc.collision_weight > 0:
+                        coll_pen.append(collision_from_means(m[:, 1, 4:4 + n_box, :2]))
+                    if lc.redlight_weight > 0:
+                        red_pen.append(redlight_from_means(m[:, 2, 4 + n_box:, :2]))
             if post:
                 d = s - gt[:, t + 1]
                 nll_pos.append(0.5 * (d[:, 0] ** 2 + d[:, 1] ** 2) / lc.sigma_pos ** 2)

@@ -177,6 +177,28 @@ def test_redlight_penalty_is_felt_only_near_a_red_line():
     pen.backward()
     assert float(pen) > 0 and float(close.grad[0, :, 1].sum()) < 0   # pushed back: away from the line
 
+def test_box_means_are_pixel_means_for_every_channel_radius_and_point():
+    """One box_means pass over several planes and radii (what a training
+    step does) gives, for each, what one plane and one radius alone give,
+    and the plain pixel mean where the box covers whole pixels."""
+    from citra_train.rollout import box_means, integral_image
+    g = torch.Generator().manual_seed(3)
+    x = torch.rand(2, 3, 64, 64, generator=g)
+    pts = torch.rand(2, 7, 2, generator=g) * 70 - 3               # some near or past the edges
+    pts[:, 0] = torch.tensor([20.5, 30.5])                        # pixel centre: whole-pixel boxes
+    radii = (1.5, 3.5, 7.5)
+    m = box_means(integral_image(x), pts, radii)
+    assert m.shape == (2, 3, 7, 3)
+    for c in range(3):
+        for k, r in enumerate(radii):
+            alone = box_means(integral_image(x[:, c:c + 1]), pts, (r,))[:, 0, :, 0]
+            assert torch.equal(m[:, c, :, k], alone)
+            lo, hi = int(20.5 - r), int(20.5 + r)
+            rlo, rhi = int(30.5 - r), int(30.5 + r)
+            exact = x[:, c, rlo:rhi, lo:hi].mean((1, 2))
+            assert torch.allclose(m[:, c, 0, k], exact, atol=1e-4), (c, r)
+
+
 
 def test_standing_weight_changes_the_share_of_standing_egos(pool):
     standing = pool.set_sampling_weights(standing=0.01)["standing"]
