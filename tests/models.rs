@@ -128,8 +128,12 @@ fn the_contract_json_is_what_the_runtime_applies() {
     let r = citra::render::RasterSpec::standard();
     assert_eq!(j["standard_raster"]["width"], r.width);
     assert_eq!(j["standard_raster"]["meters_per_pixel"], r.meters_per_pixel);
-    let names: Vec<&str> = j["channels"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    assert_eq!(names, r.channels.iter().map(|c| c.name()).collect::<Vec<_>>());
+    let names = |v: &serde_json::Value| -> Vec<String> { v.as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect() };
+    assert_eq!(names(&j["standard_raster"]["channels"]), r.channel_names());
+    // "channels": every plane the renderer draws, the standard ones first.
+    let known: Vec<String> = citra::render::Channel::KNOWN.iter().map(|c| c.name().to_string()).collect();
+    assert_eq!(names(&j["channels"]), known);
+    assert_eq!(known[..r.channels.len()], r.channel_names()[..]);
     let inputs: Vec<&str> = j["inputs"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
     assert_eq!(inputs, citra::model::spec::INPUTS);
     // The fixture model (as every shipped model) declares exactly this raster.

@@ -104,7 +104,7 @@ fn lights_draw_by_state() {
         let input = BirdviewInput { map: &map, tiles: &TileCache::default(), ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[state] };
         render_birdview(&s, &input, &mut out);
         // The stop line at x = -8 is 12 m ahead: row 44 - 20 = 24.
-        for c in Channel::ALL.iter().filter(|c| matches!(c, Channel::LightRed | Channel::LightYellow | Channel::LightGreen)) {
+        for c in Channel::STANDARD.iter().filter(|c| matches!(c, Channel::LightRed | Channel::LightYellow | Channel::LightGreen)) {
             let p = plane(&s, &out, *c);
             let v = at(&s, p, 33, 24);
             if *c == ch {
@@ -216,4 +216,55 @@ fn a_view_draws_at_most_the_nearest_64_other_agents() {
     let mut fewer_far = all[..30].to_vec();
     fewer_far.extend(crowd(cx + 300.0, cy, 200));
     assert_eq!(render(&fewer_far), fewer);
+}
+
+/// The junction map with two lanes: eastbound along y = -3.5 through the
+/// junction, and a left turn from it into the northbound lane x = 3.5.
+fn junction_with_lanes() -> std::sync::Arc<citra::map::Map> {
+    use citra::map::{Lane, LoadOptions, Map};
+    let mut parts = common::junction_parts();
+    let lane = |id: &str, centre: Vec<Vec2>| Lane { id: id.into(), centre, width: 3.5, speed_limit: None, successors: vec![], left: None, right: None };
+    let turn: Vec<Vec2> = (0..=16).map(|k| {
+        let a = -std::f64::consts::FRAC_PI_2 + std::f64::consts::FRAC_PI_2 * k as f64 / 16.0;
+        Vec2::new(-7.0 + 10.5 * a.cos(), 7.0 + 10.5 * a.sin())
+    }).collect();
+    parts.lanes = vec![lane("east", vec![Vec2::new(-200.0, -3.5), Vec2::new(200.0, -3.5)]), lane("turn", turn)];
+    std::sync::Arc::new(Map::new(parts, "junction with lanes", &LoadOptions::default()).unwrap())
+}
+
+#[test]
+fn lane_centres_plane_shows_the_centre_lines_and_leaves_the_others_alone() {
+    let map = junction_with_lanes();
+    let standard = spec();
+    let mut names = standard.channel_names();
+    names.push("lane_centres".into());
+    let s = RasterSpec::new(standard.width, standard.height, standard.meters_per_pixel, standard.ego_col, standard.ego_row, &names).unwrap();
+    let tiles = TileCache::default();
+    let input = BirdviewInput { map: &map, tiles: &tiles, ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let mut out = vec![0.0; s.len()];
+    render_birdview(&s, &input, &mut out);
+    let c = plane(&s, &out, Channel::LaneCentres);
+    // The ego drives on the centre line (column 32.0, between pixels 31 and
+    // 32): a line one pixel wide covers one pixel's worth of the two (how
+    // much of each depends on where the texels fall), in every row.
+    for row in [2, 20, 44, 60] {
+        let (l, r) = (at(&s, c, 31, row), at(&s, c, 32, row));
+        assert!((l + r - 1.0).abs() < 0.06 && l > 0.2 && r > 0.2, "row {row}: {l} {r}");
+        assert_eq!(at(&s, c, 26, row), 0.0);
+        assert_eq!(at(&s, c, 38, row), 0.0);
+    }
+    // The standard planes are those of the standard raster.
+    let mut plain = vec![0.0; standard.len()];
+    render_birdview(&standard, &input, &mut plain);
+    assert_eq!(&out[..standard.len()], &plain[..]);
+    // Near the junction the left turn shows: ahead of an ego 8 m before the
+    // junction, pixels to the left of its lane light up where no paint is.
+    let input = BirdviewInput { ego: ego(-15.0, -3.5, 0.0), ..input };
+    render_birdview(&s, &input, &mut out);
+    let c = plane(&s, &out, Channel::LaneCentres);
+    let turn: f32 = (0..30).flat_map(|row| (0..26).map(move |col| (row, col))).map(|(row, col)| at(&s, c, col, row)).sum();
+    assert!(turn > 5.0, "the turn's centre line covers {turn} pixels left of the lane");
+    let b = plane(&s, &out, Channel::LaneBoundaries);
+    let paint: f32 = (0..30).flat_map(|row| (0..26).map(move |col| (row, col))).map(|(row, col)| at(&s, b, col, row)).sum();
+    assert!(paint < turn, "{paint} of paint there");
 }

@@ -19,7 +19,7 @@ if str(ONNX_DIR) not in sys.path:
 
 from citra_data.loader import DEFAULT_ROOT, Shard, list_shards, load_manifest  # noqa: E402
 
-from .render import PARK_X, PARK_Y, CitraError, MapCache, RenderScene  # noqa: E402
+from .render import CHANNELS, PARK_X, PARK_Y, CitraError, MapCache, RenderScene  # noqa: E402
 
 
 class SegmentPool:
@@ -143,7 +143,7 @@ class SceneBatch:
         self.scenes, self.ids, self.lightmaps = [], [], []
         for s in segs:
             m = maps.get(s.map_path)
-            sc = RenderScene(m)
+            sc = RenderScene(m, channels=getattr(maps, "channels", None) or CHANNELS)
             st0 = self._frame_states(s, 0)
             ids = sc.add_agents(s.length, s.width, s.lr, st0)
             self.scenes.append(sc)

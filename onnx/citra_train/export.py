@@ -41,7 +41,7 @@ def make_spec(core: Core, variant: str, training_data: str, commit: str | None =
     return {
         "format": CONTRACT["format"], "version": CONTRACT["version"],
         "raster": {"width": WIDTH, "height": HEIGHT, "meters_per_pixel": METERS_PER_PIXEL,
-                   "ego_col": EGO_COL, "ego_row": EGO_ROW, "channels": list(CHANNELS)},
+                   "ego_col": EGO_COL, "ego_row": EGO_ROW, "channels": c.channels(CHANNELS)},
         "dt": CONTRACT["dt"], "waypoint_radius": CONTRACT["waypoint_radius"],
         "kinematics": {"max_acceleration": c.max_acceleration, "max_deceleration": c.max_deceleration,
                        "max_steering": c.max_steering, "max_speed": c.max_speed},
@@ -128,7 +128,7 @@ def bench(path, batch=100, reps=30, threads=1, seed=0) -> dict:
     rng = np.random.default_rng(seed)
     R, Z = spec["recurrent_size"], spec["latent_size"]
     feed = {
-        "birdview": (rng.random((batch, len(CHANNELS), HEIGHT, WIDTH)) > 0.8).astype(np.float32),
+        "birdview": (rng.random((batch, len(spec["raster"]["channels"]), HEIGHT, WIDTH)) > 0.8).astype(np.float32),
         "recurrent_state": rng.normal(0, 0.3, (batch, R)).astype(np.float32),
         "latent_noise": rng.normal(size=(batch, Z)).astype(np.float32),
         "speed": (rng.random((batch, 1)) * 15).astype(np.float32),

@@ -24,6 +24,9 @@ import torch.nn.functional as F
 @dataclass
 class ModelConfig:
     in_channels: int = 9
+    # birdview planes after the nine standard ones (names the renderer knows,
+    # e.g. "lane_centres"); in_channels counts them
+    extra_channels: tuple = ()
     conv_channels: tuple = (16, 32, 32)
     embed: int = 128
     recurrent: int = 128
@@ -41,13 +44,19 @@ class ModelConfig:
     def to_dict(self):
         d = asdict(self)
         d["conv_channels"] = list(self.conv_channels)
+        d["extra_channels"] = list(self.extra_channels)
         return d
 
     @staticmethod
     def from_dict(d):
         d = dict(d)
         d["conv_channels"] = tuple(d["conv_channels"])
+        d["extra_channels"] = tuple(d.get("extra_channels", ()))
         return ModelConfig(**d)
+
+    def channels(self, standard) -> list:
+        """The birdview's planes in order: the standard ones, then the extras."""
+        return list(standard) + list(self.extra_channels)
 
 
 class FiLMGen(nn.Module):

@@ -101,10 +101,11 @@ class RenderScene:
 class MapCache:
     """One map handle per location (tile rasterisation is cached per handle)."""
 
-    def __init__(self, root, citra_lib: Citra | None = None, junctions_from_lanes: bool = False):
+    def __init__(self, root, citra_lib: Citra | None = None, junctions_from_lanes: bool = False, channels=None):
         self.root = Path(root)
         self.citra = citra_lib or Citra()
         self.junctions_from_lanes = junctions_from_lanes   # SUMO nets: junctions drawn by their internal lanes
+        self.channels = list(channels or CHANNELS)         # the planes scenes on these maps render (the model's)
         self.maps = {}
 
     def get(self, map_path) -> Map:

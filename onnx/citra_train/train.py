@@ -29,7 +29,7 @@ import torch
 from .conditions import ConditionConfig, make_conditions
 from .data import SceneBatch, SegmentPool, dataset_version
 from .model import Core, ModelConfig, count_params, macs_per_agent
-from .render import ROOT, MapCache
+from .render import CHANNELS, ROOT, MapCache
 from .rollout import LossConfig, displacement, perturb_start, rollout
 
 VARIANTS = {
@@ -44,7 +44,7 @@ RUNS = ROOT / "onnx" / "runs"
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight",
-               "junctions_from_lanes", "ema_decay")
+               "junctions_from_lanes", "ema_decay", "lane_centres")
 
 
 def parse(argv=None):
@@ -87,6 +87,9 @@ def parse(argv=None):
     p.add_argument("--junctions-from-lanes", type=int, choices=[0, 1], default=None,
                    help="SUMO nets: draw junctions by their internal lanes, not their polygons (1), as Lanelet2 and "
                         "OpenDRIVE maps do; the exported spec records it and the evaluation renders alike")
+    p.add_argument("--lane-centres", type=int, choices=[0, 1], default=None,
+                   help="add the lane_centres birdview plane (every lane's centre line, junction connectors included); "
+                        "a run resumed without it gets conv1 widened by a zero-weight input plane")
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
@@ -194,6 +197,32 @@ class WeightAverage:
         return self.avg
 
 
+def widen_input(core, opt, mcfg, names, device, ck):
+    """A copy of `core` whose conv1 takes the planes `names` after its own,
+    with zero weights on them (so it computes exactly what `core` does: a
+    warm start for a new birdview plane), and an Adam whose moments of
+    conv1.weight are widened with zeros likewise; the checkpoint's weight
+    average (ck["ema"], when there) is widened the same way."""
+    import dataclasses
+    new_cfg = dataclasses.replace(mcfg, extra_channels=tuple(mcfg.extra_channels) + tuple(names),
+                                  in_channels=mcfg.in_channels + len(names))
+    pad = lambda w: torch.cat([w, torch.zeros(w.shape[0], len(names), *w.shape[2:], dtype=w.dtype, device=w.device)], 1)
+    sd = core.state_dict()
+    sd["conv1.weight"] = pad(sd["conv1.weight"])
+    new_core, new_opt = build_core(new_cfg, device)
+    new_core.load_state_dict(sd)
+    osd = opt.state_dict()
+    k = [n for n, _ in core.named_parameters()].index("conv1.weight")
+    slot = osd["param_groups"][0]["params"][k]
+    for m in ("exp_avg", "exp_avg_sq"):
+        if slot in osd["state"] and m in osd["state"][slot]:
+            osd["state"][slot][m] = pad(osd["state"][slot][m])
+    new_opt.load_state_dict(osd)
+    if ck.get("ema") is not None:
+        ck["ema"]["conv1.weight"] = pad(ck["ema"]["conv1.weight"])
+    return new_core, new_opt, new_cfg
+
+
 def build_core(mcfg, device):
     core = Core(mcfg).to(device)
     return core, torch.optim.Adam(core.parameters(), lr=1e-3)
@@ -233,6 +262,16 @@ def main(argv=None):
     else:
         recipe = {k: (v if v is not None else DEFAULTS.get(k)) for k, v in given.items()}
     recipe["bf16"] = int(recipe.get("bf16") or 0)
+    want_extra = ("lane_centres",) if recipe.get("lane_centres") else ()
+    widen = ()
+    if resumed and want_extra != tuple(mcfg.extra_channels):
+        if tuple(mcfg.extra_channels) != want_extra[:len(mcfg.extra_channels)]:
+            raise SystemExit(f"{ckpt} sees planes {mcfg.extra_channels} beyond the standard ones; "
+                             f"a run can add planes, not drop them")
+        widen = want_extra[len(mcfg.extra_channels):]
+    elif not resumed:
+        mcfg.extra_channels = want_extra
+        mcfg.in_channels = 9 + len(want_extra)
     torch.manual_seed(args.seed)
     core, opt = build_core(mcfg, device)
     state = {"step": 0, "elapsed": 0.0, "segments": 0, "history": [], "val": [], "phases": []}
@@ -240,6 +279,9 @@ def main(argv=None):
     if resumed:
         core.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
+        if widen:
+            core, opt, mcfg = widen_input(core, opt, mcfg, widen, device, ck)
+            log(f"[model] conv1 widened by the planes {list(widen)} (zero weights: the model computes what it did)")
         state = ck["state"]
         state.setdefault("phases", [])
         rng = np.random.default_rng()
@@ -255,7 +297,7 @@ def main(argv=None):
     state["phases"].append(phase)
 
     maps = MapCache(Path(args.data) if args.data else Path(__import__("citra_data.loader", fromlist=["x"]).DEFAULT_ROOT),
-                    junctions_from_lanes=bool(recipe.get("junctions_from_lanes")))
+                    junctions_from_lanes=bool(recipe.get("junctions_from_lanes")), channels=mcfg.channels(CHANNELS))
     t_load = time.time()
     train = SegmentPool("train", args.data, max_shards=3 if args.quick else None, seed=args.seed, maps=maps, log=log)
     val = SegmentPool("val", args.data, max_shards=2 if args.quick else None, seed=args.seed, maps=maps, log=log)

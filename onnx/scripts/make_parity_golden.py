@@ -51,7 +51,7 @@ def main():
     ap.add_argument("--out", default=str(ROOT / "tests/golden/parity_control_itra.json"))
     args = ap.parse_args()
     from citra_train.export import INPUTS, METADATA_KEY, OUTPUTS, ort_session
-    from citra_train.render import CHANNELS, HEIGHT, WIDTH
+    from citra_train.render import HEIGHT, WIDTH
     sess = ort_session(args.model)
     spec = json.loads(sess.get_modelmeta().custom_metadata_map[METADATA_KEY])
     R, Z = spec["recurrent_size"], spec["latent_size"]
@@ -61,7 +61,10 @@ def main():
         from citra_train.model import Core, ModelConfig, StepModel
         ck = torch.load(args.checkpoint, weights_only=False, map_location="cpu")
         core = Core(ModelConfig.from_dict(ck["model_cfg"]))
-        core.load_state_dict(ck["model"])
+        # the weights the model was exported from: the optimiser's, or their
+        # moving average (export.py --weights ema records "ema (...)")
+        weights = str((spec.get("training") or {}).get("weights", "model"))
+        core.load_state_dict(ck["ema"] if weights.startswith("ema") else ck["model"])
         core.eval()
         step = StepModel(core).eval()
     rng = np.random.default_rng(2024)
@@ -72,7 +75,7 @@ def main():
         n = 3
         h = (rng.normal(0, 0.5, (n, R)) if k < 2 else h_prev).astype(np.float32)
         feed = {
-            "birdview": birdview(k, n, len(CHANNELS), HEIGHT, WIDTH),
+            "birdview": birdview(k, n, len(spec["raster"]["channels"]), HEIGHT, WIDTH),
             "recurrent_state": h,
             "latent_noise": rng.normal(size=(n, Z)).astype(np.float32),
             "speed": np.array([[0.0], [7.5], [13.25]], np.float32) + k,

@@ -3,10 +3,14 @@
 
     onnx/.venv-train/bin/python onnx/scripts/train_bench.py                       # the default recipe
     onnx/.venv-train/bin/python onnx/scripts/train_bench.py --batch 16 --conv1 nchw   # the recipe before the speed work
+    onnx/.venv-train/bin/python onnx/scripts/train_bench.py --recipe-of onnx/runs/ab7-t80/ckpt.pt \
+        --data onnx/datasets/v1-8s                                                    # what a run trains now
 
-One optimiser step = `--batch` closed-loop posterior rollouts of 40 frames
-(render through libcitra, model, kinematics, backward, Adam), exactly what
-train.py does. Prints wall time and process CPU time per step, so figures
+One optimiser step = `--batch` closed-loop posterior rollouts of the data
+set's segments (40 frames in v1/v2, 80 in v1-8s: render through libcitra,
+model, kinematics, backward, Adam), exactly what train.py does; the losses
+are the defaults' (no auxiliary losses) unless `--recipe-of` takes a run's
+(its loss settings, batch and weights). Prints wall time and process CPU time per step, so figures
 mean something on a shared machine. Needs onnx/datasets/v2 (or --data).
 """
 import argparse
@@ -29,6 +33,7 @@ def main():
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--data", default=None)
     ap.add_argument("--json", action="store_true", help="print one JSON line")
+    ap.add_argument("--recipe-of", default=None, help="a run's ckpt.pt: train with its loss settings, batch and weights")
     a = ap.parse_args()
     import numpy as np
     import torch
@@ -37,17 +42,25 @@ def main():
     from citra_train.model import Core, ModelConfig
     from citra_train.render import MapCache
     from citra_train.rollout import LossConfig
-    from citra_train.train import Trainer, build_core
+    from citra_train.train import Trainer, build_core, loss_config
     from citra_data.loader import DEFAULT_ROOT
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
     Core.fast_conv1 = a.conv1 == "channels_last"
     maps = MapCache(Path(a.data) if a.data else DEFAULT_ROOT)
     pool = SegmentPool("train", a.data, max_shards=40, seed=0, maps=maps, log=lambda m: None)
-    core, opt = build_core(ModelConfig(), a.device)
+    lcfg, batch = LossConfig(), a.batch
+    if a.recipe_of:
+        ck = torch.load(a.recipe_of, weights_only=False, map_location="cpu")
+        lcfg, batch = loss_config(ck["recipe"]), ck["recipe"]["batch"]
+        core, opt = build_core(ModelConfig.from_dict(ck["model_cfg"]), a.device)
+        core.load_state_dict(ck["model"])
+    else:
+        core, opt = build_core(ModelConfig(), a.device)
+    a.batch = batch
     if a.compile:
         core.step = torch.compile(core.step, dynamic=False)
-    tr = Trainer(core, opt, pool, maps, ConditionConfig(), LossConfig(), a.batch, a.device, bool(a.bf16))
+    tr = Trainer(core, opt, pool, maps, ConditionConfig(), lcfg, batch, a.device, bool(a.bf16))
     rng = np.random.default_rng(0)
     t_warm = time.perf_counter()
     for _ in range(2):

@@ -74,7 +74,7 @@ def test_shipped_models(name, variant):
     sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
     spec = json.loads(sess.get_modelmeta().custom_metadata_map[CONTRACT["metadata_key"]])
     assert SPEC_KEYS <= set(spec) <= SPEC_KEYS | OPTIONAL_KEYS and spec["variant"] == variant
-    assert spec["raster"]["channels"] == CONTRACT["channels"]
+    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"]
     assert [i.name for i in sess.get_inputs()] == [i["name"] for i in CONTRACT["inputs"]]
     assert [o.name for o in sess.get_outputs()] == [o["name"] for o in CONTRACT["outputs"]]
 

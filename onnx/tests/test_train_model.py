@@ -25,3 +25,33 @@ def test_channels_last_conv1_equals_nchw_forward_and_backward():
     assert torch.allclose(gw_fast, gw_ref, rtol=1e-4, atol=1e-4)
     assert torch.allclose(gb_fast, gb_ref, rtol=1e-4, atol=1e-4)
     assert not torch.allclose(core.conv1_apply(bv.flip(-1)), y_ref, atol=1e-3)   # the comparison can fail
+
+
+def test_widening_conv1_for_a_new_plane_keeps_what_the_model_computes():
+    """train.py --lane-centres 1 on a run trained without the plane: conv1
+    gets a zero-weight input plane, so actions and states are those of the
+    narrow model whatever the new plane holds; Adam's moments and the
+    weight average are widened alike, and the new plane's weights learn."""
+    from citra_train.train import build_core, widen_input
+    torch.manual_seed(1)
+    core, opt = build_core(ModelConfig(), "cpu")
+    bv = (torch.rand(4, 9, 64, 64) > 0.7).float()
+    h, v, ts, m = torch.randn(4, 128) * 0.3, torch.rand(4, 1) * 10, torch.rand(4, 1) * 10, torch.ones(4, 1)
+    z = torch.randn(4, 4)
+    core.step(bv, h, v, ts, m, z=z)[0].sum().backward()
+    opt.step()                                                   # Adam has moments now
+    ck = {"ema": {k: t.clone() for k, t in core.state_dict().items()}}
+    wide, wopt, cfg = widen_input(core, opt, core.cfg, ("lane_centres",), "cpu", ck)
+    assert cfg.in_channels == 10 and cfg.extra_channels == ("lane_centres",)
+    assert cfg.channels(["a"] * 9)[-1] == "lane_centres"
+    extra = (torch.rand(4, 1, 64, 64) > 0.5).float()
+    a0, h0, _ = core.step(bv, h, v, ts, m, z=z)
+    a1, h1, _ = wide.step(torch.cat([bv, extra], 1), h, v, ts, m, z=z)
+    assert torch.allclose(a0, a1, atol=1e-6) and torch.allclose(h0, h1, atol=1e-6)
+    assert ck["ema"]["conv1.weight"].shape == (16, 10, 4, 4)
+    st = wopt.state[wide.conv1.weight]
+    assert st["exp_avg"].shape == (16, 10, 4, 4) and float(st["exp_avg"][:, 9].abs().sum()) == 0.0
+    wopt.zero_grad()
+    wide.step(torch.cat([bv, extra], 1), h, v, ts, m, z=z)[0].sum().backward()
+    wopt.step()
+    assert float(wide.conv1.weight[:, 9].abs().sum()) > 0       # the new plane's weights move

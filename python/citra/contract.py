@@ -26,7 +26,8 @@ def contract() -> dict[str, Any]:
     Keys: format, version, metadata_key, dt, waypoint_radius,
     target_speed_tolerance (the defaults: a model's metadata may set its own
     within model_step_rule_bounds, see Scene.step_rules), condition_rules, standard_raster (width, height,
-    meters_per_pixel, ego_col, ego_row, channels), channels, max_coordinate,
+    meters_per_pixel, ego_col, ego_row, channels), channels (every plane the
+    renderer draws, the standard raster's first), max_coordinate,
     inputs and outputs (each a list of {name, shape, dtype}).
     """
     return json.loads(_contract_text())

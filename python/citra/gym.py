@@ -120,6 +120,7 @@ CHANNELS = {
     "light_red": "stop lines whose light is red",
     "light_yellow": "stop lines whose light is yellow",
     "light_green": "stop lines whose light is green",
+    "lane_centres": "every lane's centre line, junction connectors included (not in the standard raster)",
 }
 
 SNAPSHOT_KEEP_BEYOND = 100.0   # m: TorchDriveEnv keeps snapshot agents this far from the ego

@@ -168,7 +168,16 @@ pub struct Map {
     drivable_boxes: Vec<Aabb>,
     boundary_index: GridIndex,
     stop_line_index: GridIndex,
+    /// Lane centre lines cut into pieces of at most CENTRE_CHUNK segments
+    /// (lane, first point, last point; a piece shares its last point with
+    /// the next), and their index: a tile draws the pieces near it, so no
+    /// single long lane makes every tile it crosses slow.
+    centre_chunks: Vec<(u32, u32, u32)>,
+    centre_index: GridIndex,
 }
+
+/// Segments per indexed piece of a lane's centre line.
+const CENTRE_CHUNK: usize = 64;
 
 /// Index cell size in metres: a few lanes wide, so a query touches few cells.
 const INDEX_CELL: f64 = 16.0;
@@ -355,6 +364,20 @@ impl Map {
         let drivable_boxes = parts.drivable.iter().map(|p| Aabb::of_points(p).expanded(BOX_SLACK)).collect();
         let boundary_index = GridIndex::build(INDEX_CELL, parts.boundaries.iter().map(|b| Aabb::of_points(&b.points)));
         let stop_line_index = GridIndex::build(INDEX_CELL, parts.stop_lines.iter().map(|s| Aabb::of_points(&[s.a, s.b])));
+        let mut centre_chunks = Vec::new();
+        for (l, lane) in parts.lanes.iter().enumerate() {
+            let last = lane.centre.len().saturating_sub(1);
+            let mut a = 0;
+            while a < last {
+                let b = (a + CENTRE_CHUNK).min(last);
+                centre_chunks.push((l as u32, a as u32, b as u32));
+                a = b;
+            }
+        }
+        let centre_index = GridIndex::build(
+            INDEX_CELL,
+            centre_chunks.iter().map(|&(l, a, b)| Aabb::of_points(&parts.lanes[l as usize].centre[a as usize..=b as usize])),
+        );
         let mut light_stop_lines = vec![Vec::new(); parts.light_ids.len()];
         for (i, s) in parts.stop_lines.iter().enumerate() {
             light_stop_lines[s.light].push(i);
@@ -375,6 +398,8 @@ impl Map {
             drivable_boxes,
             boundary_index,
             stop_line_index,
+            centre_chunks,
+            centre_index,
         })
     }
 
@@ -498,6 +523,15 @@ impl Map {
     /// Lane boundaries that may touch `area`.
     pub fn boundaries_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a LaneBoundary> + 'a {
         self.boundary_index.query(area).map(move |i| &self.boundaries[i])
+    }
+
+    /// Pieces of lane centre lines (polylines of 2 or more points, in the
+    /// travel direction) that may touch `area`.
+    pub fn lane_centres_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a [Vec2]> + 'a {
+        self.centre_index.query(area).map(move |i| {
+            let (l, a, b) = self.centre_chunks[i];
+            &self.lanes[l as usize].centre[a as usize..=b as usize]
+        })
     }
 
     /// Stop lines that may touch `area`, with their indices.

@@ -232,7 +232,8 @@ impl ModelSpec {
 /// own within `model_step_rule_bounds`.
 pub fn contract_json() -> String {
     let r = RasterSpec::standard();
-    let names: Vec<&str> = crate::render::Channel::ALL.iter().map(|c| c.name()).collect();
+    let names: Vec<&str> = r.channels.iter().map(|c| c.name()).collect();
+    let known: Vec<&str> = crate::render::Channel::KNOWN.iter().map(|c| c.name()).collect();
     let shapes = |names: &[&str]| -> Vec<serde_json::Value> {
         names
             .iter()
@@ -267,7 +268,7 @@ pub fn contract_json() -> String {
             "width": r.width, "height": r.height, "meters_per_pixel": r.meters_per_pixel,
             "ego_col": r.ego_col, "ego_row": r.ego_row, "channels": names,
         },
-        "channels": names,
+        "channels": known,
         "max_coordinate": crate::scene::MAX_COORDINATE,
         "inputs": shapes(&INPUTS),
         "outputs": shapes(&OUTPUTS),

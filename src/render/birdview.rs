@@ -93,10 +93,12 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
     let index_of = |want: Channel| spec.channels.iter().position(|c| *c == want);
 
     let mut static_planes: [Option<usize>; 2] = [None, None];
+    let mut centres_plane = None;
     for (k, ch) in spec.channels.iter().enumerate() {
         match ch {
             Channel::DrivableArea => static_planes[0] = Some(k * plane_len),
             Channel::LaneBoundaries => static_planes[1] = Some(k * plane_len),
+            Channel::LaneCentres => centres_plane = Some(k * plane_len),
             _ => crate::render::simd::clear(&mut out[k * plane_len..(k + 1) * plane_len]),
         }
     }
@@ -160,14 +162,20 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
             plane!(k).fill_convex(&frame.quad([s.a - across, s.b - across, s.b + across, s.a + across]), 1.0);
         }
     }
+    let style = TileStyle::for_birdview(spec.meters_per_pixel);
     if static_planes.iter().any(|p| p.is_some()) {
-        sample_static(spec, &frame, input.map, input.tiles, &view, out, static_planes);
+        sample_static(spec, &frame, input.map, input.tiles, style, &view, out, static_planes);
+    }
+    if let Some(c) = centres_plane {
+        // The centre lines live in tiles of their own (low byte), resampled the same way.
+        sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), &view, out, [Some(c), None]);
     }
 }
 
-/// Resamples the map tiles under every pixel centre.
-fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCache, view: &Aabb, out: &mut [f32], planes: [Option<usize>; 2]) {
-    let style = TileStyle::for_birdview(spec.meters_per_pixel);
+/// Resamples the map tiles of `style` under every pixel centre: their low
+/// layer into plane `planes[0]`, their high layer into `planes[1]`.
+#[allow(clippy::too_many_arguments)]
+fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCache, style: TileStyle, view: &Aabb, out: &mut [f32], planes: [Option<usize>; 2]) {
     let Some(window) = TileWindow::new(map, tiles, style, view) else {
         // Nothing of the map in view: the static planes are empty.
         for b in planes.iter().flatten() {

@@ -25,10 +25,16 @@ pub enum Channel {
     LightYellow,
     /// Stop lines whose light is green.
     LightGreen,
+    /// Every lane's centre line, junction connectors included, one pixel
+    /// wide: where cars drive, which the painted boundaries do not show
+    /// inside junctions. Not in the standard raster; a model lists it to
+    /// get it.
+    LaneCentres,
 }
 
 impl Channel {
-    pub const ALL: [Channel; 9] = [
+    /// The channels of the standard raster, in its order (the shipped model's).
+    pub const STANDARD: [Channel; 9] = [
         Channel::DrivableArea,
         Channel::LaneBoundaries,
         Channel::OtherAgents,
@@ -38,6 +44,20 @@ impl Channel {
         Channel::LightRed,
         Channel::LightYellow,
         Channel::LightGreen,
+    ];
+
+    /// Every channel the renderer draws: the standard ones, then the others.
+    pub const KNOWN: [Channel; 10] = [
+        Channel::DrivableArea,
+        Channel::LaneBoundaries,
+        Channel::OtherAgents,
+        Channel::AgentFronts,
+        Channel::Ego,
+        Channel::Waypoint,
+        Channel::LightRed,
+        Channel::LightYellow,
+        Channel::LightGreen,
+        Channel::LaneCentres,
     ];
 
     /// The name used in model metadata and the Python pipeline.
@@ -52,11 +72,12 @@ impl Channel {
             Channel::LightRed => "light_red",
             Channel::LightYellow => "light_yellow",
             Channel::LightGreen => "light_green",
+            Channel::LaneCentres => "lane_centres",
         }
     }
 
     pub fn from_name(name: &str) -> Option<Channel> {
-        Channel::ALL.iter().copied().find(|c| c.name() == name)
+        Channel::KNOWN.iter().copied().find(|c| c.name() == name)
     }
 }
 
@@ -84,7 +105,7 @@ impl RasterSpec {
             meters_per_pixel: 0.6,
             ego_col: 32.0,
             ego_row: 44.0,
-            channels: Channel::ALL.to_vec(),
+            channels: Channel::STANDARD.to_vec(),
         }
     }
 
@@ -105,7 +126,7 @@ impl RasterSpec {
         let mut channels = Vec::with_capacity(channel_names.len());
         for n in channel_names {
             let c = Channel::from_name(n).ok_or_else(|| {
-                let known: Vec<&str> = Channel::ALL.iter().map(|c| c.name()).collect();
+                let known: Vec<&str> = Channel::KNOWN.iter().map(|c| c.name()).collect();
                 Error::invalid(format!("unknown raster channel '{n}' (the renderer draws: {})", known.join(", ")))
             })?;
             if channels.contains(&c) {
@@ -146,7 +167,7 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for c in Channel::ALL {
+        for c in Channel::KNOWN {
             assert_eq!(Channel::from_name(c.name()), Some(c));
         }
     }

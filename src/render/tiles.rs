@@ -46,6 +46,7 @@ pub struct Tile {
 struct TileKey {
     texel_bits: u64,
     line_bits: u64,
+    layers: TileLayers,
     i: i64,
     j: i64,
 }
@@ -68,20 +69,35 @@ fn shared() -> std::sync::MutexGuard<'static, Vec<(Weak<Map>, Arc<TileCache>)>> 
     SHARED.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Texel size and line width of one raster resolution.
+/// What a tile holds in its two 8-bit layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TileLayers {
+    /// Drivable area (low byte) and painted lane boundaries (high byte).
+    Map,
+    /// Lane centre lines (low byte; the high byte stays empty).
+    LaneCentres,
+}
+
+/// Texel size, line width and layers of one raster resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TileStyle {
     /// Metres per texel.
     pub texel: f64,
-    /// Lane-boundary line width, metres.
+    /// Line width (lane boundaries, centre lines), metres.
     pub line_width: f64,
+    pub layers: TileLayers,
 }
 
 impl TileStyle {
     /// The style for birdviews of `meters_per_pixel`: lines one pixel wide,
     /// so that they survive downsampling.
     pub fn for_birdview(meters_per_pixel: f64) -> TileStyle {
-        TileStyle { texel: meters_per_pixel / SUPERSAMPLE, line_width: meters_per_pixel }
+        TileStyle { texel: meters_per_pixel / SUPERSAMPLE, line_width: meters_per_pixel, layers: TileLayers::Map }
+    }
+
+    /// The same resolution's lane-centre tiles.
+    pub fn lane_centres(self) -> TileStyle {
+        TileStyle { layers: TileLayers::LaneCentres, ..self }
     }
 }
 
@@ -109,7 +125,7 @@ impl TileCache {
 
     /// The tile (i, j) at `style` of `map`, rendering it if needed.
     pub fn get(&self, map: &Map, style: TileStyle, i: i64, j: i64) -> Arc<Tile> {
-        let key = TileKey { texel_bits: style.texel.to_bits(), line_bits: style.line_width.to_bits(), i, j };
+        let key = TileKey { texel_bits: style.texel.to_bits(), line_bits: style.line_width.to_bits(), layers: style.layers, i, j };
         if let Some(t) = self.tiles.read().unwrap_or_else(|e| e.into_inner()).get(&key) {
             return t.clone();
         }
@@ -141,6 +157,9 @@ fn tile_area(style: TileStyle, i: i64, j: i64) -> Aabb {
 /// Rasterises the static layers of one tile. Texel (u, v) covers world
 /// x in [x0 + u t, x0 + (u+1) t), y likewise with v (v grows with y).
 fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
+    if style.layers == TileLayers::LaneCentres {
+        return render_centre_tile(map, style, i, j);
+    }
     let area = tile_area(style, i, j);
     let origin = area.min;
     // Coordinates relative to the tile in f64 first: tiny-skia works in f32,
@@ -214,6 +233,33 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
         }
     }
     Tile { texels }
+}
+
+/// Rasterises the lane centre lines near one tile into the low byte (texel
+/// (u, v) as in [`render_tile`]), each piece stroked `line_width` wide.
+fn render_centre_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
+    let area = tile_area(style, i, j);
+    let origin = area.min;
+    let to_px = |p: Vec2| (((p.x - origin.x) / style.texel) as f32, ((p.y - origin.y) / style.texel) as f32);
+    let query = area.expanded(style.line_width + style.texel * 2.0);
+    let mut pb = PathBuilder::new();
+    let mut any = false;
+    for piece in map.lane_centres_near(&query) {
+        let first = to_px(piece[0]);
+        pb.move_to(first.0, first.1);
+        for p in &piece[1..] {
+            let q = to_px(*p);
+            pb.line_to(q.0, q.1);
+        }
+        any = true;
+    }
+    let stroke = Stroke { width: (style.line_width / style.texel) as f32, ..Stroke::default() };
+    let outline = if any { pb.finish().and_then(|path| path.stroke(&stroke, 1.0)) } else { None };
+    let (Some(outline), Some(mut mask)) = (outline, Mask::new(STORED as u32, STORED as u32)) else {
+        return Tile { texels: Vec::new() };
+    };
+    mask.fill_path(&outline, FillRule::Winding, true, Transform::identity());
+    Tile { texels: mask.data().iter().map(|m| *m as u16).collect() }
 }
 
 fn signed_area(poly: &[Vec2]) -> f64 {
