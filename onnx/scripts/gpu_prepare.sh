@@ -7,17 +7,24 @@
 #
 #   onnx/scripts/gpu_prepare.sh [SUBSET_MB]      # default 36
 #   then, with the device tool:  run(command="bash onnx/scripts/gpu_train.sh 8", carry=[".gpu"], timeout_s=600)
-#   and copy the returned files into onnx/runs/control-itra/ (see gpu_train.sh).
+#   and copy the returned files into the run's directory (see gpu_train.sh).
+#
+# The run is the recipe line's (onnx/runs/LINE names it; RUN=onnx/runs/NAME
+# picks another), its data the line's (onnx/runs/LINE's second word, a data
+# set under onnx/datasets/; CITRA_DATA=DIR picks another).
 #
 # The subset rotates with the run's current step, so successive turns see
 # different shards.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 budget_mb="${1:-36}"
-data="${CITRA_DATA:-$root/onnx/datasets/v2}"
-run="$root/onnx/runs/control-itra"
+read -r line_run line_data < "$root/onnx/runs/LINE"
+data="${CITRA_DATA:-$root/onnx/datasets/$line_data}"
+run="$root/${RUN:-onnx/runs/$line_run}"
+echo "${RUN:-onnx/runs/$line_run}" > "$root/.gpu.run"
 grep -qx '/.gpu/' "$root/.git/info/exclude" 2>/dev/null || echo '/.gpu/' >> "$root/.git/info/exclude"
 rm -rf "$root/.gpu" && mkdir -p "$root/.gpu/data"
+mv "$root/.gpu.run" "$root/.gpu/run"
 cp "$root/target/release/libcitra.so" "$root/.gpu/libcitra.so"
 strip --strip-debug "$root/.gpu/libcitra.so"
 cp "$data/manifest.json" "$root/.gpu/data/"
