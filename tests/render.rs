@@ -268,3 +268,27 @@ fn lane_centres_plane_shows_the_centre_lines_and_leaves_the_others_alone() {
     let paint: f32 = (0..30).flat_map(|row| (0..26).map(move |col| (row, col))).map(|(row, col)| at(&s, b, col, row)).sum();
     assert!(paint < turn, "{paint} of paint there");
 }
+
+#[test]
+fn a_long_lane_drawn_in_pieces_is_one_line_and_a_raster_may_hold_only_lane_centres() {
+    use citra::map::{Lane, LoadOptions, Map};
+    let mut parts = common::junction_parts();
+    // 300 points 0.5 m apart: five index pieces of 64 segments (and a sixth), all in view.
+    let centre: Vec<Vec2> = (0..300).map(|k| Vec2::new(-120.0 + 0.5 * k as f64, -3.5)).collect();
+    parts.lanes = vec![Lane { id: "long".into(), centre, width: 3.5, speed_limit: None, successors: vec![], left: None, right: None }];
+    let map = std::sync::Arc::new(Map::new(parts, "long lane", &LoadOptions::default()).unwrap());
+    let s = RasterSpec::new(64, 64, 0.6, 32.0, 44.0, &["lane_centres".to_string()]).unwrap();
+    let tiles = TileCache::default();
+    // The pieces end at x = -120 + 32 k m; an ego at x = -62 facing east sees x = -88 .. -36.
+    let input = BirdviewInput { map: &map, tiles: &tiles, ego: ego(-62.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let mut out = vec![0.0; s.len()];
+    render_birdview(&s, &input, &mut out);
+    for row in 0..64 {
+        let across: f32 = (26..38).map(|col| at(&s, &out, col, row)).sum();
+        assert!((across - 1.0).abs() < 0.06, "row {row}: {across}");
+    }
+    // The lane ends at x = 29.5: an ego beyond it sees nothing.
+    let input = BirdviewInput { ego: ego(100.0, -3.5, 0.0), ..input };
+    render_birdview(&s, &input, &mut out);
+    assert!(out.iter().all(|v| *v == 0.0));
+}

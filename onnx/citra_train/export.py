@@ -38,6 +38,9 @@ def source_commit() -> str:
 
 def make_spec(core: Core, variant: str, training_data: str, commit: str | None = None, training: dict | None = None) -> dict:
     c = core.cfg
+    if len(c.channels(CHANNELS)) != c.in_channels or core.conv1.in_channels != c.in_channels:
+        raise ValueError(f"the model config lists {len(c.channels(CHANNELS))} planes, in_channels {c.in_channels}, "
+                         f"conv1 takes {core.conv1.in_channels}")
     return {
         "format": CONTRACT["format"], "version": CONTRACT["version"],
         "raster": {"width": WIDTH, "height": HEIGHT, "meters_per_pixel": METERS_PER_PIXEL,

@@ -263,15 +263,15 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 corners = box_corners_px(frame, s, dims[:, 0], dims[:, 1])
                 box = box_corners_px(frame, s_rendered, dims[:, 0], dims[:, 1], offsets=BOX_POINTS + FRONT_POINTS)
                 S = integral_image(bv[:, AUX_CHANNELS].float())
-                m = box_means(S, torch.cat([corners, box], 1), ALL_RADII)      # [B, 3, 4 + 9 + 3, 3]
+                means = box_means(S, torch.cat([corners, box], 1), ALL_RADII)      # [B, 3, 4 + 9 + 3, 3]
                 n_box = len(BOX_POINTS)
                 if lc.offroad_weight > 0:
-                    offroad_pen.append(offroad_from_means(m[:, 0, :4, 1:]))
+                    offroad_pen.append(offroad_from_means(means[:, 0, :4, 1:]))
                 if interact and t > 0:
                     if lc.collision_weight > 0:
-                        coll_pen.append(collision_from_means(m[:, 1, 4:4 + n_box, :2]))
+                        coll_pen.append(collision_from_means(means[:, 1, 4:4 + n_box, :2]))
                     if lc.redlight_weight > 0:
-                        red_pen.append(redlight_from_means(m[:, 2, 4 + n_box:, :2]))
+                        red_pen.append(redlight_from_means(means[:, 2, 4 + n_box:, :2]))
             if post:
                 d = s - gt[:, t + 1]
                 nll_pos.append(0.5 * (d[:, 0] ** 2 + d[:, 1] ** 2) / lc.sigma_pos ** 2)

@@ -89,7 +89,7 @@ def parse(argv=None):
                         "OpenDRIVE maps do; the exported spec records it and the evaluation renders alike")
     p.add_argument("--lane-centres", type=int, choices=[0, 1], default=None,
                    help="add the lane_centres birdview plane (every lane's centre line, junction connectors included); "
-                        "a run resumed without it gets conv1 widened by a zero-weight input plane")
+                        "a checkpoint trained without it, resumed with it, gets conv1 widened by a zero-weight input plane")
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
@@ -199,27 +199,35 @@ class WeightAverage:
 
 def widen_input(core, opt, mcfg, names, device, ck):
     """A copy of `core` whose conv1 takes the planes `names` after its own,
-    with zero weights on them (so it computes exactly what `core` does: a
-    warm start for a new birdview plane), and an Adam whose moments of
-    conv1.weight are widened with zeros likewise; the checkpoint's weight
-    average (ck["ema"], when there) is widened the same way."""
+    with zero weights on them (so it computes what `core` does, up to float
+    rounding: a warm start for a new birdview plane), and a copy of its Adam
+    with conv1.weight's state widened: first moments 0, second moments the
+    mean of the existing planes' (zeros there would give the new weights
+    several times the learning rate for hundreds of steps, as Adam's bias
+    correction is long spent). The checkpoint's weight average (ck["ema"],
+    when there) is widened with zeros too. `core` and `opt` are left as
+    they were."""
+    import copy
     import dataclasses
     new_cfg = dataclasses.replace(mcfg, extra_channels=tuple(mcfg.extra_channels) + tuple(names),
                                   in_channels=mcfg.in_channels + len(names))
-    pad = lambda w: torch.cat([w, torch.zeros(w.shape[0], len(names), *w.shape[2:], dtype=w.dtype, device=w.device)], 1)
+    n = len(names)
+    zeros = lambda w: torch.zeros(w.shape[0], n, *w.shape[2:], dtype=w.dtype, device=w.device)
     sd = core.state_dict()
-    sd["conv1.weight"] = pad(sd["conv1.weight"])
+    sd["conv1.weight"] = torch.cat([sd["conv1.weight"], zeros(sd["conv1.weight"])], 1)
     new_core, new_opt = build_core(new_cfg, device)
     new_core.load_state_dict(sd)
-    osd = opt.state_dict()
-    k = [n for n, _ in core.named_parameters()].index("conv1.weight")
-    slot = osd["param_groups"][0]["params"][k]
-    for m in ("exp_avg", "exp_avg_sq"):
-        if slot in osd["state"] and m in osd["state"][slot]:
-            osd["state"][slot][m] = pad(osd["state"][slot][m])
+    osd = copy.deepcopy(opt.state_dict())
+    k = [name for name, _ in core.named_parameters()].index("conv1.weight")
+    slot_state = osd["state"].get(osd["param_groups"][0]["params"][k], {})
+    shape = core.conv1.weight.shape
+    for key, t in list(slot_state.items()):
+        if torch.is_tensor(t) and t.shape == shape:           # exp_avg, exp_avg_sq (max_exp_avg_sq with amsgrad)
+            fill = t.mean(1, keepdim=True).expand(-1, n, -1, -1) if key != "exp_avg" else zeros(t)
+            slot_state[key] = torch.cat([t, fill], 1)
     new_opt.load_state_dict(osd)
     if ck.get("ema") is not None:
-        ck["ema"]["conv1.weight"] = pad(ck["ema"]["conv1.weight"])
+        ck["ema"] = dict(ck["ema"], **{"conv1.weight": torch.cat([ck["ema"]["conv1.weight"], zeros(ck["ema"]["conv1.weight"])], 1)})
     return new_core, new_opt, new_cfg
 
 
@@ -271,7 +279,7 @@ def main(argv=None):
         widen = want_extra[len(mcfg.extra_channels):]
     elif not resumed:
         mcfg.extra_channels = want_extra
-        mcfg.in_channels = 9 + len(want_extra)
+        mcfg.in_channels = len(CHANNELS) + len(want_extra)
     torch.manual_seed(args.seed)
     core, opt = build_core(mcfg, device)
     state = {"step": 0, "elapsed": 0.0, "segments": 0, "history": [], "val": [], "phases": []}

@@ -10,7 +10,8 @@ One optimiser step = `--batch` closed-loop posterior rollouts of the data
 set's segments (40 frames in v1/v2, 80 in v1-8s: render through libcitra,
 model, kinematics, backward, Adam), exactly what train.py does; the losses
 are the defaults' (no auxiliary losses) unless `--recipe-of` takes a run's
-(its loss settings, batch and weights). Prints wall time and process CPU time per step, so figures
+(its loss settings, batch, weights, birdview planes and map option; not its
+sampling weights or bf16). Prints wall time and process CPU time per step, so figures
 mean something on a shared machine. Needs onnx/datasets/v2 (or --data).
 """
 import argparse
@@ -40,23 +41,25 @@ def main():
     from citra_train.conditions import ConditionConfig
     from citra_train.data import SegmentPool
     from citra_train.model import Core, ModelConfig
-    from citra_train.render import MapCache
+    from citra_train.render import CHANNELS, MapCache
     from citra_train.rollout import LossConfig
     from citra_train.train import Trainer, build_core, loss_config
     from citra_data.loader import DEFAULT_ROOT
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
     Core.fast_conv1 = a.conv1 == "channels_last"
-    maps = MapCache(Path(a.data) if a.data else DEFAULT_ROOT)
-    pool = SegmentPool("train", a.data, max_shards=40, seed=0, maps=maps, log=lambda m: None)
-    lcfg, batch = LossConfig(), a.batch
+    lcfg, batch, recipe, mcfg = LossConfig(), a.batch, {}, ModelConfig()
     if a.recipe_of:
         ck = torch.load(a.recipe_of, weights_only=False, map_location="cpu")
-        lcfg, batch = loss_config(ck["recipe"]), ck["recipe"]["batch"]
-        core, opt = build_core(ModelConfig.from_dict(ck["model_cfg"]), a.device)
+        recipe, mcfg = ck["recipe"], ModelConfig.from_dict(ck["model_cfg"])
+        lcfg, batch = loss_config(recipe), recipe["batch"]
+    core, opt = build_core(mcfg, a.device)
+    if a.recipe_of:
         core.load_state_dict(ck["model"])
-    else:
-        core, opt = build_core(ModelConfig(), a.device)
+    # the run's planes and map option (sampling weights and bf16 are not taken over)
+    maps = MapCache(Path(a.data) if a.data else DEFAULT_ROOT, junctions_from_lanes=bool(recipe.get("junctions_from_lanes")),
+                    channels=mcfg.channels(CHANNELS))
+    pool = SegmentPool("train", a.data, max_shards=40, seed=0, maps=maps, log=lambda m: None)
     a.batch = batch
     if a.compile:
         core.step = torch.compile(core.step, dynamic=False)

@@ -51,6 +51,10 @@ def test_widening_conv1_for_a_new_plane_keeps_what_the_model_computes():
     assert ck["ema"]["conv1.weight"].shape == (16, 10, 4, 4)
     st = wopt.state[wide.conv1.weight]
     assert st["exp_avg"].shape == (16, 10, 4, 4) and float(st["exp_avg"][:, 9].abs().sum()) == 0.0
+    old_v = opt.state[core.conv1.weight]["exp_avg_sq"]
+    assert old_v.shape == (16, 9, 4, 4)                          # the old optimiser is left alone
+    assert torch.equal(st["exp_avg_sq"][:, :9], old_v)
+    assert torch.allclose(st["exp_avg_sq"][:, 9], old_v.mean(1))  # the new plane's steps start at a normal size
     wopt.zero_grad()
     wide.step(torch.cat([bv, extra], 1), h, v, ts, m, z=z)[0].sum().backward()
     wopt.step()

@@ -108,8 +108,9 @@ from .types import ControlMode
 ENV_ID = "citra/WaypointSuite-v0"
 TRAFFIC_DRIVERS = ("model", "rules")   # who drives the other cars
 
-# What the birdview planes show (the runtime's standard channels; a model's
-# raster lists its own in model.info.raster.channels, in plane order).
+# What the birdview planes show (every channel the runtime draws: the
+# standard raster's nine, then lane_centres; a model's raster lists its own
+# in model.info.raster.channels, in plane order).
 CHANNELS = {
     "drivable_area": "1 where the road is drivable",
     "lane_boundaries": "lane markings and road edges",

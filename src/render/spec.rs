@@ -166,6 +166,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_channel_is_known_and_the_standard_ones_come_first() {
+        // An exhaustive match: a new variant does not compile until it is placed here.
+        for c in Channel::KNOWN {
+            let standard = match c {
+                Channel::DrivableArea | Channel::LaneBoundaries | Channel::OtherAgents | Channel::AgentFronts | Channel::Ego | Channel::Waypoint | Channel::LightRed | Channel::LightYellow | Channel::LightGreen => true,
+                Channel::LaneCentres => false,
+            };
+            assert_eq!(Channel::STANDARD.contains(&c), standard, "{c:?}");
+        }
+        assert_eq!(Channel::KNOWN[..Channel::STANDARD.len()], Channel::STANDARD);
+        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 1);
+    }
+
+    #[test]
     fn names_round_trip() {
         for c in Channel::KNOWN {
             assert_eq!(Channel::from_name(c.name()), Some(c));

@@ -1,4 +1,5 @@
-//! The static map layers (drivable area, lane boundaries) rasterised once with
+//! The static map layers (drivable area, lane boundaries; lane centre lines
+//! in tiles of their own for models that list them) rasterised once with
 //! tiny-skia into world-aligned tiles, then resampled per birdview. Drawing
 //! hundreds of map polygons for every agent at every step would cost far more
 //! than the bilinear lookups that replace it.
@@ -34,8 +35,10 @@ const MAX_TILES: usize = 4096;
 /// so that every bilinear footprint lies within one tile.
 const STORED: usize = TILE + 1;
 
-/// Two 8-bit layers per texel packed in a u16 (drivable area in the low
-/// byte, lane boundaries in the high byte), STORED x STORED texels.
+/// Two 8-bit layers per texel packed in a u16, STORED x STORED texels: for
+/// [`TileLayers::Map`] the drivable area in the low byte and the lane
+/// boundaries in the high byte, for [`TileLayers::LaneCentres`] the centre
+/// lines in the low byte.
 #[derive(Debug)]
 pub struct Tile {
     /// Empty for a tile with nothing drawn (most of a large map's bounding box).
@@ -259,6 +262,10 @@ fn render_centre_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
         return Tile { texels: Vec::new() };
     };
     mask.fill_path(&outline, FillRule::Winding, true, Transform::identity());
+    if mask.data().iter().all(|m| *m == 0) {
+        // Pieces near the tile that do not reach into it.
+        return Tile { texels: Vec::new() };
+    }
     Tile { texels: mask.data().iter().map(|m| *m as u16).collect() }
 }
 
