@@ -134,3 +134,30 @@ def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
     spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
     assert spec["training"]["steps"] == 10 and spec["training"]["segments_seen"] == 80
     assert len(spec["training"]["manifest_sha256_16"]) == 16
+
+
+def test_a_run_resumed_with_lane_centres_widens_trains_and_exports_the_plane(tmp_path):
+    """--lane-centres 1 on a checkpoint trained without the plane: conv1 is
+    widened, training goes on with the plane rendered by libcitra, the export
+    lists it last, the library steps a car with it; the plane cannot be
+    dropped again."""
+    torch = pytest.importorskip("torch")
+    from citra_train.train import main
+    run = tmp_path / "run"
+    main(["--quick", "--run-dir", str(run), "--steps", "4", "--eval-segments", "0", "--no-export"])
+    s = main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--lane-centres", "1"])
+    assert s["steps"] == 8 and s["onnx_max_abs_err"] < 1e-4
+    ck = torch.load(run / "ckpt.pt", weights_only=False)
+    assert ck["model_cfg"]["extra_channels"] == ["lane_centres"] and ck["model"]["conv1.weight"].shape[1] == 10
+    assert float(ck["model"]["conv1.weight"][:, 9].abs().sum()) > 0     # the plane's weights learned
+    spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
+    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + ["lane_centres"]
+    from citra_eval import capi
+    lib = capi.Citra()
+    sc = capi.Scene(lib.load_model(run / "control_itra.onnx"), lib.load_map(ROOT / "tests/fixtures/maps/tiny.net.xml"), seed=1)
+    aid = sc.add_agent((4.5, 2.0, 1.4), (0.0, 0.0, 0.0, 3.0), 0)
+    for _ in range(5):
+        sc.step()
+    assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
+    with pytest.raises(SystemExit, match="add planes, not drop them"):
+        main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0", "--lane-centres", "0"])
