@@ -47,18 +47,15 @@ impl Channel {
     ];
 
     /// Every channel the renderer draws: the standard ones, then the others.
-    pub const KNOWN: [Channel; 10] = [
-        Channel::DrivableArea,
-        Channel::LaneBoundaries,
-        Channel::OtherAgents,
-        Channel::AgentFronts,
-        Channel::Ego,
-        Channel::Waypoint,
-        Channel::LightRed,
-        Channel::LightYellow,
-        Channel::LightGreen,
-        Channel::LaneCentres,
-    ];
+    pub const KNOWN: [Channel; 10] = {
+        let mut all = [Channel::LaneCentres; 10];
+        let mut i = 0;
+        while i < Channel::STANDARD.len() {
+            all[i] = Channel::STANDARD[i];
+            i += 1;
+        }
+        all
+    };
 
     /// The name used in model metadata and the Python pipeline.
     pub fn name(self) -> &'static str {
