@@ -179,10 +179,10 @@ void report(const Args& o, const citra::sumo::CoSim& sim, const std::vector<doub
   std::printf("  citra cars abandoned  %ld (handed back to SUMO: %ld off road 5 s, %ld SUMO could not place); removed by SUMO %ld\n",
               s.handed_back_off_road + s.handed_back_unplaceable, s.handed_back_off_road, s.handed_back_unplaceable,
               s.removed_by_sumo);
-  std::printf("  hand-backs            %ld in all (route end %ld, stops %ld, requested %ld); retaken after a stop %ld; rerouted %ld\n",
+  std::printf("  hand-backs            %ld in all (route end %ld, stops %ld, requested %ld); retaken after a stop %ld; rerouted %ld; missed turns re-routed %ld\n",
               s.handed_back, s.handed_back - s.handed_back_off_road - s.handed_back_unplaceable - s.handed_back_stop -
                                  s.handed_back_requested,
-              s.handed_back_stop, s.handed_back_requested, s.retaken, s.rerouted);
+              s.handed_back_stop, s.handed_back_requested, s.retaken, s.rerouted, s.missed_turns);
   std::printf("  waypoints skipped     %ld (passed within 6 m without being reached)\n", s.waypoints_skipped);
   std::printf("  SUMO teleports        %ld; SUMO-detected collisions %ld (pairs that begin to collide)\n", s.sumo_teleports,
               s.sumo_collisions_reported);

@@ -175,6 +175,7 @@ struct Stats {
   long retaken = 0;            ///< taken again after a stop
   long removed_by_sumo = 0;    ///< driven cars SUMO removed (teleport, arrival, a TraCI remove)
   long rerouted = 0;           ///< driven cars whose route SUMO changed: waypoints re-planned
+  long missed_turns = 0;       ///< driven cars found off their planned edges, re-routed from there to their destination
   long waypoints_skipped = 0;
   long steps = 0, model_steps = 0, max_agents = 0;
   double agent_steps = 0;

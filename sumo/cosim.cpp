@@ -151,6 +151,8 @@ struct Car {
   double length = 5;
   // While driven:
   std::vector<RoutePoint> wps;  // the planned path, to the route's end or the next stop
+  std::vector<std::string> plan_edges;  // the edges wps runs along
+  long off_plan_run = 0;                // SUMO steps in a row on an edge not in plan_edges, heading along it
   bool ends_at_stop = false;
   std::string stop_key;          // the next stop when planned ("" none): a new one re-plans
   size_t wp_base = 0;            // index in wps of the scene's waypoint 0
@@ -175,6 +177,7 @@ struct CoSim::Impl {
   citra::Scene scene;
   std::string variant;
   double dt_model = 0.1, dt_sumo = 0.1;
+  double wp_radius = 2.0;  // the model's waypoint radius (its step rules)
   int k = 1;
   std::regex id_re;
   bool has_re = false;
@@ -204,6 +207,7 @@ struct CoSim::Impl {
     citra_step_rules rules = citra::sized<citra_step_rules>();
     citra::check(citra_scene_get_step_rules(scene.get(), &rules), "citra_scene_get_step_rules");
     dt_model = rules.dt;
+    wp_radius = rules.waypoint_radius;
     dt_sumo = S::Simulation::getDeltaT();
     const double ratio = dt_sumo / dt_model;
     k = int(std::lround(ratio));
@@ -288,10 +292,12 @@ struct CoSim::Impl {
   bool plan(const std::string& id, Car& c) {
     const auto stops = S::Vehicle::getStops(id, 1);
     c.stop_key = stop_key(stops);
-    RoutePlan p = plan_route(id, opt.waypoint_spacing, stops.empty() ? nullptr : &stops[0]);
+    RoutePlan p = plan_route(id, opt.waypoint_spacing, stops.empty() ? nullptr : &stops[0], 0.5 * c.length, wp_radius);
+    c.ends_at_stop = p.ends_at_stop;
     if (p.points.size() < 2) return false;
     c.wps = std::move(p.points);
-    c.ends_at_stop = p.ends_at_stop;
+    c.plan_edges = std::move(p.edges);
+    c.off_plan_run = 0;
     c.wp_base = 0;
     c.wp_shown = SIZE_MAX;
     std::vector<citra_point> pts;
@@ -299,6 +305,37 @@ struct CoSim::Impl {
     for (const auto& w : c.wps) pts.push_back({w.x, w.y});
     scene.set_waypoints(c.agent, pts);
     return true;
+  }
+
+  // The model took another turn than its waypoints (or turned round): the car
+  // has driven for a second along an edge its plan does not run on. Its old
+  // waypoints now lie behind it or across blocks, so it is routed anew, the
+  // way a navigation system would. An edge of the other direction that the
+  // car merely drifted onto (heading against it) does not count.
+  bool missed_turn(const std::string& id, Car& c) {
+    const std::string road = S::Vehicle::getRoadID(id);
+    const std::string lane = S::Vehicle::getLaneID(id);
+    bool off = !road.empty() && road[0] != ':' && !lane.empty() &&
+               std::find(c.plan_edges.begin(), c.plan_edges.end(), road) == c.plan_edges.end();
+    if (off) {
+      double d = std::fmod(std::fabs(S::Vehicle::getAngle(id) - S::Lane::getAngle(lane, S::Vehicle::getLanePosition(id))), 360.0);
+      off = std::min(d, 360.0 - d) < 60.0;
+    }
+    c.off_plan_run = off ? c.off_plan_run + 1 : 0;
+    return c.off_plan_run >= std::max(1L, std::lround(1.0 / dt_sumo));
+  }
+
+  // A route from the car's edge to its destination, and waypoints along it; false: none.
+  bool replan_from_here(const std::string& id, Car& c) {
+    st.missed_turns++;
+    if (c.destination.empty()) return false;
+    try {
+      S::Vehicle::changeTarget(id, c.destination);
+    } catch (const libsumo::TraCIException&) {
+      return false;  // no way from here: SUMO drives it to the end of the route it has
+    }
+    c.route_seen = S::Vehicle::getRoute(id);  // our change, not a reroute to follow
+    return plan(id, c);
   }
 
   // Makes `c` (known to the scene) a model-driven car; false leaves it to SUMO.
@@ -460,14 +497,18 @@ struct CoSim::Impl {
           c.destination = r.empty() ? "" : r.back();
           if (!plan(id, c)) {
             c.route_seen = r;
-            give_back(id, c, HandBack::route_end);
+            give_back(id, c, c.ends_at_stop ? HandBack::stop : HandBack::route_end);
             continue;
           }
         }
         c.route_seen = std::move(r);
       }
       // A stop added or removed (by a TraCI client, a rerouter): re-plan.
-      if (stop_key(S::Vehicle::getStops(id, 1)) != c.stop_key && !plan(id, c)) give_back(id, c, HandBack::route_end);
+      if (stop_key(S::Vehicle::getStops(id, 1)) != c.stop_key && !plan(id, c)) {
+        give_back(id, c, c.ends_at_stop ? HandBack::stop : HandBack::route_end);
+        continue;
+      }
+      if (missed_turn(id, c) && !replan_from_here(id, c)) give_back(id, c, HandBack::route_end);
     }
     scene.set_states(host_ids, host_states);
     for (auto it = pending_target.begin(); it != pending_target.end();) {
@@ -543,6 +584,14 @@ struct CoSim::Impl {
       Car& c = cars.at(id);
       if (!c.driven) continue;
       size_t cur = c.wp_base + r.waypoints_reached;  // index in c.wps of the waypoint shown now
+      // The last waypoint passed within the skip radius without being reached counts as reached:
+      // driving on would take the car past its stop (which SUMO then refuses) or off its route.
+      if (cur + 1 == c.wps.size() && cur > 0) {
+        const RoutePoint& a = c.wps[cur - 1];
+        const RoutePoint& b = c.wps[cur];
+        const double ex = r.state.x - b.x, ey = r.state.y - b.y;
+        if (ex * (b.x - a.x) + ey * (b.y - a.y) > 0 && std::hypot(ex, ey) < opt.waypoint_skip_radius) cur++;
+      }
       if (cur >= c.wps.size()) {
         if (!c.ends_at_stop) st.citra_reached_end++;
         back.push_back({id, c.ends_at_stop ? HandBack::stop : HandBack::route_end});

@@ -5,8 +5,17 @@
 // the next edge (nearest in index to the current one; a lane change half-way
 // along the edge), then the internal lanes of that connection, so turns
 // follow SUMO's junction geometry; to 1 m before the route's end, or to the
-// car's next stop (its lane, at the stop's end position). Resampled every
-// `spacing` metres, each point with the speed limit of its lane.
+// car's next stop (its lane, towards the stop's end position). Resampled
+// every `spacing` metres, each point with the speed limit of its lane.
+//
+// Before a stop the waypoints end early and slow down: SUMO's stop positions
+// are for the front bumper, the waypoints for the box centre, a waypoint
+// counts as reached anywhere within the model's radius, and SUMO refuses (with
+// an error from its simulation step) a stop its car has already passed. So the
+// last waypoint lies `half_length + radius + kStopRoom` before the stop's end
+// position, and the speed limits there allow for braking at `kStopDecel` to
+// the stop: the car is handed back a few metres before the stop, slow enough
+// for SUMO to do the stop.
 #ifndef CITRA_SUMO_ROUTE_HPP
 #define CITRA_SUMO_ROUTE_HPP
 
@@ -26,10 +35,18 @@ struct RoutePoint {
 
 struct RoutePlan {
   std::vector<RoutePoint> points;
+  std::vector<std::string> edges;  // the route's edges the points run along (junctions not listed)
   bool ends_at_stop = false;
 };
 
 namespace route_detail {
+
+// m/s^2: the deceleration the speed limits before a stop allow for (gentle;
+// SUMO's default vType decelerates at 4.5).
+constexpr double kStopDecel = 2.0;
+// Metres between the front bumper and the stop's end position when the last
+// waypoint is reached at the far edge of its radius: room for SUMO to stop.
+constexpr double kStopRoom = 3.0;
 
 // Appends lane `lane`'s shape from arc position `from` to `to`.
 inline void append_lane(const std::string& lane, double from, double to, std::vector<RoutePoint>& out) {
@@ -73,7 +90,9 @@ inline std::string pick_lane(const std::string& edge, const std::string& next_ed
 
 }  // namespace route_detail
 
-inline RoutePlan plan_route(const std::string& veh, double spacing, const libsumo::TraCINextStopData* stop) {
+// `half_length`: centre to front bumper; `radius`: the model's waypoint radius.
+inline RoutePlan plan_route(const std::string& veh, double spacing, const libsumo::TraCINextStopData* stop,
+                            double half_length, double radius) {
   using namespace route_detail;
   RoutePlan plan;
   const auto route = S::Vehicle::getRoute(veh);
@@ -89,6 +108,7 @@ inline RoutePlan plan_route(const std::string& veh, double spacing, const libsum
   bool at_stop = false;
   for (size_t k = size_t(idx); k < route.size(); k++) {
     const std::string& edge = route[k];
+    plan.edges.push_back(edge);
     if (lane.empty() || S::Lane::getEdgeID(lane) != edge) lane = edge + "_0", pos = 0;
     if (edge == stop_edge && stop->endPos >= pos) {  // the next stop: its lane, to its end position
       if (stop->lane != lane) pos += 0.5 * std::max(0.0, stop->endPos - pos);
@@ -115,23 +135,26 @@ inline RoutePlan plan_route(const std::string& veh, double spacing, const libsum
     pos = 0;
   }
   if (dense.size() < 2) return plan;
-  // Resample every `spacing` metres; end 1 m before the end (the route's, or the stop's position).
+  // Resample every `spacing` metres; end 1 m before the route's end, or well before the stop.
   double total = 0;
   for (size_t i = 1; i < dense.size(); i++) total += std::hypot(dense[i].x - dense[i - 1].x, dense[i].y - dense[i - 1].y);
-  const double end = total - 1.0;
+  const double end = total - (at_stop ? half_length + radius + kStopRoom : 1.0);
+  plan.ends_at_stop = at_stop;
+  if (end <= 0) return plan;  // already (nearly) there: nothing to follow
   double next = std::min(spacing, end), s = 0;
   for (size_t i = 1; i < dense.size() && next <= end + 1e-9; i++) {
     const double dx = dense[i].x - dense[i - 1].x, dy = dense[i].y - dense[i - 1].y;
     const double seg = std::hypot(dx, dy);
     while (seg > 0 && next <= s + seg && next <= end + 1e-9) {
       const double u = (next - s) / seg;
-      plan.points.push_back({dense[i - 1].x + u * dx, dense[i - 1].y + u * dy, dense[i].speed_limit});
+      double limit = dense[i].speed_limit;
+      if (at_stop) limit = std::min(limit, std::sqrt(2.0 * kStopDecel * std::max(0.0, total - next - half_length)));
+      plan.points.push_back({dense[i - 1].x + u * dx, dense[i - 1].y + u * dy, limit});
       if (next >= end) next = end + 1;
       else next = std::min(next + spacing, end);
     }
     s += seg;
   }
-  plan.ends_at_stop = at_stop;
   return plan;
 }
 
