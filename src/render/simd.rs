@@ -88,8 +88,8 @@ pub(crate) unsafe fn bilinear8(texels: &[u16], lu: __m256i, lv: __m256i, lo_out:
     debug_assert_eq!(texels.len(), (STORED * STORED) as usize);
     let iu = _mm256_srli_epi32::<16>(lu);
     let iv = _mm256_srli_epi32::<16>(lv);
-    // iv * 129 + iu
-    let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<7>(iv), iv), iu);
+    // iv * STORED + iu (STORED = TILE + 1)
+    let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<{ crate::render::tiles::TILE_SHIFT as i32 }>(iv), iv), iu);
     let base = texels.as_ptr() as *const i32;
     // One 32-bit load per texel row holds texel i (low half) and i + 1 (high
     // half); the last one read, i + STORED + 1, is the tile's last texel.

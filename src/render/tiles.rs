@@ -18,8 +18,13 @@ use crate::geometry::{Aabb, Vec2};
 use crate::map::index::BuildCellHasher;
 use crate::map::{BoundaryKind, Map};
 
-/// Tile side in texels (a power of two: texel -> tile is a shift).
-pub const TILE_SHIFT: u32 = 7;
+/// Tile side in texels (a power of two: texel -> tile is a shift). 512: a
+/// birdview (128 texels square, rotated) then mostly lies in one tile, so
+/// its rows are cut at a tile edge about once in three rows; with 128-texel
+/// tiles every row was cut about twice and the cuts cost 14% of a view's
+/// instructions (83.2 k per view against 71.6 k, Town03, 100 agents). A tile
+/// costs ~14 M instructions to draw (a few ms, once, where a view first goes).
+pub const TILE_SHIFT: u32 = 9;
 pub const TILE: usize = 1 << TILE_SHIFT;
 /// Texels per birdview pixel along each axis: bilinear sampling of a 2x
 /// texture at pixel centres averages 2x2 texels, a box filter.
@@ -27,9 +32,10 @@ pub const SUPERSAMPLE: f64 = 2.0;
 /// Painted dashes: 3 m of paint, 3 m gap.
 const DASH_ON_M: f32 = 3.0;
 const DASH_OFF_M: f32 = 3.0;
-/// Above this many tiles (32 KiB each) the cache is emptied and refilled on
-/// demand, bounding memory on huge maps.
-const MAX_TILES: usize = 4096;
+/// Above this many tiles (513 x 513 x 2 bytes, ~514 KiB each: 132 MiB in
+/// all) the cache is emptied and refilled on demand, bounding memory on huge
+/// maps.
+const MAX_TILES: usize = 256;
 
 /// Stored tile side: one extra texel row and column (the neighbour's first)
 /// so that every bilinear footprint lies within one tile.
