@@ -44,6 +44,32 @@ fn a_batch_of_birdviews_equals_single_ones() {
 }
 
 #[test]
+fn a_crowded_batch_of_birdviews_equals_single_ones() {
+    // 600 cars on 20 m x 20 m, overlapping by the dozen: every view has far
+    // more than 64 cars within the distance the image surely shows, so the
+    // batch gathers only those (the single view scans everything in reach):
+    // the pictures must still be the same, bit for bit.
+    let model = common::fixture_model();
+    let mut s = Scene::new(common::junction(), model.clone(), SceneConfig { seed: 4 });
+    let ids: Vec<u64> = (0..600)
+        .map(|i| {
+            let (u, v) = ((i as f64 * 0.61803).fract(), (i as f64 * 0.41421).fract());
+            let st = State { x: -10.0 + 20.0 * u, y: -10.0 + 20.0 * v, heading: 6.283 * ((i as f64 * 0.2718).fract()), speed: 1.0 };
+            s.add_agent(AgentConfig::default(), st, ControlMode::Host).unwrap()
+        })
+        .collect();
+    assert!(s.raster().sure_radius() > 4.0, "the crowd is dense enough for the fast path");
+    let px = s.raster().len();
+    let mut batch = vec![0f32; ids.len() * px];
+    s.render_birdviews(&ids, &mut batch).unwrap();
+    let mut one = vec![0f32; px];
+    for (k, id) in ids.iter().enumerate() {
+        s.render_birdview(*id, &mut one).unwrap();
+        assert!(one == batch[k * px..(k + 1) * px], "agent {id}");
+    }
+}
+
+#[test]
 fn a_chunked_step_equals_one_model_call_for_all() {
     let model = common::fixture_model();
     let n = MODEL_CHUNK + 300;

@@ -203,8 +203,11 @@ pub const MAX_DRAWN_AGENTS: usize = 64;
 
 /// None when `others` are too few to need the cap (draw those in view);
 /// else the indices, ascending, of those in view, or of the
-/// MAX_DRAWN_AGENTS in view nearest to `ego` when there are more (ties by
-/// index, so the choice is deterministic).
+/// MAX_DRAWN_AGENTS in view nearest to `ego` when there are more. Ties in
+/// distance are broken by the boxes themselves (centre, heading, size), not
+/// by their place in `others`, so the same boxes are drawn whatever order
+/// they come in (a batch gathers them from a grid, a single view by id);
+/// boxes equal in all of that draw the same pixels.
 fn nearest_in_view(ego: Vec2, others: &[AgentShape], in_view: &dyn Fn(&AgentShape) -> bool) -> Option<Vec<usize>> {
     if others.len() <= MAX_DRAWN_AGENTS {
         return None;
@@ -219,7 +222,15 @@ fn nearest_in_view(ego: Vec2, others: &[AgentShape], in_view: &dyn Fn(&AgentShap
         })
         .collect();
     if seen.len() > MAX_DRAWN_AGENTS {
-        seen.select_nth_unstable_by(MAX_DRAWN_AGENTS - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let key = |i: usize| {
+            let o = &others[i];
+            [o.center.x, o.center.y, o.heading, o.length, o.width]
+        };
+        let order = |a: &(f64, usize), b: &(f64, usize)| {
+            let by_box = key(a.1).iter().zip(key(b.1)).map(|(p, q)| p.total_cmp(&q)).find(|o| o.is_ne());
+            a.0.total_cmp(&b.0).then(by_box.unwrap_or(std::cmp::Ordering::Equal))
+        };
+        seen.select_nth_unstable_by(MAX_DRAWN_AGENTS - 1, order);
         seen.truncate(MAX_DRAWN_AGENTS);
     }
     let mut keep: Vec<usize> = seen.iter().map(|p| p.1).collect();

@@ -147,6 +147,14 @@ impl RasterSpec {
         self.channels.iter().map(|c| c.name().to_string()).collect()
     }
 
+    /// Metres from the ego to the nearest edge of the image: anything
+    /// centred closer than this is in the image.
+    pub fn sure_radius(&self) -> f64 {
+        let w = self.width as f64;
+        let h = self.height as f64;
+        self.ego_col.min(w - self.ego_col).min(self.ego_row).min(h - self.ego_row).max(0.0) * self.meters_per_pixel
+    }
+
     /// Half the diagonal of the view in metres, measured from the ego: the
     /// radius within which anything can appear in the image.
     pub fn view_radius(&self) -> f64 {

@@ -21,6 +21,7 @@ use crate::model::spec::StepRules;
 use crate::model::{Model, StepInputs};
 use crate::render::topdown::{render_topdown, AgentStyle, TopdownAgent, TopdownView};
 use crate::render::tiles::TileCache;
+use crate::render::birdview::MAX_DRAWN_AGENTS;
 use crate::render::{render_birdview, BirdviewInput, RasterSpec};
 pub use agent::{Agent, AgentConfig, ControlMode, InfractionTotals, Infractions};
 pub use events::{Event, EventKind, EventKinds};
@@ -436,11 +437,31 @@ impl Scene {
 
     /// [`Scene::gather_others`] through the grid: the same boxes (in another
     /// order, which the renderer's max-combination does not see).
+    ///
+    /// A crowded view (at least MAX_DRAWN_AGENTS boxes centred within
+    /// [`RasterSpec::sure_radius`], all of them surely in the image) gets
+    /// only those: they are nearer than any box outside, so the renderer
+    /// draws the same nearest MAX_DRAWN_AGENTS of them as of everything in
+    /// reach (and breaks ties the same way: the grid visits them in the same
+    /// order), without testing the thousands of boxes a crowd puts in reach.
     fn gather_near(&self, near: &Near, ego: u64, out: &mut Vec<OrientedBox>) {
         out.clear();
         let Some(e) = self.agents.get(&ego) else { return };
-        let reach = self.raster.view_radius();
         let c = Vec2::new(e.state.x, e.state.y);
+        if near.ids.len() > MAX_DRAWN_AGENTS + 1 {
+            let sure = self.raster.sure_radius();
+            near.grid.for_each_in(&crate::geometry::Aabb { min: c, max: c }.expanded(sure), |i| {
+                let d = near.centres[i] - c;
+                if near.ids[i] != ego && d.x * d.x + d.y * d.y <= sure * sure {
+                    out.push(near.shapes[i]);
+                }
+            });
+            if out.len() >= MAX_DRAWN_AGENTS {
+                return;
+            }
+            out.clear();
+        }
+        let reach = self.raster.view_radius();
         let area = crate::geometry::Aabb { min: c, max: c }.expanded(reach + near.max_length);
         near.grid.for_each_in(&area, |i| {
             if near.ids[i] == ego {
