@@ -313,12 +313,13 @@ struct CoSim::Impl {
   // way a navigation system would. An edge of the other direction that the
   // car merely drifted onto (heading against it) does not count.
   bool missed_turn(const std::string& id, Car& c) {
-    const std::string road = S::Vehicle::getRoadID(id);
-    const std::string lane = S::Vehicle::getLaneID(id);
-    bool off = !road.empty() && road[0] != ':' && !lane.empty() &&
+    const std::string road = S::Vehicle::getRoadID(id);  // one call per car and step while on plan
+    bool off = !road.empty() && road[0] != ':' &&
                std::find(c.plan_edges.begin(), c.plan_edges.end(), road) == c.plan_edges.end();
     if (off) {
-      double d = std::fmod(std::fabs(S::Vehicle::getAngle(id) - S::Lane::getAngle(lane, S::Vehicle::getLanePosition(id))), 360.0);
+      const std::string lane = S::Vehicle::getLaneID(id);
+      double d = lane.empty() ? 180.0
+                              : std::fmod(std::fabs(S::Vehicle::getAngle(id) - S::Lane::getAngle(lane, S::Vehicle::getLanePosition(id))), 360.0);
       off = std::min(d, 360.0 - d) < 60.0;
     }
     c.off_plan_run = off ? c.off_plan_run + 1 : 0;
