@@ -774,10 +774,11 @@ pub fn capi_target(data: &[u8]) {
                     max_id = 0;
                     render_only = b.u8() % 4 == 0;
                     if render_only {
-                        let names = match b.u8() % 4 {
+                        let names = match b.u8() % 5 {
                             0 => CString::new("").unwrap(),
                             1 => CString::new("ego,lidar").unwrap(),
                             2 => CString::new("ego, waypoint ,drivable_area").unwrap(),
+                            3 => CString::new("lane_centres,ego,lane_boundaries").unwrap(),
                             _ => CString::new("drivable_area,lane_boundaries,other_agents,agent_fronts,ego,waypoint,light_red,light_yellow,light_green").unwrap(),
                         };
                         let side = |b: &mut Bytes| if b.u8() % 8 == 0 { b.u32() } else { 1 + b.u8() as u32 % 64 };
