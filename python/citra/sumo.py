@@ -118,6 +118,7 @@ class Stats:
     retaken: int = 0
     removed_by_sumo: int = 0
     rerouted: int = 0
+    missed_turns: int = 0
     waypoints_skipped: int = 0
     steps: int = 0
     model_steps: int = 0
@@ -179,10 +180,19 @@ def _link(link):
     return link.approachedLane, link.approachedInternal
 
 
-def plan_route(conn, veh: str, spacing: float, stop=None):
+# sumo/route.hpp's kStopDecel and kStopRoom: the deceleration the speed limits
+# before a stop allow for, and the room left before the stop (see there).
+STOP_DECEL = 2.0
+STOP_ROOM = 3.0
+
+
+def plan_route(conn, veh: str, spacing: float, stop=None, half_length: float = 2.5, radius: float = 2.0):
     """Waypoints (x, y, speed limit) along `veh`'s route from where it is, to
-    1 m before its end or to `stop` (lane, endPos); and whether it ends at the stop.
-    The C++ component's sumo/route.hpp, line for line."""
+    1 m before its end or towards `stop` (lane, endPos), ending
+    `half_length + radius + STOP_ROOM` before the stop with speed limits that
+    allow braking at STOP_DECEL to it; and whether it ends at the stop; and
+    the route's edges the points run along. The C++ component's
+    sumo/route.hpp, line for line."""
     route = list(conn.vehicle.getRoute(veh))
     idx = max(0, conn.vehicle.getRouteIndex(veh))
     lane = conn.vehicle.getLaneID(veh)
@@ -193,6 +203,7 @@ def plan_route(conn, veh: str, spacing: float, stop=None):
             idx += 1
     stop_edge = conn.lane.getEdgeID(stop.lane) if stop is not None and stop.lane else ""
     dense: list[tuple[float, float, float]] = []
+    edges: list[str] = []
 
     def append(ln, frm, to=1e18):
         limit = conn.lane.getMaxSpeed(ln)
@@ -213,6 +224,7 @@ def plan_route(conn, veh: str, spacing: float, stop=None):
     at_stop = False
     for k in range(idx, len(route)):
         edge = route[k]
+        edges.append(edge)
         if not lane or conn.lane.getEdgeID(lane) != edge:
             lane, pos = f"{edge}_0", 0.0
         if edge == stop_edge and stop.endPos >= pos:
@@ -248,9 +260,11 @@ def plan_route(conn, veh: str, spacing: float, stop=None):
             via, guard = nxt, guard + 1
         lane, pos = to, 0.0
     if len(dense) < 2:
-        return [], False
+        return [], False, edges
     total = sum(math.dist(dense[i][:2], dense[i - 1][:2]) for i in range(1, len(dense)))
-    end = total - 1.0
+    end = total - (half_length + radius + STOP_ROOM if at_stop else 1.0)
+    if end <= 0:
+        return [], at_stop, edges  # already (nearly) there: nothing to follow
     out, nxt, s = [], min(spacing, end), 0.0
     for i in range(1, len(dense)):
         if nxt > end + 1e-9:
@@ -259,10 +273,12 @@ def plan_route(conn, veh: str, spacing: float, stop=None):
         seg = math.hypot(x1 - x0, y1 - y0)
         while seg > 0 and nxt <= s + seg and nxt <= end + 1e-9:
             u = (nxt - s) / seg
+            if at_stop:
+                lim = min(lim, math.sqrt(2.0 * STOP_DECEL * max(0.0, total - nxt - half_length)))
             out.append((x0 + u * (x1 - x0), y0 + u * (y1 - y0), lim))
             nxt = end + 1 if nxt >= end else min(nxt + spacing, end)
         s += seg
-    return out, at_stop
+    return out, at_stop, edges
 
 
 @dataclasses.dataclass
@@ -272,6 +288,8 @@ class _Car:
     driven: bool = False
     ever_driven: bool = False
     wps: list = dataclasses.field(default_factory=list)
+    plan_edges: list = dataclasses.field(default_factory=list)
+    off_plan_run: int = 0
     ends_at_stop: bool = False
     stop_key: str = ""
     wp_base: int = 0
@@ -470,12 +488,38 @@ class CoSim:
         stops = self.conn.vehicle.getStops(vid, 1)
         stop = stops[0] if stops else None
         c.stop_key = f"{stop.lane}@{stop.endPos}" if stop else ""
-        wps, at_stop = plan_route(self.conn, vid, self.spacing, stop)
+        wps, at_stop, edges = plan_route(self.conn, vid, self.spacing, stop, 0.5 * c.length,
+                                         self.scene.step_rules.waypoint_radius)
+        c.ends_at_stop = at_stop
         if len(wps) < 2:
             return False
-        c.wps, c.ends_at_stop, c.wp_base, c.wp_shown = wps, at_stop, 0, -1
+        c.wps, c.plan_edges, c.off_plan_run, c.wp_base, c.wp_shown = wps, edges, 0, 0, -1
         self.scene.set_waypoints(c.agent, [(x, y) for x, y, _ in wps])
         return True
+
+    def _missed_turn(self, vid, c) -> bool:
+        """A second along an edge the plan does not run on, heading along it (CoSim::Impl::missed_turn)."""
+        v = self.conn.vehicle
+        road = v.getRoadID(vid)
+        off = bool(road) and not road.startswith(":") and road not in c.plan_edges
+        if off:
+            lane = v.getLaneID(vid)
+            d = abs(v.getAngle(vid) - self.conn.lane.getAngle(lane, v.getLanePosition(vid))) % 360.0 if lane else 180.0
+            off = min(d, 360.0 - d) < 60.0
+        c.off_plan_run = c.off_plan_run + 1 if off else 0
+        return c.off_plan_run >= max(1, round(1.0 / self.dt_sumo))
+
+    def _replan_from_here(self, vid, c) -> bool:
+        """A route from the car's edge to its destination, and waypoints along it; False: none."""
+        self.stats.missed_turns += 1
+        if not c.destination:
+            return False
+        try:
+            self.conn.vehicle.changeTarget(vid, c.destination)
+        except Exception:  # noqa: BLE001 - no way from here: SUMO drives it to the end of the route it has
+            return False
+        c.route_seen = tuple(self.conn.vehicle.getRoute(vid))  # our change, not a reroute to follow
+        return self._plan(vid, c)
 
     def _drive(self, vid, c) -> bool:
         v = self.conn.vehicle
@@ -588,12 +632,15 @@ class CoSim:
                     c.destination = r[-1] if r else ""
                     if not self._plan(vid, c):
                         c.route_seen = r
-                        self._give_back(vid, c, HandBack.ROUTE_END)
+                        self._give_back(vid, c, HandBack.STOP if c.ends_at_stop else HandBack.ROUTE_END)
                         continue
                 c.route_seen = r
             stops = v.getStops(vid, 1)
             key = f"{stops[0].lane}@{stops[0].endPos}" if stops else ""
             if key != c.stop_key and not self._plan(vid, c):
+                self._give_back(vid, c, HandBack.STOP if c.ends_at_stop else HandBack.ROUTE_END)
+                continue
+            if self._missed_turn(vid, c) and not self._replan_from_here(vid, c):
                 self._give_back(vid, c, HandBack.ROUTE_END)
         if self._host_ids:
             self.scene.set_agent_states(self._host_ids, self._host_states)
@@ -654,6 +701,12 @@ class CoSim:
             if not c.driven:
                 continue
             cur = c.wp_base + r.waypoints_reached
+            # The last waypoint passed within the skip radius without being reached counts as reached.
+            if cur + 1 == len(c.wps) and cur > 0:
+                (ax, ay, _), (bx, by, _) = c.wps[cur - 1], c.wps[cur]
+                ex, ey = r.state.x - bx, r.state.y - by
+                if ex * (bx - ax) + ey * (by - ay) > 0 and math.hypot(ex, ey) < self.skip_radius:
+                    cur += 1
             if cur >= len(c.wps):
                 if not c.ends_at_stop:
                     self.stats.citra_reached_end += 1
