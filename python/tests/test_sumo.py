@@ -59,7 +59,11 @@ def test_cosim_over_traci(scenario):
         backs = []
         sim.on_hand_back = lambda vid, why: backs.append((vid, why))
         taken = None
-        for i in range(400):
+        # Until a driven car has reached its route's end (the trips are 150 m or more; 40 s of
+        # insertions): a few hundred steps, at most 1500.
+        for i in range(1500):
+            if i >= 400 and sim.stats.citra_reached_end > 0:
+                break
             sim.step()
             for vid in sim.driven():
                 assert conn.vehicle.getParameter(vid, "citra.controlled") == "1"
