@@ -442,8 +442,8 @@ impl Scene {
     /// [`RasterSpec::sure_radius`], all of them surely in the image) gets
     /// only those: they are nearer than any box outside, so the renderer
     /// draws the same nearest MAX_DRAWN_AGENTS of them as of everything in
-    /// reach (and breaks ties the same way: the grid visits them in the same
-    /// order), without testing the thousands of boxes a crowd puts in reach.
+    /// reach (ties are broken by the boxes themselves, not their order),
+    /// without testing the thousands of boxes a crowd puts in reach.
     fn gather_near(&self, near: &Near, ego: u64, out: &mut Vec<OrientedBox>) {
         out.clear();
         let Some(e) = self.agents.get(&ego) else { return };
