@@ -4,7 +4,7 @@ use crate::geometry::{Aabb, OrientedBox, Vec2};
 use crate::map::{LightState, Map};
 use crate::render::coverage::Plane;
 use crate::render::spec::{Channel, RasterSpec};
-use crate::render::tiles::{TileCache, TileStyle, TileWindow};
+use crate::render::tiles::{PixelGrid, TileCache, TileStyle};
 
 /// Stop lines are drawn as bars this thick (metres) across the lane.
 pub const STOP_LINE_THICKNESS_M: f64 = 1.0;
@@ -162,36 +162,34 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
             plane!(k).fill_convex(&frame.quad([s.a - across, s.b - across, s.b + across, s.a + across]), 1.0);
         }
     }
-    let style = TileStyle::for_birdview(spec.meters_per_pixel);
+    let style = TileStyle::for_birdview(spec);
     if static_planes.iter().any(|p| p.is_some()) {
-        sample_static(spec, &frame, input.map, input.tiles, style, &view, out, static_planes);
+        sample_static(spec, &frame, input.map, input.tiles, style, out, static_planes);
     }
     if let Some(c) = centres_plane {
         // The centre lines live in tiles of their own (low byte), resampled the same way.
-        sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), &view, out, [Some(c), None]);
+        sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), out, [Some(c), None]);
     }
 }
 
 /// Resamples the map tiles of `style` under every pixel centre: their low
 /// layer into plane `planes[0]`, their high layer into `planes[1]`.
-#[allow(clippy::too_many_arguments)]
-fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCache, style: TileStyle, view: &Aabb, out: &mut [f32], planes: [Option<usize>; 2]) {
-    let Some(window) = TileWindow::new(map, tiles, style, view) else {
-        // Nothing of the map in view: the static planes are empty.
-        for b in planes.iter().flatten() {
-            crate::render::simd::clear(&mut out[*b..*b + spec.plane_len()]);
-        }
-        return;
-    };
+fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCache, style: TileStyle, out: &mut [f32], planes: [Option<usize>; 2]) {
     let mpp = spec.meters_per_pixel;
     let (w, h) = (spec.width as usize, spec.height as usize);
     // World position of pixel (0, 0)'s centre, and the steps along a row and down a column.
     let l0 = (frame.ego_col - 0.5) * mpp;
     let f0 = (frame.ego_row - 0.5) * mpp;
     let start = frame.center + frame.forward * f0 + frame.left * l0;
-    let step_col = frame.left * -mpp;
-    let step_row = frame.forward * -mpp;
-    window.sample_rows(start, step_col, step_row, out, planes[0], planes[1], w, h);
+    match PixelGrid::new(style, start, frame.left * -mpp, frame.forward * -mpp, w, h) {
+        Some(grid) => crate::render::tiles::sample_view(map, tiles, style, &grid, out, planes[0], planes[1]),
+        None => {
+            // An ego at a position no map reaches (beyond 2^40 texels): nothing of a map in view.
+            for b in planes.iter().flatten() {
+                crate::render::simd::clear(&mut out[*b..*b + spec.plane_len()]);
+            }
+        }
+    }
 }
 
 /// The most other agents one view draws: the training data never shows more

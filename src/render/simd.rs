@@ -68,34 +68,29 @@ unsafe fn clear_avx2(data: &mut [f32]) {
     chunks.into_remainder().fill(0.0);
 }
 
-/// Side of a stored tile in texels (the tile plus one shared row and column).
-pub(crate) const STORED: i32 = crate::render::tiles::TILE as i32 + 1;
-
-/// Eight pixels of both static layers from one tile: pixel j's texel
-/// coordinates within the tile are lane j of `lu`, `lv` in 16.16 fixed
-/// point, each in [0, TILE) (the caller checks that the first and last
-/// pixel lie in the tile, so all between do). Writes the drivable layer to
-/// `lo_out` and the boundary layer to `hi_out` when given, exactly as
-/// `TileWindow::sample_row`'s scalar code does.
+/// Eight pixels of both static layers from one tile of `stride` x `stride`
+/// texels: pixel j's texel coordinates within the tile are lane j of `lu`,
+/// `lv` in 16.16 fixed point, each in [0, stride - 1) (the caller checks the
+/// view's corners, so all pixels between are too). Writes the drivable layer
+/// to `lo_out` and the boundary layer to `hi_out` when given, exactly as
+/// `tiles::texel_pair`'s scalar code does.
 ///
 /// # Safety
-/// The CPU must have AVX2; `texels` must hold STORED x STORED texels; the
+/// The CPU must have AVX2; `texels` must hold stride x stride texels; the
 /// coordinates must be as said; each output must point at 8 writable floats.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub(crate) unsafe fn bilinear8(texels: &[u16], lu: __m256i, lv: __m256i, lo_out: Option<*mut f32>, hi_out: Option<*mut f32>) {
-    debug_assert_eq!(texels.len(), (STORED * STORED) as usize);
+pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, lu: __m256i, lv: __m256i, lo_out: Option<*mut f32>, hi_out: Option<*mut f32>) {
     let iu = _mm256_srli_epi32::<16>(lu);
     let iv = _mm256_srli_epi32::<16>(lv);
-    // iv * STORED + iu (STORED = TILE + 1)
-    let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<{ crate::render::tiles::TILE_SHIFT as i32 }>(iv), iv), iu);
+    let idx = _mm256_add_epi32(_mm256_mullo_epi32(iv, stride), iu);
     let base = texels.as_ptr() as *const i32;
     // One 32-bit load per texel row holds texel i (low half) and i + 1 (high
-    // half); the last one read, i + STORED + 1, is the tile's last texel.
+    // half); the last one read, i + stride + 1, is within the tile.
     // SAFETY: every index is within the tile (the caller's promise).
     let g0 = unsafe { _mm256_i32gather_epi32::<2>(base, idx) };
-    let g1 = unsafe { _mm256_i32gather_epi32::<2>(base, _mm256_add_epi32(idx, _mm256_set1_epi32(STORED))) };
+    let g1 = unsafe { _mm256_i32gather_epi32::<2>(base, _mm256_add_epi32(idx, stride)) };
     let ff = _mm256_set1_epi32(0xFF);
     let to_unit = _mm256_set1_ps(1.0 / 255.0);
     let q0l = _mm256_and_si256(g0, ff);

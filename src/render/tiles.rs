@@ -18,12 +18,13 @@ use crate::geometry::{Aabb, Vec2};
 use crate::map::index::BuildCellHasher;
 use crate::map::{BoundaryKind, Map};
 
-/// Tile side in texels (a power of two: texel -> tile is a shift). 512: a
-/// birdview (128 texels square, rotated) then mostly lies in one tile, so
-/// its rows are cut at a tile edge about once in three rows; with 128-texel
-/// tiles every row was cut about twice and the cuts cost 14% of a view's
-/// instructions (83.2 k per view against 71.6 k, Town03, 100 agents). A tile
-/// costs ~14 M instructions to draw (a few ms, once, where a view first goes).
+/// Tile side in texels (a power of two: texel -> tile is a shift): the
+/// world-aligned grid the tiles are laid on. Each tile is stored with an
+/// apron beyond this core (see [`TileStyle::apron`]), wide enough that every
+/// birdview whose first texel lies in the core lies in the stored tile
+/// whole: a view samples one tile, its rows are never cut at a tile edge.
+/// (Cut rows cost 14% of a view's instructions with 512-texel tiles that
+/// shared one texel row and column with their neighbours, 30% with 128.)
 pub const TILE_SHIFT: u32 = 9;
 pub const TILE: usize = 1 << TILE_SHIFT;
 /// Texels per birdview pixel along each axis: bilinear sampling of a 2x
@@ -32,19 +33,18 @@ pub const SUPERSAMPLE: f64 = 2.0;
 /// Painted dashes: 3 m of paint, 3 m gap.
 const DASH_ON_M: f32 = 3.0;
 const DASH_OFF_M: f32 = 3.0;
-/// Above this many tiles (513 x 513 x 2 bytes, ~514 KiB each: 132 MiB in
-/// all) the cache is emptied and refilled on demand, bounding memory on huge
-/// maps.
-const MAX_TILES: usize = 256;
+/// Above this many bytes of texels (about 140 tiles of the standard
+/// birdview's 693 x 693 texels) or this many tiles (empty ones hold no
+/// texels) the cache is emptied and refilled on demand, bounding memory on
+/// huge maps.
+const MAX_CACHED_BYTES: usize = 132 << 20;
+const MAX_CACHED_TILES: usize = 4096;
 
-/// Stored tile side: one extra texel row and column (the neighbour's first)
-/// so that every bilinear footprint lies within one tile.
-const STORED: usize = TILE + 1;
-
-/// Two 8-bit layers per texel packed in a u16, STORED x STORED texels: for
-/// [`TileLayers::Map`] the drivable area in the low byte and the lane
-/// boundaries in the high byte, for [`TileLayers::LaneCentres`] the centre
-/// lines in the low byte.
+/// Two 8-bit layers per texel packed in a u16, `style.stored()` texels
+/// square: for [`TileLayers::Map`] the drivable area in the low byte and the
+/// lane boundaries in the high byte, for [`TileLayers::LaneCentres`] the
+/// centre lines in the low byte. Texel (u, v) of tile (i, j) is the map's
+/// texel (i TILE + u, j TILE + v).
 #[derive(Debug)]
 pub struct Tile {
     /// Empty for a tile with nothing drawn (most of a large map's bounding box).
@@ -56,6 +56,7 @@ struct TileKey {
     texel_bits: u64,
     line_bits: u64,
     layers: TileLayers,
+    apron: usize,
     i: i64,
     j: i64,
 }
@@ -65,7 +66,14 @@ struct TileKey {
 /// [`TileCache::for_map`]).
 #[derive(Debug, Default)]
 pub struct TileCache {
-    tiles: RwLock<HashMap<TileKey, Arc<Tile>, BuildCellHasher>>,
+    tiles: RwLock<Tiles>,
+}
+
+#[derive(Debug, Default)]
+struct Tiles {
+    by_key: HashMap<TileKey, Arc<Tile>, BuildCellHasher>,
+    /// Bytes of texels held.
+    bytes: usize,
 }
 
 /// The shared cache of every map that a scene has rendered: one entry per
@@ -87,7 +95,7 @@ pub enum TileLayers {
     LaneCentres,
 }
 
-/// Texel size, line width and layers of one raster resolution.
+/// Texel size, line width, layers and apron of one raster.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TileStyle {
     /// Metres per texel.
@@ -95,18 +103,34 @@ pub struct TileStyle {
     /// Line width (lane boundaries, centre lines), metres.
     pub line_width: f64,
     pub layers: TileLayers,
+    /// Texels stored beyond the core on the high side of each axis: the
+    /// extent of a view's texel footprint along an axis, and one more for
+    /// the bilinear neighbour.
+    pub apron: usize,
 }
 
 impl TileStyle {
-    /// The style for birdviews of `meters_per_pixel`: lines one pixel wide,
-    /// so that they survive downsampling.
-    pub fn for_birdview(meters_per_pixel: f64) -> TileStyle {
-        TileStyle { texel: meters_per_pixel / SUPERSAMPLE, line_width: meters_per_pixel, layers: TileLayers::Map }
+    /// The style for birdviews of `spec`: texels of half a pixel, lines one
+    /// pixel wide (so that they survive downsampling), an apron that holds
+    /// the view at any heading. Pixel centres span (w - 1, h - 1) pixels;
+    /// rotated, their extent along a map axis is at most
+    /// hypot(w - 1, h - 1) pixels, SUPERSAMPLE texels each (the fixed-point
+    /// steps may round up by 1/65536 texel per pixel: the + 2 covers it and
+    /// the bilinear neighbour).
+    pub fn for_birdview(spec: &crate::render::spec::RasterSpec) -> TileStyle {
+        let (w, h) = (spec.width as f64, spec.height as f64);
+        let extent = (w - 1.0).max(0.0).hypot((h - 1.0).max(0.0)) * SUPERSAMPLE;
+        TileStyle { texel: spec.meters_per_pixel / SUPERSAMPLE, line_width: spec.meters_per_pixel, layers: TileLayers::Map, apron: extent.ceil() as usize + 2 }
     }
 
-    /// The same resolution's lane-centre tiles.
+    /// The same raster's lane-centre tiles.
     pub fn lane_centres(self) -> TileStyle {
         TileStyle { layers: TileLayers::LaneCentres, ..self }
+    }
+
+    /// Side of a stored tile in texels: the core and the apron.
+    pub fn stored(&self) -> usize {
+        TILE + self.apron
     }
 }
 
@@ -134,21 +158,28 @@ impl TileCache {
 
     /// The tile (i, j) at `style` of `map`, rendering it if needed.
     pub fn get(&self, map: &Map, style: TileStyle, i: i64, j: i64) -> Arc<Tile> {
-        let key = TileKey { texel_bits: style.texel.to_bits(), line_bits: style.line_width.to_bits(), layers: style.layers, i, j };
-        if let Some(t) = self.tiles.read().unwrap_or_else(|e| e.into_inner()).get(&key) {
+        let key = TileKey { texel_bits: style.texel.to_bits(), line_bits: style.line_width.to_bits(), layers: style.layers, apron: style.apron, i, j };
+        if let Some(t) = self.tiles.read().unwrap_or_else(|e| e.into_inner()).by_key.get(&key) {
             return t.clone();
         }
         let tile = Arc::new(render_tile(map, style, i, j));
+        let bytes = tile.texels.len() * 2;
         let mut w = self.tiles.write().unwrap_or_else(|e| e.into_inner());
-        if w.len() >= MAX_TILES {
-            w.clear();
+        if let Some(t) = w.by_key.get(&key) {
+            return t.clone(); // drawn by another thread meanwhile
         }
-        w.entry(key).or_insert(tile).clone()
+        if w.by_key.len() >= MAX_CACHED_TILES || w.bytes + bytes > MAX_CACHED_BYTES {
+            w.by_key.clear();
+            w.bytes = 0;
+        }
+        w.bytes += bytes;
+        w.by_key.insert(key, tile.clone());
+        tile
     }
 
     /// Tiles held (all resolutions).
     pub fn len(&self) -> usize {
-        self.tiles.read().unwrap_or_else(|e| e.into_inner()).len()
+        self.tiles.read().unwrap_or_else(|e| e.into_inner()).by_key.len()
     }
 
     /// Whether no tile is held.
@@ -157,9 +188,10 @@ impl TileCache {
     }
 }
 
+/// The world area of tile (i, j)'s stored texels, its apron included.
 fn tile_area(style: TileStyle, i: i64, j: i64) -> Aabb {
-    let side = TILE as f64 * style.texel;
-    let min = Vec2::new(i as f64 * side, j as f64 * side);
+    let min = Vec2::new(i as f64 * TILE as f64 * style.texel, j as f64 * TILE as f64 * style.texel);
+    let side = style.stored() as f64 * style.texel;
     Aabb { min, max: Vec2::new(min.x + side, min.y + side) }
 }
 
@@ -212,9 +244,10 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
     if !any && lines.is_empty() {
         return Tile { texels: Vec::new() };
     }
-    let mut texels = vec![0u16; STORED * STORED];
+    let stored = style.stored();
+    let mut texels = vec![0u16; stored * stored];
     if let (true, Some(path)) = (any, drivable.finish()) {
-        if let Some(mut mask) = Mask::new(STORED as u32, STORED as u32) {
+        if let Some(mut mask) = Mask::new(stored as u32, stored as u32) {
             mask.fill_path(&path, FillRule::Winding, true, Transform::identity());
             for (t, m) in texels.iter_mut().zip(mask.data()) {
                 *t |= *m as u16;
@@ -222,7 +255,7 @@ fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
         }
     }
     if !lines.is_empty() {
-        if let Some(mut mask) = Mask::new(STORED as u32, STORED as u32) {
+        if let Some(mut mask) = Mask::new(stored as u32, stored as u32) {
             let stroke = Stroke { width: (style.line_width / style.texel) as f32, ..Stroke::default() };
             let per_m = (1.0 / style.texel) as f32;
             for (path, kind) in &lines {
@@ -264,7 +297,8 @@ fn render_centre_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
     }
     let stroke = Stroke { width: (style.line_width / style.texel) as f32, ..Stroke::default() };
     let outline = if any { pb.finish().and_then(|path| path.stroke(&stroke, 1.0)) } else { None };
-    let (Some(outline), Some(mut mask)) = (outline, Mask::new(STORED as u32, STORED as u32)) else {
+    let stored = style.stored() as u32;
+    let (Some(outline), Some(mut mask)) = (outline, Mask::new(stored, stored)) else {
         return Tile { texels: Vec::new() };
     };
     mask.fill_path(&outline, FillRule::Winding, true, Transform::identity());
@@ -280,302 +314,245 @@ fn signed_area(poly: &[Vec2]) -> f64 {
     (0..n).map(|k| poly[k].cross(poly[(k + 1) % n])).sum::<f64>() * 0.5
 }
 
-/// The tiles around one view, fetched once, for fast per-pixel lookups.
-pub struct TileWindow {
-    style: TileStyle,
-    i0: i64,
-    j0: i64,
-    cols: i64,
-    rows: i64,
-    tiles: Vec<Arc<Tile>>,
-}
-
-/// Views wider than this many tiles per side sample nothing (an absurd
-/// raster spec or an agent at 1e9 m must not render the world).
-const MAX_WINDOW_TILES: i64 = 16;
-
-impl TileWindow {
-    /// The tiles of `map` (from `cache`, drawn there if needed) that `area` touches.
-    pub fn new(map: &Map, cache: &TileCache, style: TileStyle, area: &Aabb) -> Option<TileWindow> {
-        let side = TILE as f64 * style.texel;
-        if !(area.min.is_finite() && area.max.is_finite()) || !area.intersects(&map.bounds.expanded(side)) {
-            return None;
-        }
-        let i0 = (area.min.x / side).floor() as i64;
-        let j0 = (area.min.y / side).floor() as i64;
-        let i1 = (area.max.x / side).floor() as i64;
-        let j1 = (area.max.y / side).floor() as i64;
-        let (cols, rows) = (i1 - i0 + 1, j1 - j0 + 1);
-        if cols > MAX_WINDOW_TILES || rows > MAX_WINDOW_TILES {
-            return None;
-        }
-        let mut tiles = Vec::with_capacity((cols * rows) as usize);
-        for j in j0..=j1 {
-            for i in i0..=i1 {
-                tiles.push(cache.get(map, style, i, j));
-            }
-        }
-        Some(TileWindow { style, i0, j0, cols, rows, tiles })
-    }
-
-    /// The texels of the tile holding global texel (u, v), or None outside
-    /// the window or for an empty tile.
-    #[inline]
-    fn tile_at(&self, u: i64, v: i64) -> Option<&[u16]> {
-        let ti = (u >> TILE_SHIFT) - self.i0;
-        let tj = (v >> TILE_SHIFT) - self.j0;
-        if ti < 0 || tj < 0 || ti >= self.cols || tj >= self.rows {
-            return None;
-        }
-        let t = &self.tiles[(tj * self.cols + ti) as usize].texels;
-        if t.is_empty() {
-            None
-        } else {
-            Some(t)
-        }
-    }
-
-    /// Samples both layers along a row of pixels: starts at world point
-    /// `start`, moves by `step` per pixel, and writes pixel k of the drivable
-    /// and boundary layers to `out[drivable_at + k]` and `out[lines_at + k]`
-    /// (each only when given). [`TileWindow::sample_rows`] for one row.
-    pub fn sample_row(&self, start: Vec2, step: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize) {
-        self.sample_rows(start, step, Vec2::default(), out, drivable_at, lines_at, len, 1);
-    }
-
-    /// Samples `rows` rows of `len` pixels: row r starts at
-    /// `start + step_row * r` and moves by `step` per pixel, and its pixel k
-    /// goes to `out[drivable_at + r len + k]` and `out[lines_at + r len + k]`
-    /// (each plane only when given).
-    ///
-    /// Fixed-point texel coordinates (16 fractional bits) keep the inner loop
-    /// free of divisions and float rounding calls; pixel k of a row sits at
-    /// exactly `u0 + k du`, so the AVX2 path (eight pixels of one tile at a
-    /// time, [`crate::render::simd`]) and the scalar path give the same
-    /// pixels, bit for bit.
-    #[allow(clippy::too_many_arguments)]
-    pub fn sample_rows(&self, start: Vec2, step: Vec2, step_row: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize, rows: usize) {
-        let Some(n) = len.checked_mul(rows) else { panic!("sample_rows size") };
-        for at in [drivable_at, lines_at].into_iter().flatten() {
-            assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_rows output range");
-        }
-        #[cfg(target_arch = "x86_64")]
-        if crate::render::simd::avx2() && len >= 8 && self.fixed_row(start, step).fits_lanes() && self.fixed_row(start + step_row * rows as f64, step).fits_lanes() {
-            let rows_at = RowsAt { start, step, step_row, drivable_at, lines_at, len, rows };
-            // SAFETY: AVX2 is there; the output ranges were checked above.
-            unsafe {
-                match (drivable_at.is_some(), lines_at.is_some()) {
-                    (true, true) => self.sample_rows_avx2::<true, true>(rows_at, out),
-                    (true, false) => self.sample_rows_avx2::<true, false>(rows_at, out),
-                    (false, true) => self.sample_rows_avx2::<false, true>(rows_at, out),
-                    (false, false) => {}
-                }
-            }
-            return;
-        }
-        self.sample_rows_scalar(start, step, step_row, out, drivable_at, lines_at, len, rows);
-    }
-
-    /// The scalar path alone (tests compare it with [`TileWindow::sample_rows`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn sample_rows_scalar(&self, start: Vec2, step: Vec2, step_row: Vec2, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, len: usize, rows: usize) {
-        for r in 0..rows {
-            let row = self.fixed_row(start + step_row * r as f64, step);
-            let at = |p: Option<usize>| p.map(|b| b + r * len);
-            self.sample_scalar(row, out, at(drivable_at), at(lines_at), 0, len);
-        }
-    }
-
-    fn fixed_row(&self, start: Vec2, step: Vec2) -> FixedRow {
-        let inv = 1.0 / self.style.texel;
-        FixedRow {
-            u0: round_i64((start.x * inv - 0.5) * FRAC),
-            v0: round_i64((start.y * inv - 0.5) * FRAC),
-            du: round_i64(step.x * inv * FRAC),
-            dv: round_i64(step.y * inv * FRAC),
-        }
-    }
-
-    /// Pixels k0..k1 of the row, one at a time.
-    fn sample_scalar(&self, row: FixedRow, out: &mut [f32], drivable_at: Option<usize>, lines_at: Option<usize>, k0: usize, k1: usize) {
-        const TO_UNIT: f32 = 1.0 / 255.0;
-        let mut u = row.u0.wrapping_add((k0 as i64).wrapping_mul(row.du));
-        let mut v = row.v0.wrapping_add((k0 as i64).wrapping_mul(row.dv));
-        // Consecutive pixels mostly stay in one tile: look it up only on change.
-        let mask = TILE as i64 - 1;
-        let mut cur_tile = (i64::MIN, i64::MIN);
-        let mut cur: Option<&[u16]> = None;
-        for k in k0..k1 {
-            let (iu, iv) = (u >> 16, v >> 16);
-            let key = (iu >> TILE_SHIFT, iv >> TILE_SHIFT);
-            if key != cur_tile {
-                cur_tile = key;
-                cur = self.tile_at(iu, iv);
-            }
-            let (a, b) = match cur {
-                None => (0.0, 0.0),
-                Some(t) => {
-                    let i = (iv & mask) as usize * STORED + (iu & mask) as usize;
-                    let q = [t[i], t[i + 1], t[i + STORED], t[i + STORED + 1]];
-                    if q[0] == q[1] && q[0] == q[2] && q[0] == q[3] {
-                        // Inside a uniform region (most of any view): no blending.
-                        ((q[0] & 0xFF) as f32 * TO_UNIT, (q[0] >> 8) as f32 * TO_UNIT)
-                    } else {
-                        let ax = (u & 0xFFFF) as f32 * (1.0 / FRAC as f32);
-                        let ay = (v & 0xFFFF) as f32 * (1.0 / FRAC as f32);
-                        let w = [(1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay];
-                        let mut lo = 0.0;
-                        let mut hi = 0.0;
-                        for j in 0..4 {
-                            lo += (q[j] & 0xFF) as f32 * w[j];
-                            hi += (q[j] >> 8) as f32 * w[j];
-                        }
-                        // Float rounding of the weights can land a hair above 1.
-                        ((lo * TO_UNIT).min(1.0), (hi * TO_UNIT).min(1.0))
-                    }
-                }
-            };
-            if let Some(d) = drivable_at {
-                out[d + k] = a;
-            }
-            if let Some(l) = lines_at {
-                out[l + k] = b;
-            }
-            u = u.wrapping_add(row.du);
-            v = v.wrapping_add(row.dv);
-        }
-    }
-
-    /// Each row is cut where it crosses a tile edge (tile indices are
-    /// monotone along a row, so the crossings follow from one division per
-    /// axis); each piece goes through the AVX2 kernel eight pixels at a
-    /// time with no checks between, its tile-local coordinates advancing as
-    /// vectors. A piece's last block ends at the piece's end, redoing a few
-    /// pixels (the same values again); pieces under eight pixels (a row
-    /// passing a tile corner) take the scalar path. `LO`/`HI`: whether the
-    /// drivable / boundary plane is wanted.
-    ///
-    /// # Safety
-    /// AVX2 must be there; `at + len rows <= out.len()` for each given output;
-    /// `len >= 8`; every row's fixed-point coordinates `fits_lanes`.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn sample_rows_avx2<const LO: bool, const HI: bool>(&self, at: RowsAt, out: &mut [f32]) {
-        use crate::render::simd;
-        use std::arch::x86_64::*;
-        const TILE_FIXED: u32 = 16 + TILE_SHIFT; // fixed point -> tile index
-        let len = at.len;
-        let first = self.fixed_row(at.start, at.step);
-        let (du, dv) = (first.du, first.dv); // the same for every row
-        // SAFETY (here and below): AVX2 is there (the caller's promise).
-        let (lane_du, lane_dv) = unsafe { (simd::lanes(du as i32), simd::lanes(dv as i32)) };
-        let (step_u8, step_v8) = (_mm256_set1_epi32((8 * du) as i32), _mm256_set1_epi32((8 * dv) as i32));
-        let base = out.as_mut_ptr();
-        // The first pixel after k (at fixed-point a + k d) whose tile index
-        // along this axis differs from pixel k's, or usize::MAX.
-        let next_edge = |a: i64, d: i64, k: usize| -> usize {
-            let p = a + k as i64 * d;
-            let t = p >> TILE_FIXED;
-            let m = match d.signum() {
-                1 => (((t + 1) << TILE_FIXED) - a + d - 1) / d, // first k' with a + k' d >= next tile
-                -1 => (a - (t << TILE_FIXED)) / -d + 1,         // first k' with a + k' d < this tile
-                _ => return usize::MAX,
-            };
-            m.clamp(k as i64 + 1, i64::MAX) as usize
-        };
-        for r in 0..at.rows {
-            let row = self.fixed_row(at.start + at.step_row * r as f64, at.step);
-            let (d_at, l_at) = (at.drivable_at.map(|b| b + r * len), at.lines_at.map(|b| b + r * len));
-            let (d0, l0) = (d_at.unwrap_or(0), l_at.unwrap_or(0));
-            let mut k = 0;
-            while k < len {
-                let end = next_edge(row.u0, du, k).min(next_edge(row.v0, dv, k)).min(len);
-                if end - k < 8 {
-                    // Under eight pixels in this tile (a row passing near a tile
-                    // corner, or a row's short end): the scalar path.
-                    self.sample_scalar(row, out, d_at, l_at, k, end);
-                    k = end;
-                    continue;
-                }
-                // Pixels k..end lie in one tile; blocks start at k, and the last
-                // one ends at `end` (moved back over pixels done already: they
-                // get the same values again).
-                let (ua, va) = (row.u0 + k as i64 * du, row.v0 + k as i64 * dv);
-                let (org_u, org_v) = ((ua >> TILE_FIXED) << TILE_FIXED, (va >> TILE_FIXED) << TILE_FIXED);
-                let cur = self.tile_at(ua >> 16, va >> 16);
-                let (lu0, lv0) = ((ua - org_u) as i32, (va - org_v) as i32);
-                let mut lu = _mm256_add_epi32(_mm256_set1_epi32(lu0), lane_du);
-                let mut lv = _mm256_add_epi32(_mm256_set1_epi32(lv0), lane_dv);
-                let mut lo = base.wrapping_add(d0 + k);
-                let mut hi = base.wrapping_add(l0 + k);
-                let blocks = (end - k) / 8;
-                // SAFETY of every block below: its eight pixels lie in this tile
-                // (k <= first, last < end) and in the row: 8 floats at lo and hi.
-                let one = |lu: __m256i, lv: __m256i, lo: *mut f32, hi: *mut f32| match cur {
-                    Some(t) => unsafe { simd::bilinear8(t, lu, lv, LO.then_some(lo), HI.then_some(hi)) },
-                    None => unsafe {
-                        let z = _mm256_setzero_ps();
-                        if LO {
-                            _mm256_storeu_ps(lo, z);
-                        }
-                        if HI {
-                            _mm256_storeu_ps(hi, z);
-                        }
-                    },
-                };
-                for _ in 0..blocks {
-                    one(lu, lv, lo, hi);
-                    lu = _mm256_add_epi32(lu, step_u8);
-                    lv = _mm256_add_epi32(lv, step_v8);
-                    lo = lo.wrapping_add(8);
-                    hi = hi.wrapping_add(8);
-                }
-                if (end - k) % 8 != 0 {
-                    // The last block, ending at `end`.
-                    let back = (end - 8 - k) as i32;
-                    let lu = _mm256_add_epi32(_mm256_set1_epi32(lu0 + back * du as i32), lane_du);
-                    let lv = _mm256_add_epi32(_mm256_set1_epi32(lv0 + back * dv as i32), lane_dv);
-                    one(lu, lv, base.wrapping_add(d0 + end - 8), base.wrapping_add(l0 + end - 8));
-                }
-                k = end;
-            }
-        }
-    }
-}
-
-/// The rows [`TileWindow::sample_rows`] samples, and where they go.
-#[derive(Clone, Copy)]
-#[allow(dead_code)]
-struct RowsAt {
-    start: Vec2,
-    step: Vec2,
-    step_row: Vec2,
-    drivable_at: Option<usize>,
-    lines_at: Option<usize>,
-    len: usize,
-    rows: usize,
-}
-
-/// 16.16 fixed-point texel coordinates of a row's first pixel and the step.
-#[derive(Clone, Copy)]
-struct FixedRow {
+/// Where the pixels of a view fall on a style's texel grid, in 16.16 fixed
+/// point (16 fractional bits, so the inner loops need no divisions or float
+/// rounding): pixel k of row r samples at texel coordinates
+/// (u0 + k du + r du_row, v0 + k dv + r dv_row), exactly, in every path.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelGrid {
     u0: i64,
     v0: i64,
     du: i64,
     dv: i64,
+    du_row: i64,
+    dv_row: i64,
+    /// Pixels per row, rows.
+    pub len: usize,
+    pub rows: usize,
 }
 
 const FRAC: f64 = 65536.0;
+/// Fixed point -> tile index.
+const TILE_FIXED: u32 = 16 + TILE_SHIFT;
 
-impl FixedRow {
-    /// Whether eight lanes of steps fit the kernel's 32-bit tile-local
-    /// coordinates and no position of the row comes near overflow (true
-    /// for any sane raster: a birdview pixel is two texels).
-    #[allow(dead_code)]
-    fn fits_lanes(&self) -> bool {
-        const LIM: i64 = 1 << 24;
-        const POS: i64 = 1 << 60;
-        self.du.abs() < LIM && self.dv.abs() < LIM && self.u0.abs() < POS && self.v0.abs() < POS
+impl PixelGrid {
+    /// Row r starts at world point `start + step_row r` and moves by `step`
+    /// per pixel. None for grids no birdview makes: non-finite, steps over
+    /// 256 texels, or positions beyond 2^40 texels.
+    pub fn new(style: TileStyle, start: Vec2, step: Vec2, step_row: Vec2, len: usize, rows: usize) -> Option<PixelGrid> {
+        let inv = 1.0 / style.texel;
+        let fixed = |x: f64| (x.is_finite() && x.abs() < (1u64 << 56) as f64).then(|| round_i64(x * FRAC));
+        let g = PixelGrid {
+            u0: fixed(start.x * inv - 0.5)?,
+            v0: fixed(start.y * inv - 0.5)?,
+            du: fixed(step.x * inv)?,
+            dv: fixed(step.y * inv)?,
+            du_row: fixed(step_row.x * inv)?,
+            dv_row: fixed(step_row.y * inv)?,
+            len,
+            rows,
+        };
+        const STEP: i64 = 256 << 16;
+        const POS: i64 = 1 << 56;
+        let steps_ok = [g.du, g.dv, g.du_row, g.dv_row].iter().all(|d| d.abs() < STEP);
+        (steps_ok && len <= 1 << 16 && rows <= 1 << 16 && g.u0.abs() < POS && g.v0.abs() < POS).then_some(g)
+    }
+
+    /// The smallest and largest fixed-point coordinate a pixel samples along
+    /// one axis (the grid's corners bound it: it is affine in k and r).
+    fn range(a0: i64, d: i64, d_row: i64, len: usize, rows: usize) -> (i64, i64) {
+        let (along, down) = (d * (len.max(1) - 1) as i64, d_row * (rows.max(1) - 1) as i64);
+        (a0 + along.min(0) + down.min(0), a0 + along.max(0) + down.max(0))
+    }
+}
+
+/// Resamples the tiles of `style` under every pixel of `grid`: pixel k of
+/// row r goes to `out[lo_at + r len + k]` (low layer) and
+/// `out[hi_at + r len + k]` (high layer), each plane only when given.
+///
+/// The view's first texel picks the tile (the one whose core holds it);
+/// the style's apron makes the whole view lie in that tile's stored texels,
+/// so a view reads one tile, with no checks per row or pixel, eight pixels
+/// at a time on AVX2 ([`crate::render::simd::bilinear8`]) and one at a time
+/// elsewhere, with the same results. A grid too wide for the apron (not a
+/// birdview of this style) takes a pixel-by-pixel path over every tile it
+/// touches. Outside the map the planes are zero.
+pub fn sample_view(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelGrid, out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>) {
+    sample_view_with(map, cache, style, grid, out, lo_at, hi_at, true);
+}
+
+/// [`sample_view`], on AVX2 only when `allow_simd` (tests compare both).
+#[allow(clippy::too_many_arguments)]
+fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelGrid, out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>, allow_simd: bool) {
+    let n = grid.len.checked_mul(grid.rows).expect("sample_view size");
+    for at in [lo_at, hi_at].into_iter().flatten() {
+        assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_view output range");
+    }
+    let zero = |out: &mut [f32]| {
+        for b in [lo_at, hi_at].into_iter().flatten() {
+            crate::render::simd::clear(&mut out[b..b + n]);
+        }
+    };
+    let (u_lo, u_hi) = PixelGrid::range(grid.u0, grid.du, grid.du_row, grid.len, grid.rows);
+    let (v_lo, v_hi) = PixelGrid::range(grid.v0, grid.dv, grid.dv_row, grid.len, grid.rows);
+    // The texels the view can read, in metres, against the map's extent.
+    let to_m = |f: i64, extra: i64| ((f >> 16) + extra) as f64 * style.texel;
+    let reads = Aabb { min: Vec2::new(to_m(u_lo, 0), to_m(v_lo, 0)), max: Vec2::new(to_m(u_hi, 2), to_m(v_hi, 2)) };
+    if n == 0 || !reads.intersects(&map.bounds) {
+        zero(out);
+        return;
+    }
+    let Some((i, j, local)) = one_tile(style, grid) else {
+        sample_across_tiles(map, cache, style, grid, out, lo_at, hi_at);
+        return;
+    };
+    let tile = cache.get(map, style, i, j);
+    if tile.texels.is_empty() {
+        zero(out);
+        return;
+    }
+    let stride = style.stored();
+    #[cfg(target_arch = "x86_64")]
+    if allow_simd && crate::render::simd::avx2() && grid.len >= 8 {
+        // SAFETY: AVX2 is there; every pixel's footprint lies in the tile
+        // (checked above at the grid's corners); the output ranges were checked.
+        unsafe {
+            match (lo_at, hi_at) {
+                (Some(lo), Some(hi)) => sample_tile_avx2::<true, true>(&tile.texels, stride, &local, out, lo, hi),
+                (Some(lo), None) => sample_tile_avx2::<true, false>(&tile.texels, stride, &local, out, lo, 0),
+                (None, Some(hi)) => sample_tile_avx2::<false, true>(&tile.texels, stride, &local, out, 0, hi),
+                (None, None) => {}
+            }
+        }
+        return;
+    }
+    sample_tile_scalar(&tile.texels, stride, &local, out, lo_at, hi_at, 0, grid.len);
+}
+
+/// The tile whose core holds the grid's first texel, and the grid in that
+/// tile's coordinates, when every pixel's footprint lies in its stored
+/// texels (always, for a birdview of the style: its apron is made for that).
+fn one_tile(style: TileStyle, grid: &PixelGrid) -> Option<(i64, i64, PixelGrid)> {
+    let (u_lo, u_hi) = PixelGrid::range(grid.u0, grid.du, grid.du_row, grid.len, grid.rows);
+    let (v_lo, v_hi) = PixelGrid::range(grid.v0, grid.dv, grid.dv_row, grid.len, grid.rows);
+    let (i, j) = (u_lo >> TILE_FIXED, v_lo >> TILE_FIXED);
+    let (org_u, org_v) = (i << TILE_FIXED, j << TILE_FIXED);
+    let last = style.stored() as i64 - 2; // the largest texel index whose neighbour is stored
+    let fits = ((u_hi - org_u) >> 16) <= last && ((v_hi - org_v) >> 16) <= last;
+    fits.then_some((i, j, PixelGrid { u0: grid.u0 - org_u, v0: grid.v0 - org_v, ..*grid }))
+}
+
+/// Both layers at one pixel: tile-local fixed-point coordinates (u, v), the
+/// footprint texels (u, v) .. (u + 1, v + 1) in the tile.
+#[inline]
+fn texel_pair(t: &[u16], stride: usize, u: i64, v: i64) -> (f32, f32) {
+    const TO_UNIT: f32 = 1.0 / 255.0;
+    let i = (v >> 16) as usize * stride + (u >> 16) as usize;
+    let q = [t[i], t[i + 1], t[i + stride], t[i + stride + 1]];
+    if q[0] == q[1] && q[0] == q[2] && q[0] == q[3] {
+        // Inside a uniform region (most of any view): no blending.
+        return ((q[0] & 0xFF) as f32 * TO_UNIT, (q[0] >> 8) as f32 * TO_UNIT);
+    }
+    let ax = (u & 0xFFFF) as f32 * (1.0 / FRAC as f32);
+    let ay = (v & 0xFFFF) as f32 * (1.0 / FRAC as f32);
+    let w = [(1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay];
+    let mut lo = 0.0;
+    let mut hi = 0.0;
+    for j in 0..4 {
+        lo += (q[j] & 0xFF) as f32 * w[j];
+        hi += (q[j] >> 8) as f32 * w[j];
+    }
+    // Float rounding of the weights can land a hair above 1.
+    ((lo * TO_UNIT).min(1.0), (hi * TO_UNIT).min(1.0))
+}
+
+/// Pixels k0..k1 of every row of a tile-local grid, one at a time.
+#[allow(clippy::too_many_arguments)]
+fn sample_tile_scalar(t: &[u16], stride: usize, g: &PixelGrid, out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>, k0: usize, k1: usize) {
+    for r in 0..g.rows {
+        let (mut u, mut v) = (g.u0 + r as i64 * g.du_row + k0 as i64 * g.du, g.v0 + r as i64 * g.dv_row + k0 as i64 * g.dv);
+        for k in k0..k1 {
+            let (a, b) = texel_pair(t, stride, u, v);
+            if let Some(lo) = lo_at {
+                out[lo + r * g.len + k] = a;
+            }
+            if let Some(hi) = hi_at {
+                out[hi + r * g.len + k] = b;
+            }
+            u += g.du;
+            v += g.dv;
+        }
+    }
+}
+
+/// A grid wider than the style's apron, pixel by pixel: each pixel reads
+/// the tile whose core holds its first texel (fetched on change).
+fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &PixelGrid, out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>) {
+    let stride = style.stored();
+    let mut current: Option<((i64, i64), Arc<Tile>)> = None;
+    for r in 0..g.rows {
+        for k in 0..g.len {
+            let u = g.u0 + r as i64 * g.du_row + k as i64 * g.du;
+            let v = g.v0 + r as i64 * g.dv_row + k as i64 * g.dv;
+            let key = (u >> TILE_FIXED, v >> TILE_FIXED);
+            if current.as_ref().is_none_or(|(at, _)| *at != key) {
+                current = Some((key, cache.get(map, style, key.0, key.1)));
+            }
+            let tile = &current.as_ref().expect("fetched above").1;
+            let (a, b) = if tile.texels.is_empty() { (0.0, 0.0) } else { texel_pair(&tile.texels, stride, u - (key.0 << TILE_FIXED), v - (key.1 << TILE_FIXED)) };
+            if let Some(lo) = lo_at {
+                out[lo + r * g.len + k] = a;
+            }
+            if let Some(hi) = hi_at {
+                out[hi + r * g.len + k] = b;
+            }
+        }
+    }
+}
+
+/// Every row of a tile-local grid through the AVX2 kernel, eight pixels at
+/// a time, the coordinates advancing as vectors; a row's last block ends at
+/// the row's end (moved back over pixels done already: they get the same
+/// values again). `LO`/`HI`: whether the low / high plane is wanted.
+///
+/// # Safety
+/// AVX2 must be there; `g.len >= 8`; every pixel's footprint lies within
+/// the `stride` x `stride` texels; the planes at `lo`, `hi` (those wanted)
+/// hold `g.len * g.rows` floats within `out`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sample_tile_avx2<const LO: bool, const HI: bool>(t: &[u16], stride: usize, g: &PixelGrid, out: &mut [f32], lo: usize, hi: usize) {
+    use crate::render::simd;
+    use std::arch::x86_64::*;
+    let len = g.len;
+    debug_assert!(len >= 8 && t.len() == stride * stride);
+    // Tile-local coordinates are below stride * 65536 < 2^31 (the apron of
+    // a 1024-pixel raster is ~2,900 texels): 32-bit lanes hold them.
+    // SAFETY (here and below): AVX2 is there (the caller's promise).
+    let (lane_du, lane_dv) = unsafe { (simd::lanes(g.du as i32), simd::lanes(g.dv as i32)) };
+    let (step_u8, step_v8) = (_mm256_set1_epi32((8 * g.du) as i32), _mm256_set1_epi32((8 * g.dv) as i32));
+    let stride_v = _mm256_set1_epi32(stride as i32);
+    let base = out.as_mut_ptr();
+    let tail = (len - 8) as i64; // where a row's last block starts
+    for r in 0..g.rows {
+        let (u_r, v_r) = (g.u0 + r as i64 * g.du_row, g.v0 + r as i64 * g.dv_row);
+        let mut lu = _mm256_add_epi32(_mm256_set1_epi32(u_r as i32), lane_du);
+        let mut lv = _mm256_add_epi32(_mm256_set1_epi32(v_r as i32), lane_dv);
+        let (mut lo_p, mut hi_p) = (base.wrapping_add(lo + r * len), base.wrapping_add(hi + r * len));
+        // SAFETY of every block: its pixels lie in the row and in the tile.
+        for _ in 0..len / 8 {
+            unsafe { simd::bilinear8(t, stride_v, lu, lv, LO.then_some(lo_p), HI.then_some(hi_p)) };
+            lu = _mm256_add_epi32(lu, step_u8);
+            lv = _mm256_add_epi32(lv, step_v8);
+            lo_p = lo_p.wrapping_add(8);
+            hi_p = hi_p.wrapping_add(8);
+        }
+        if !len.is_multiple_of(8) {
+            let lu = _mm256_add_epi32(_mm256_set1_epi32((u_r + tail * g.du) as i32), lane_du);
+            let lv = _mm256_add_epi32(_mm256_set1_epi32((v_r + tail * g.dv) as i32), lane_dv);
+            let at = r * len + len - 8;
+            unsafe { simd::bilinear8(t, stride_v, lu, lv, LO.then_some(base.wrapping_add(lo + at)), HI.then_some(base.wrapping_add(hi + at))) };
+        }
     }
 }
 
@@ -627,11 +604,17 @@ mod tests {
         Map::new(parts, "test", &LoadOptions::default()).unwrap()
     }
 
+    /// A style of 0.3 m texels whose apron holds grids of up to 100 pixels
+    /// of 1.25 m: the test grids below fit one tile.
+    fn wide_style() -> TileStyle {
+        TileStyle { texel: 0.3, line_width: 0.6, layers: TileLayers::Map, apron: 600 }
+    }
+
     #[test]
     fn simd_and_scalar_resampling_agree_bit_for_bit() {
         let map = map();
         let cache = TileCache::default();
-        let style = TileStyle::for_birdview(0.6);
+        let style = wide_style();
         let mut rng = Lcg(11);
         let mut checked = 0;
         for case in 0..300 {
@@ -643,27 +626,72 @@ mod tests {
             let step = Vec2::from_angle(a) * mpp;
             let step_row = Vec2::from_angle(a).perp() * mpp;
             let start = centre - step * (len as f64 / 2.0) - step_row * (rows as f64 / 2.0);
-            let view = Aabb { min: centre, max: centre }.expanded((len + rows) as f64 * mpp);
-            let Some(window) = TileWindow::new(&map, &cache, style, &view) else { continue };
+            let grid = PixelGrid::new(style, start, step, step_row, len, rows).unwrap();
+            assert!(one_tile(style, &grid).is_some(), "case {case}: the apron holds it");
             let n = len * rows;
             for (d, l) in [(Some(0), Some(n)), (Some(n), None), (None, Some(0))] {
                 let mut fast = vec![-1.0f32; 2 * n];
                 let mut slow = vec![-1.0f32; 2 * n];
-                window.sample_rows(start, step, step_row, &mut fast, d, l, len, rows);
-                window.sample_rows_scalar(start, step, step_row, &mut slow, d, l, len, rows);
+                sample_view_with(&map, &cache, style, &grid, &mut fast, d, l, true);
+                sample_view_with(&map, &cache, style, &grid, &mut slow, d, l, false);
                 let same = fast.iter().zip(&slow).all(|(x, y)| x.to_bits() == y.to_bits());
                 assert!(same, "case {case} ({len}x{rows}, {mpp} m, planes {d:?} {l:?})");
             }
             checked += 1;
         }
         assert!(checked > 200, "{checked}");
-        assert!(cache.len() > 4, "the views cross tiles");
+        assert!(cache.len() > 1, "the views lie in several tiles");
         // and the pictures are not trivial
-        let window = TileWindow::new(&map, &cache, style, &Aabb { min: Vec2::new(0.0, 0.0), max: Vec2::new(80.0, 80.0) }).unwrap();
+        let grid = PixelGrid::new(style, Vec2::new(10.0, 10.0), Vec2::new(0.6, 0.0), Vec2::new(0.0, 0.6), 64, 64).unwrap();
         let mut out = vec![0.0f32; 2 * 64 * 64];
-        window.sample_rows(Vec2::new(10.0, 10.0), Vec2::new(0.6, 0.0), Vec2::new(0.0, 0.6), &mut out, Some(0), Some(4096), 64, 64);
+        sample_view(&map, &cache, style, &grid, &mut out, Some(0), Some(4096));
         let mixed = out.iter().filter(|v| **v > 0.0 && **v < 1.0).count();
         assert!(mixed > 200 && out[..4096].iter().any(|v| *v == 1.0) && out[4096..].iter().any(|v| *v > 0.5), "{mixed}");
+    }
+
+    /// The apron `for_birdview` gives holds its raster's view at any
+    /// heading and place: no birdview takes the pixel-by-pixel path.
+    #[test]
+    fn a_birdview_lies_in_one_tile() {
+        use crate::render::spec::RasterSpec;
+        let names: Vec<String> = vec!["drivable_area".into()];
+        let mut rng = Lcg(5);
+        for (w, h, mpp) in [(64u32, 64u32, 0.6), (128, 32, 0.25), (1, 1, 0.6), (200, 50, 1.7), (1024, 1024, 0.1), (3, 700, 0.33)] {
+            let spec = RasterSpec::new(w, h, mpp, w as f64 / 2.0, h as f64 * 0.7, &names).unwrap();
+            let style = TileStyle::for_birdview(&spec);
+            for _ in 0..2000 {
+                // Headings near the diagonals are the widest.
+                let a = if rng.next() < 0.3 { std::f64::consts::FRAC_PI_4 * (1 + 2 * (rng.next() * 4.0) as i32) as f64 + (rng.next() - 0.5) * 1e-6 } else { rng.next() * 7.0 };
+                let (fwd, left) = (Vec2::from_angle(a), Vec2::from_angle(a).perp());
+                let start = Vec2::new((rng.next() - 0.5) * 2e4, (rng.next() - 0.5) * 2e4);
+                let grid = PixelGrid::new(style, start, left * -mpp, fwd * -mpp, w as usize, h as usize).unwrap();
+                assert!(one_tile(style, &grid).is_some(), "{w}x{h} at {mpp} m, heading {a}, start {start:?}");
+            }
+        }
+    }
+
+    /// A grid wider than its style's apron reads each pixel from the tile
+    /// that holds it: nearly the same picture as from one wide tile (tiles
+    /// are drawn one by one: a texel of one tile's apron can differ a hair
+    /// from the same texel in its neighbour's core).
+    #[test]
+    fn a_grid_wider_than_the_apron_reads_across_tiles() {
+        let map = map();
+        let (wide, narrow) = (wide_style(), TileStyle { apron: 3, ..wide_style() });
+        let cache = TileCache::default();
+        let a = 0.7f64;
+        let (step, step_row) = (Vec2::from_angle(a) * 0.6, Vec2::from_angle(a).perp() * 0.6);
+        // Around x = y = 0, where four tiles meet.
+        let start = Vec2::new(-15.0, -25.0);
+        let grid = PixelGrid::new(wide, start, step, step_row, 64, 64).unwrap();
+        assert!(one_tile(narrow, &grid).is_none());
+        let (mut one, mut across) = (vec![0.0f32; 8192], vec![0.0f32; 8192]);
+        sample_view(&map, &cache, wide, &grid, &mut one, Some(0), Some(4096));
+        sample_view(&map, &cache, narrow, &grid, &mut across, Some(0), Some(4096));
+        let worst = one.iter().zip(&across).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 0.02, "{worst}");
+        let drawn = across.iter().filter(|v| **v > 0.0).count();
+        assert!(cache.len() >= 4 && drawn > 500, "{} tiles, {drawn} pixels drawn", cache.len());
     }
 
     #[test]
