@@ -1,5 +1,6 @@
 """citra.sumo: the co-simulation helper over traci, on a small generated grid
 (the eclipse-sumo wheel: netgenerate, randomTrips, the sumo binary, traci)."""
+import contextlib
 import os
 import subprocess
 import sys
@@ -30,11 +31,19 @@ def scenario(tmp_path_factory, lib_available):
     return home, d
 
 
-def _start(traci, home, d, label, step="0.1"):
+@contextlib.contextmanager
+def _sumo(scenario, label, step="0.1"):
+    """A SUMO run of the scenario over traci, closed on leaving."""
+    home, d = scenario
+    traci = cs.import_traci()
     traci.start([os.path.join(home, "bin", "sumo"), "-n", str(d / "g.net.xml"), "-r", str(d / "g.rou.xml"),
                  "--step-length", step, "--no-step-log", "true", "--no-warnings", "true",
                  "--collision.action", "warn"], label=label)
-    return traci.getConnection(label)
+    conn = traci.getConnection(label)
+    try:
+        yield conn
+    finally:
+        conn.close()
 
 
 def test_stable_hash_matches_the_cpp_component():
@@ -50,10 +59,7 @@ def test_stable_hash_matches_the_cpp_component():
 
 
 def test_cosim_over_traci(scenario):
-    home, d = scenario
-    traci = cs.import_traci()
-    conn = _start(traci, home, d, "cosim")
-    try:
+    with _sumo(scenario, "cosim") as conn:
         sim = cs.CoSim(conn, select=cs.Selection(share=0.5), seed=1)
         assert sim.substeps == 1 and len(sim.map.light_ids) > 0
         backs = []
@@ -78,35 +84,22 @@ def test_cosim_over_traci(scenario):
         assert st.handed_back_requested == 1 and backs[0] == (taken, cs.HandBack.REQUESTED)
         assert st.citra_reached_end > 0 and st.removed_by_sumo == 0
         print(st)
-    finally:
-        conn.close()
 
 
 def test_step_length_is_checked(scenario):
-    home, d = scenario
-    traci = cs.import_traci()
-    conn = _start(traci, home, d, "bad", step="0.15")
-    try:
+    with _sumo(scenario, "bad", step="0.15") as conn:
         with pytest.raises(ValueError, match="step length is 0.15 s"):
             cs.CoSim(conn)
-    finally:
-        conn.close()
-    conn = _start(traci, home, d, "coarse", step="0.2")
-    try:
+    with _sumo(scenario, "coarse", step="0.2") as conn:
         sim = cs.CoSim(conn, select=cs.Selection(share=1.0))
         assert sim.substeps == 2
         for _ in range(50):
             sim.step()
         assert sim.stats.model_steps == 100
-    finally:
-        conn.close()
 
 
 def test_selection_by_param_and_predicate(scenario):
-    home, d = scenario
-    traci = cs.import_traci()
-    conn = _start(traci, home, d, "select")
-    try:
+    with _sumo(scenario, "select") as conn:
         asked = []
 
         def pred(info: cs.VehicleInfo) -> bool:
@@ -120,8 +113,6 @@ def test_selection_by_param_and_predicate(scenario):
         assert citra.LightState.GREEN == cs._light("g", cs.MinorGreen.GREEN)
         assert citra.LightState.YELLOW == cs._light("g", cs.MinorGreen.YELLOW)
         assert citra.LightState.RED == cs._light("r", cs.MinorGreen.GREEN)
-    finally:
-        conn.close()
 
 
 def test_a_stop_is_handed_back_before_it_and_the_car_retaken(scenario):
@@ -129,10 +120,7 @@ def test_a_stop_is_handed_back_before_it_and_the_car_retaken(scenario):
     # stop and slow down, so it is handed back while the stop is still ahead
     # (SUMO's step fails for a car placed past its stop), SUMO stops it, and it
     # is taken again once the stop is done. The C++ component's `reroute` case.
-    home, d = scenario
-    traci = cs.import_traci()
-    conn = _start(traci, home, d, "stop")
-    try:
+    with _sumo(scenario, "stop") as conn:
         sim = cs.CoSim(conn, select=cs.Selection(share=1.0), seed=1)
         backs = []
         sim.on_hand_back = lambda vid, why: backs.append((vid, why, conn.vehicle.getLanePosition(vid)))
@@ -153,5 +141,3 @@ def test_a_stop_is_handed_back_before_it_and_the_car_retaken(scenario):
         assert [vid for vid, _ in stops] == [car]
         assert stops[0][1] < end_pos, "handed back before the stop's end position"
         assert sim.stats.handed_back_stop == 1 and sim.stats.retaken == 1
-    finally:
-        conn.close()
