@@ -140,23 +140,28 @@ class SceneBatch:
     def __init__(self, segs, maps: MapCache, T=None):
         self.segs = segs
         self.T = T or min(s.states.shape[1] for s in segs)
-        self.scenes, self.ids, self.lightmaps = [], [], []
+        self.scenes, self.ids, self.lightmaps, self.frames = [], [], [], []
         for s in segs:
             m = maps.get(s.map_path)
             sc = RenderScene(m, channels=getattr(maps, "channels", None) or CHANNELS)
-            st0 = self._frame_states(s, 0)
-            ids = sc.add_agents(s.length, s.width, s.lr, st0)
+            frames = self._frame_states(s)
+            ids = sc.add_agents(s.length, s.width, s.lr, frames[0])
             self.scenes.append(sc)
             self.ids.append(ids)
+            self.frames.append(frames)
             self.lightmaps.append(m.light_mapping(s.light_ids))
         self.shape = (len(segs),) + self.scenes[0].shape
         self._lights_t = [-1] * len(segs)
 
     @staticmethod
-    def _frame_states(s, t):
-        st = s.states[:, t].copy()
-        st[~s.mask[:, t]] = (PARK_X, PARK_Y, 0.0, 0.0)
-        st[:, 3] = np.maximum(st[:, 3], 0.0)
+    def _frame_states(s):
+        """[frames, agents, 4] states as the scene is given them, made once
+        per batch instead of at every render: agents absent from a frame
+        parked far away, speeds clipped into [0, 200] (RenderScene.set_states'
+        range)."""
+        st = np.ascontiguousarray(s.states.transpose(1, 0, 2), dtype=np.float64).copy()
+        st[~s.mask.T] = (PARK_X, PARK_Y, 0.0, 0.0)
+        st[:, :, 3] = np.clip(st[:, :, 3], 0.0, 200.0)
         return st
 
     def ego_gt(self):
@@ -186,10 +191,10 @@ class SceneBatch:
         """
         bv = np.empty(self.shape, dtype=np.float32)
         for b, (s, sc, ids) in enumerate(zip(self.segs, self.scenes, self.ids)):
-            st = self._frame_states(s, t)
+            st = self.frames[b][t].copy()
             e = np.asarray(ego_states[b], dtype=np.float64)
-            st[s.ego_index] = (e[0], e[1], e[2], max(0.0, float(e[3])))
-            sc.set_states(ids, st)
+            st[s.ego_index] = (e[0], e[1], e[2], min(max(0.0, float(e[3])), 200.0))
+            sc.scene.set_agent_states(ids, st)
             lm = self.lightmaps[b]
             if len(lm) and self._lights_t[b] != t:
                 ls = s.light_states[t]

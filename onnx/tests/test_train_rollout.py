@@ -117,6 +117,42 @@ def test_conv1_gradient_sees_every_step(pool):
         Core.fast_conv1 = True
 
 
+def test_scene_batch_renders_every_agent_where_its_segment_has_it(pool):
+    """SceneBatch.render (states prepared once per batch) against each
+    segment's scene set by hand, frame by frame: absent agents parked, the
+    ego where the rollout put it, speeds clipped; equal bit for bit."""
+    from citra_train.data import SceneBatch
+    from citra_train.render import PARK_X, PARK_Y, RenderScene
+    with_absent = [s for s in pool.fixed(200) if (~s.mask[:, :10]).any()]
+    segs = with_absent[:2] + pool.fixed(1)
+    b = SceneBatch(segs, pool.maps, T=10)
+    rng = np.random.default_rng(4)
+    egos = b.ego_gt() + rng.normal(0.0, 0.5, (3, b.T, 4))
+    egos[0, :, 3] = -1.0                               # a negative speed is clipped to 0
+    hand = []
+    for s in segs:
+        sc = RenderScene(pool.maps.get(s.map_path))
+        hand.append((sc, sc.add_agents(s.length, s.width, s.lr, np.zeros((len(s.length), 4)))))
+    absent = 0
+    for t in range(b.T):
+        got = b.render(t, egos[:, t])
+        for k, (s, (sc, ids)) in enumerate(zip(segs, hand)):
+            st = s.states[:, t].copy()
+            st[~s.mask[:, t]] = (PARK_X, PARK_Y, 0.0, 0.0)
+            absent += int((~s.mask[:, t]).sum())
+            st[s.ego_index] = egos[k, t]
+            st[:, 3] = np.clip(st[:, 3], 0.0, 200.0)
+            li = b.lightmaps[k]
+            if len(li) and s.light_states[t].size:
+                sc.set_lights(np.where(li >= 0, s.light_states[t][np.maximum(li, 0)], 0))
+            sc.set_states(ids, st)
+            want = sc.render(ids[s.ego_index:s.ego_index + 1])[0]
+            assert np.array_equal(got[k], want), (k, t)
+            seen_ids, seen = b.scenes[k].scene.agent_states()
+            assert np.array_equal(seen_ids, b.ids[k]) and np.array_equal(seen, st), (k, t)
+    assert absent > 0, "some agent is absent from some frame: parking is tested"
+
+
 def test_box_corners_match_the_rendered_ego_box(pool):
     """box_corners_px puts the corners where libcitra draws the ego: render
     the ego at s_next into a view centred on s_prev (a second agent at
