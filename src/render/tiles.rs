@@ -295,7 +295,10 @@ fn render_centre_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
         }
         any = true;
     }
-    let stroke = Stroke { width: (style.line_width / style.texel) as f32, ..Stroke::default() };
+    // Round caps: a long centre line comes in pieces that share their end
+    // vertices, and butt caps would leave a wedge open on the outside of a
+    // bend at every joint; a round cap fills it as a round join would.
+    let stroke = Stroke { width: (style.line_width / style.texel) as f32, line_cap: tiny_skia::LineCap::Round, ..Stroke::default() };
     let outline = if any { pb.finish().and_then(|path| path.stroke(&stroke, 1.0)) } else { None };
     let stored = style.stored() as u32;
     let (Some(outline), Some(mut mask)) = (outline, Mask::new(stored, stored)) else {
