@@ -341,10 +341,11 @@ const TILE_FIXED: u32 = 16 + TILE_SHIFT;
 impl PixelGrid {
     /// Row r starts at world point `start + step_row r` and moves by `step`
     /// per pixel. None for grids no birdview makes: non-finite, steps over
-    /// 256 texels, or positions beyond 2^40 texels.
+    /// 256 texels, positions beyond 2^40 texels (so that no sum below can
+    /// overflow), or over 65,536 pixels a side.
     pub fn new(style: TileStyle, start: Vec2, step: Vec2, step_row: Vec2, len: usize, rows: usize) -> Option<PixelGrid> {
         let inv = 1.0 / style.texel;
-        let fixed = |x: f64| (x.is_finite() && x.abs() < (1u64 << 56) as f64).then(|| round_i64(x * FRAC));
+        let fixed = |x: f64| (x.abs() < (1u64 << 40) as f64).then(|| round_i64(x * FRAC)); // false for NaN too
         let g = PixelGrid {
             u0: fixed(start.x * inv - 0.5)?,
             v0: fixed(start.y * inv - 0.5)?,
@@ -356,9 +357,8 @@ impl PixelGrid {
             rows,
         };
         const STEP: i64 = 256 << 16;
-        const POS: i64 = 1 << 56;
         let steps_ok = [g.du, g.dv, g.du_row, g.dv_row].iter().all(|d| d.abs() < STEP);
-        (steps_ok && len <= 1 << 16 && rows <= 1 << 16 && g.u0.abs() < POS && g.v0.abs() < POS).then_some(g)
+        (steps_ok && len <= 1 << 16 && rows <= 1 << 16).then_some(g)
     }
 
     /// The smallest and largest fixed-point coordinate a pixel samples along
@@ -695,6 +695,22 @@ mod tests {
         assert!(worst < 0.02, "{worst}");
         let drawn = across.iter().filter(|v| **v > 0.0).count();
         assert!(cache.len() >= 4 && drawn > 500, "{} tiles, {drawn} pixels drawn", cache.len());
+    }
+
+    #[test]
+    fn grids_no_birdview_makes_are_refused_and_far_views_are_empty() {
+        let style = wide_style();
+        let grid = |start: Vec2, step: Vec2| PixelGrid::new(style, start, step, step.perp(), 64, 64);
+        assert!(grid(Vec2::new(1e5, -1e5), Vec2::new(0.6, 0.0)).is_some());
+        for (start, step) in [((f64::NAN, 0.0), (0.6, 0.0)), ((-1e15, 0.0), (0.6, 0.0)), ((0.0, 1e15), (0.6, 0.0)), ((0.0, 0.0), (1e3, 0.0)), ((0.0, 0.0), (f64::INFINITY, 0.0))] {
+            assert!(grid(Vec2::new(start.0, start.1), Vec2::new(step.0, step.1)).is_none(), "{start:?} {step:?}");
+        }
+        // Far from the map (but a valid grid): zeros, and no tile is made there.
+        let (map, cache) = (map(), TileCache::default());
+        let g = grid(Vec2::new(-3e11, 2e11), Vec2::new(0.0, 0.6)).unwrap();
+        let mut out = vec![0.5f32; 8192];
+        sample_view(&map, &cache, style, &g, &mut out, Some(0), Some(4096));
+        assert!(out.iter().all(|v| *v == 0.0) && cache.is_empty());
     }
 
     #[test]
