@@ -183,12 +183,8 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCac
     let start = frame.center + frame.forward * f0 + frame.left * l0;
     match PixelGrid::new(style, start, frame.left * -mpp, frame.forward * -mpp, w, h) {
         Some(grid) => crate::render::tiles::sample_view(map, tiles, style, &grid, out, planes[0], planes[1]),
-        None => {
-            // An ego at a position no map reaches (beyond 2^40 texels): nothing of a map in view.
-            for b in planes.iter().flatten() {
-                crate::render::simd::clear(&mut out[*b..*b + spec.plane_len()]);
-            }
-        }
+        // An ego at a position no map reaches (beyond 2^40 texels): nothing of a map in view.
+        None => crate::render::tiles::clear_planes(out, planes, spec.plane_len()),
     }
 }
 

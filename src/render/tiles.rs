@@ -367,6 +367,40 @@ impl PixelGrid {
         let (along, down) = (d * (len.max(1) - 1) as i64, d_row * (rows.max(1) - 1) as i64);
         (a0 + along.min(0) + down.min(0), a0 + along.max(0) + down.max(0))
     }
+
+    /// The fixed-point box of the texel coordinates the grid samples.
+    fn extent(&self) -> FixedBox {
+        let (u_lo, u_hi) = Self::range(self.u0, self.du, self.du_row, self.len, self.rows);
+        let (v_lo, v_hi) = Self::range(self.v0, self.dv, self.dv_row, self.len, self.rows);
+        FixedBox { u_lo, u_hi, v_lo, v_hi }
+    }
+}
+
+/// The smallest and largest fixed-point texel coordinate a grid samples, per axis.
+#[derive(Clone, Copy)]
+struct FixedBox {
+    u_lo: i64,
+    u_hi: i64,
+    v_lo: i64,
+    v_hi: i64,
+}
+
+/// Clears the planes at `planes` (those given), `n` floats each.
+pub fn clear_planes(out: &mut [f32], planes: [Option<usize>; 2], n: usize) {
+    for at in planes.into_iter().flatten() {
+        crate::render::simd::clear(&mut out[at..at + n]);
+    }
+}
+
+/// Writes one pixel's two layers to the planes given, at offset `k` in each.
+#[inline]
+fn put_pair(out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>, k: usize, (a, b): (f32, f32)) {
+    if let Some(lo) = lo_at {
+        out[lo + k] = a;
+    }
+    if let Some(hi) = hi_at {
+        out[hi + k] = b;
+    }
 }
 
 /// Resamples the tiles of `style` under every pixel of `grid`: pixel k of
@@ -391,21 +425,16 @@ fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &Pixel
     for at in [lo_at, hi_at].into_iter().flatten() {
         assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_view output range");
     }
-    let zero = |out: &mut [f32]| {
-        for b in [lo_at, hi_at].into_iter().flatten() {
-            crate::render::simd::clear(&mut out[b..b + n]);
-        }
-    };
-    let (u_lo, u_hi) = PixelGrid::range(grid.u0, grid.du, grid.du_row, grid.len, grid.rows);
-    let (v_lo, v_hi) = PixelGrid::range(grid.v0, grid.dv, grid.dv_row, grid.len, grid.rows);
+    let zero = |out: &mut [f32]| clear_planes(out, [lo_at, hi_at], n);
+    let ext = grid.extent();
     // The texels the view can read, in metres, against the map's extent.
     let to_m = |f: i64, extra: i64| ((f >> 16) + extra) as f64 * style.texel;
-    let reads = Aabb { min: Vec2::new(to_m(u_lo, 0), to_m(v_lo, 0)), max: Vec2::new(to_m(u_hi, 2), to_m(v_hi, 2)) };
+    let reads = Aabb { min: Vec2::new(to_m(ext.u_lo, 0), to_m(ext.v_lo, 0)), max: Vec2::new(to_m(ext.u_hi, 2), to_m(ext.v_hi, 2)) };
     if n == 0 || !reads.intersects(&map.bounds) {
         zero(out);
         return;
     }
-    let Some((i, j, local)) = one_tile(style, grid) else {
+    let Some((i, j, local)) = one_tile(style, grid, ext) else {
         sample_across_tiles(map, cache, style, grid, out, lo_at, hi_at);
         return;
     };
@@ -435,13 +464,12 @@ fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &Pixel
 /// The tile whose core holds the grid's first texel, and the grid in that
 /// tile's coordinates, when every pixel's footprint lies in its stored
 /// texels (always, for a birdview of the style: its apron is made for that).
-fn one_tile(style: TileStyle, grid: &PixelGrid) -> Option<(i64, i64, PixelGrid)> {
-    let (u_lo, u_hi) = PixelGrid::range(grid.u0, grid.du, grid.du_row, grid.len, grid.rows);
-    let (v_lo, v_hi) = PixelGrid::range(grid.v0, grid.dv, grid.dv_row, grid.len, grid.rows);
-    let (i, j) = (u_lo >> TILE_FIXED, v_lo >> TILE_FIXED);
+/// `ext` is the grid's [`PixelGrid::extent`].
+fn one_tile(style: TileStyle, grid: &PixelGrid, ext: FixedBox) -> Option<(i64, i64, PixelGrid)> {
+    let (i, j) = (ext.u_lo >> TILE_FIXED, ext.v_lo >> TILE_FIXED);
     let (org_u, org_v) = (i << TILE_FIXED, j << TILE_FIXED);
     let last = style.stored() as i64 - 2; // the largest texel index whose neighbour is stored
-    let fits = ((u_hi - org_u) >> 16) <= last && ((v_hi - org_v) >> 16) <= last;
+    let fits = ((ext.u_hi - org_u) >> 16) <= last && ((ext.v_hi - org_v) >> 16) <= last;
     fits.then_some((i, j, PixelGrid { u0: grid.u0 - org_u, v0: grid.v0 - org_v, ..*grid }))
 }
 
@@ -475,13 +503,7 @@ fn sample_tile_scalar(t: &[u16], stride: usize, g: &PixelGrid, out: &mut [f32], 
     for r in 0..g.rows {
         let (mut u, mut v) = (g.u0 + r as i64 * g.du_row + k0 as i64 * g.du, g.v0 + r as i64 * g.dv_row + k0 as i64 * g.dv);
         for k in k0..k1 {
-            let (a, b) = texel_pair(t, stride, u, v);
-            if let Some(lo) = lo_at {
-                out[lo + r * g.len + k] = a;
-            }
-            if let Some(hi) = hi_at {
-                out[hi + r * g.len + k] = b;
-            }
+            put_pair(out, lo_at, hi_at, r * g.len + k, texel_pair(t, stride, u, v));
             u += g.du;
             v += g.dv;
         }
@@ -502,13 +524,8 @@ fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &Pixel
                 current = Some((key, cache.get(map, style, key.0, key.1)));
             }
             let tile = &current.as_ref().expect("fetched above").1;
-            let (a, b) = if tile.texels.is_empty() { (0.0, 0.0) } else { texel_pair(&tile.texels, stride, u - (key.0 << TILE_FIXED), v - (key.1 << TILE_FIXED)) };
-            if let Some(lo) = lo_at {
-                out[lo + r * g.len + k] = a;
-            }
-            if let Some(hi) = hi_at {
-                out[hi + r * g.len + k] = b;
-            }
+            let pair = if tile.texels.is_empty() { (0.0, 0.0) } else { texel_pair(&tile.texels, stride, u - (key.0 << TILE_FIXED), v - (key.1 << TILE_FIXED)) };
+            put_pair(out, lo_at, hi_at, r * g.len + k, pair);
         }
     }
 }
@@ -630,7 +647,7 @@ mod tests {
             let step_row = Vec2::from_angle(a).perp() * mpp;
             let start = centre - step * (len as f64 / 2.0) - step_row * (rows as f64 / 2.0);
             let grid = PixelGrid::new(style, start, step, step_row, len, rows).unwrap();
-            assert!(one_tile(style, &grid).is_some(), "case {case}: the apron holds it");
+            assert!(one_tile(style, &grid, grid.extent()).is_some(), "case {case}: the apron holds it");
             let n = len * rows;
             for (d, l) in [(Some(0), Some(n)), (Some(n), None), (None, Some(0))] {
                 let mut fast = vec![-1.0f32; 2 * n];
@@ -668,7 +685,7 @@ mod tests {
                 let (fwd, left) = (Vec2::from_angle(a), Vec2::from_angle(a).perp());
                 let start = Vec2::new((rng.next() - 0.5) * 2e4, (rng.next() - 0.5) * 2e4);
                 let grid = PixelGrid::new(style, start, left * -mpp, fwd * -mpp, w as usize, h as usize).unwrap();
-                assert!(one_tile(style, &grid).is_some(), "{w}x{h} at {mpp} m, heading {a}, start {start:?}");
+                assert!(one_tile(style, &grid, grid.extent()).is_some(), "{w}x{h} at {mpp} m, heading {a}, start {start:?}");
             }
         }
     }
@@ -687,7 +704,7 @@ mod tests {
         // Around x = y = 0, where four tiles meet.
         let start = Vec2::new(-15.0, -25.0);
         let grid = PixelGrid::new(wide, start, step, step_row, 64, 64).unwrap();
-        assert!(one_tile(narrow, &grid).is_none());
+        assert!(one_tile(narrow, &grid, grid.extent()).is_none());
         let (mut one, mut across) = (vec![0.0f32; 8192], vec![0.0f32; 8192]);
         sample_view(&map, &cache, wide, &grid, &mut one, Some(0), Some(4096));
         sample_view(&map, &cache, narrow, &grid, &mut across, Some(0), Some(4096));
