@@ -6,6 +6,7 @@ onnx/datasets/v2.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -121,3 +122,31 @@ def iter_segments(split: str, root=None, locations=None, shuffle_seed=None) -> I
 def load_manifest(root=None) -> dict:
     root = Path(root or DEFAULT_ROOT)
     return json.loads((root / "manifest.json").read_text())
+
+
+# Manifest fields that time the generation (wall-clock seconds, worker count):
+# they differ each time the same data is regenerated, so they are not part of
+# what identifies a dataset.
+MANIFEST_TIMING_KEYS = frozenset({"seconds", "sim_seconds", "generation_seconds", "simulation_phase_seconds",
+                                  "processes"})
+
+
+def _without_timing(x):
+    if isinstance(x, dict):
+        return {k: _without_timing(v) for k, v in x.items() if k not in MANIFEST_TIMING_KEYS}
+    if isinstance(x, list):
+        return [_without_timing(v) for v in x]
+    return x
+
+
+def manifest_content_hash(root=None) -> str:
+    """16 hex digits identifying a dataset by its manifest's content (every
+    location, run, seed, row and segment count), not by how long it took to
+    make: the same data regenerated on another machine hashes the same.
+    Training records it, exported models carry it, the gate reports it;
+    "none" without a manifest."""
+    p = Path(root or DEFAULT_ROOT) / "manifest.json"
+    if not p.exists():
+        return "none"
+    content = _without_timing(json.loads(p.read_text()))
+    return hashlib.sha256(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]

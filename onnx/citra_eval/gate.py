@@ -402,6 +402,14 @@ def _pool(specs, procs):
         yield from pool.imap_unordered(_run, specs)
 
 
+def _dataset_id(dataset: dict) -> str:
+    """The data's content hash (manifest without timings); reports before it
+    had only the manifest file's sha256."""
+    if "content_sha256_16" in dataset:
+        return f"content hash {dataset['content_sha256_16']}"
+    return f"manifest sha256 {dataset['manifest_sha256'][:16]}…"
+
+
 def _sha256(path):
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -485,7 +493,9 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
             raise FileNotFoundError(f"{mf} not found: the in-distribution gate needs the dataset "
                                     "(onnx/scripts/make_dataset.py), or leave the part out")
         lists = indist_lists(root, sizes["indist_max_segments"])
-        dataset = {"root": str(root), "manifest_sha256": _sha256(mf), "segments_8s": len(lists[80]),
+        from citra_data.loader import manifest_content_hash
+        dataset = {"root": str(root), "manifest_sha256": _sha256(mf), "content_sha256_16": manifest_content_hash(root),
+                   "segments_8s": len(lists[80]),
                    "segments_4s": len(lists[40])}
         specs += _indist_jobs(model_path, root, lists, sizes["indist_samples"])
     if "towns" in parts:
@@ -624,7 +634,7 @@ def markdown(report):
         ind = report.get(key_)
         if not ind:
             continue
-        md += ["", f"{title}; dataset manifest sha256 {report['dataset']['manifest_sha256'][:16]}…):", "",
+        md += ["", f"{title}; dataset {_dataset_id(report['dataset'])}):", "",
                "| Rollout | Segments | Off-road | Collision | Coll. (sync) | WP reach | TS reach | ADE |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for key, label in [("model|-|8s", "model, 8 s, no condition"), ("model|W/TS|4s", "model, 4 s, W/TS"),
                            ("data|-|8s", "recordings replayed, 8 s")]:

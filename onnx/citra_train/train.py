@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
 import json
 import math
 import os
@@ -110,31 +109,9 @@ def lr_at(frac, base):
     return base * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, (frac - warm) / (1 - warm)))))
 
 
-# Manifest fields that time the generation (wall-clock seconds, worker count):
-# they differ each time the same data is regenerated, so they are not part of
-# what identifies a dataset.
-MANIFEST_TIMING_KEYS = frozenset({"seconds", "sim_seconds", "generation_seconds", "simulation_phase_seconds",
-                                  "processes"})
-
-
-def _without_timing(x):
-    if isinstance(x, dict):
-        return {k: _without_timing(v) for k, v in x.items() if k not in MANIFEST_TIMING_KEYS}
-    if isinstance(x, list):
-        return [_without_timing(v) for v in x]
-    return x
-
-
 def manifest_hash(data_root=None) -> str:
-    """16 hex digits identifying a dataset by its manifest's content (every
-    location, run, seed, row and segment count), not by how long it took to
-    make: the same data regenerated on another machine hashes the same."""
-    from citra_data.loader import DEFAULT_ROOT
-    p = Path(data_root or DEFAULT_ROOT) / "manifest.json"
-    if not p.exists():
-        return "none"
-    content = _without_timing(json.loads(p.read_text()))
-    return hashlib.sha256(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
+    from citra_data.loader import manifest_content_hash
+    return manifest_content_hash(data_root)
 
 
 def loss_config(recipe) -> LossConfig:

@@ -1,3 +1,4 @@
+import json
 import math
 import sys
 from pathlib import Path
@@ -94,3 +95,21 @@ def test_commonroad_speed_patch():
     txt, n = patch_commonroad_xml("<additionalValue>50kmh</additionalValue><v>36kmh</v><x>5</x>")
     assert n == 2
     assert "<additionalValue>13.8889</additionalValue>" in txt and "<v>10.0000</v>" in txt
+
+
+def test_dataset_hash_is_its_content_not_its_timing(tmp_path):
+    """The same data regenerated (other wall-clock seconds, other worker
+    count, other key order) hashes the same; one segment more does not."""
+    from citra_data.loader import manifest_content_hash
+    run = {"location": "a", "seed": 7, "rows": 100, "segments": 3, "seconds": 1.5, "sim_seconds": 1.2}
+    first = {"dataset": "d", "generation_seconds": 700.1, "processes": 2, "runs": [run], "totals": {"train": 3}}
+    again = {"totals": {"train": 3}, "runs": [dict(run, seconds=9.0, sim_seconds=8.0)], "processes": 1,
+             "generation_seconds": 12.0, "dataset": "d"}
+    more = dict(first, totals={"train": 4})
+    hashes = []
+    for i, m in enumerate((first, again, more)):
+        (tmp_path / str(i)).mkdir()
+        (tmp_path / str(i) / "manifest.json").write_text(json.dumps(m))
+        hashes.append(manifest_content_hash(tmp_path / str(i)))
+    assert hashes[0] == hashes[1] != hashes[2]
+    assert len(hashes[0]) == 16

@@ -79,25 +79,6 @@ def test_shipped_models(name, variant):
     assert [o.name for o in sess.get_outputs()] == [o["name"] for o in CONTRACT["outputs"]]
 
 
-def test_dataset_hash_is_its_content_not_its_timing(tmp_path):
-    """The same data regenerated (other wall-clock seconds, other worker
-    count, other key order) hashes the same; one segment more does not."""
-    pytest.importorskip("torch")
-    from citra_train.train import manifest_hash
-    run = {"location": "a", "seed": 7, "rows": 100, "segments": 3, "seconds": 1.5, "sim_seconds": 1.2}
-    first = {"dataset": "d", "generation_seconds": 700.1, "processes": 2, "runs": [run], "totals": {"train": 3}}
-    again = {"totals": {"train": 3}, "runs": [dict(run, seconds=9.0, sim_seconds=8.0)], "processes": 1,
-             "generation_seconds": 12.0, "dataset": "d"}
-    more = dict(first, totals={"train": 4})
-    hashes = []
-    for i, m in enumerate((first, again, more)):
-        (tmp_path / str(i)).mkdir()
-        (tmp_path / str(i) / "manifest.json").write_text(json.dumps(m))
-        hashes.append(manifest_hash(tmp_path / str(i)))
-    assert hashes[0] == hashes[1] != hashes[2]
-    assert len(hashes[0]) == 16
-
-
 def test_weight_average_follows_its_definition():
     """avg <- d avg + (1 - d) w after each update, starting from the weights."""
     torch = pytest.importorskip("torch")
