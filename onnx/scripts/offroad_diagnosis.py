@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -35,28 +36,6 @@ sys.path.insert(0, str(ROOT / "python"))
 from citra_eval import capi, gate, indist  # noqa: E402
 
 AHEAD_M, FASTER_MPS, NEAR_PATH_M = 5.0, 2.0, 1.6
-
-
-def rollout_first_off_road(model, m, prep, seed, scale, T=80):
-    """The model's trajectory [T, 4] and its first off-road step (None: stayed on)."""
-    sc = capi.Scene(model, m, seed=seed)
-    sc.scene.latent_scale = scale
-    ego = sc.add_agent(prep.bodies[0], prep.gt[0], capi.MODE_MODEL)
-    ids = np.array([sc.add_agent(prep.bodies[k + 1], prep.host[0, k], capi.MODE_HOST)
-                    for k in range(prep.host.shape[1])], dtype=np.uint64)
-    sc.set_lights(prep.lights[0])
-    traj = np.zeros((T, 4))
-    traj[0] = prep.gt[0]
-    first = None
-    for t in range(1, T):
-        sc.step()
-        r = sc.report(ego)
-        traj[t] = (r.state.x, r.state.y, r.state.heading, r.state.speed)
-        if r.off_road and first is None:
-            first = t
-        sc.set_states(ids, prep.host[t])
-        sc.set_lights(prep.lights[t])
-    return traj, first
 
 
 def describe(traj, gt, t):
@@ -84,6 +63,7 @@ def main(argv=None):
     ap.add_argument("--latent-scale", type=float, default=1.0)
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
+    os.environ["CITRA_EVAL_LATENT_SCALE"] = str(a.latent_scale)   # read by every capi.Scene
     root = Path(a.data).resolve()
     refs = gate.indist_lists(root)[80]
     refs = refs[:: max(1, len(refs) // a.segments)][: a.segments]
@@ -95,7 +75,9 @@ def main(argv=None):
         seg = segs.get(ref)
         m = maps.get(seg.map_path)
         prep = indist.prepare(seg, m, 80)
-        traj, first = rollout_first_off_road(model, m, prep, indist.sample_seed(ref, 0), a.latent_scale)
+        traj, flags, _ = indist.rollout(model, m, prep, 80, indist.sample_seed(ref, 0))   # the gate's own rollout
+        off_steps = np.nonzero(flags[:, 1])[0]
+        first = int(off_steps[0]) if len(off_steps) else None
         turn = float(abs(np.angle(np.exp(1j * (prep.gt[-1, 2] - prep.gt[0, 2])))))
         row = {"segment": f"{ref[0]}#{ref[1]}", "off_road": first is not None, "recorded_turn_rad": turn}
         if first is not None:
