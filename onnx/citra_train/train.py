@@ -43,7 +43,7 @@ RUNS = ROOT / "onnx" / "runs"
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight",
-               "junctions_from_lanes", "ema_decay", "lane_centres")
+               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor")
 
 
 def parse(argv=None):
@@ -59,6 +59,8 @@ def parse(argv=None):
     p.add_argument("--data", default=None, help="dataset root (default onnx/datasets/v2)")
     p.add_argument("--batch", type=int, default=None, help="segments per optimiser step (default 32)")
     p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 1e-3)")
+    p.add_argument("--lr-floor", type=float, default=None,
+                   help="where the cosine ends, as a fraction of the peak learning rate (default 0.1)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu", help="torch device for the network (rendering stays on the CPU)")
     p.add_argument("--bf16", type=int, choices=[0, 1], default=None, help="bf16 autocast for convs and matmuls (CPU AMX / GPU)")
@@ -99,14 +101,16 @@ def parse(argv=None):
     return p.parse_args(argv)
 
 
-DEFAULTS = {"batch": 32, "lr": 1e-3, "steps": 20000, "kl_warmup": 0.1, "bf16": 0}
+DEFAULTS = {"batch": 32, "lr": 1e-3, "steps": 20000, "kl_warmup": 0.1, "bf16": 0, "lr_floor": 0.1}
 
 
-def lr_at(frac, base):
+def lr_at(frac, base, floor=0.1):
+    """Linear warm-up over 2% of the budget, then a cosine from `base` down to `floor * base`.
+    A run resumed with a lower floor late in its budget drops its rate at once (a step decay)."""
     warm = 0.02
     if frac < warm:
         return base * max(frac / warm, 0.05)
-    return base * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, (frac - warm) / (1 - warm)))))
+    return base * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, (frac - warm) / (1 - warm)))))
 
 
 def manifest_hash(data_root=None) -> str:
@@ -387,7 +391,7 @@ def main(argv=None):
     while state["step"] < stop_at and time.time() - t_inv < limit:
         frac = state["step"] / steps
         beta = min(1.0, frac / recipe["kl_warmup"]) if recipe["kl_warmup"] > 0 else 1.0
-        rec = trainer.step(rng, lr_at(frac, recipe["lr"]), beta)
+        rec = trainer.step(rng, lr_at(frac, recipe["lr"], recipe.get("lr_floor") or DEFAULTS["lr_floor"]), beta)
         state["step"] += 1
         state["segments"] += rec.pop("segments")
         segs_log += recipe["batch"]

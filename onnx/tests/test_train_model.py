@@ -59,3 +59,16 @@ def test_widening_conv1_for_a_new_plane_keeps_what_the_model_computes():
     wide.step(torch.cat([bv, extra], 1), h, v, ts, m, z=z)[0].sum().backward()
     wopt.step()
     assert float(wide.conv1.weight[:, 9].abs().sum()) > 0       # the new plane's weights move
+
+
+def test_learning_rate_schedule_warms_up_then_ends_at_its_floor():
+    from citra_train.train import lr_at
+    base = 1e-3
+    assert lr_at(0.0, base) == pytest.approx(0.05 * base)
+    assert lr_at(0.02, base) == pytest.approx(base)
+    for floor in (0.1, 0.01):
+        assert lr_at(1.0, base, floor) == pytest.approx(floor * base)
+        rates = [lr_at(f / 100, base, floor) for f in range(2, 101)]
+        assert all(a >= b for a, b in zip(rates, rates[1:])), "the cosine only goes down"
+    # a lower floor, given late in a budget, drops the rate at once (what a resumed cool-down phase does)
+    assert lr_at(0.97, base, 0.01) < 0.2 * lr_at(0.97, base, 0.1)
