@@ -8,6 +8,10 @@
   continue from t_c, until N conditions or the end of the (clean) track.
 - Algorithm 3 (target speeds sampled in time): t_c = min(t_target + dt_r, T_max),
   dt_r ~ U{dt_min..dt_max} steps; add v_{t_c}; continue from t_c.
+- Cruise target speeds (`p_ts_cruise`, a documented deviation from the
+  paper): a share of target-speed segments get one target speed, the ego's
+  top speed over its whole clean track, which the recording need not reach
+  within the segment (it stops at a red light, queues, turns slowly).
 - "Last timestep": one waypoint = the ego's position at the segment's last
   frame, one target speed = its speed there.
 - Reach and what follows, the runtime's rules (src/scene/mod.rs,
@@ -59,6 +63,15 @@ class ConditionConfig:
     # recorded track still passes within the 2 m radius): hosts place
     # waypoints up to ~1.5 m off the lane centre, SUMO's data never does
     waypoint_jitter: float = 0.0
+    # share of target-speed segments given ONE "cruise" target speed instead
+    # of Algorithm 3's list: the ego's top speed over its clean track (the
+    # segment and beyond). Algorithm 3 samples the recorded future speed, so a
+    # car that stopped at a red light or behind a queue was always told to
+    # stop; a host's target speed (8 m/s in the towns, a lane's speed limit in
+    # SUMO) is a desired speed, and the model learned to obey it over lights
+    # and leaders (onnx/eval/diagnosis/target_speed.md). Cruise targets show
+    # it a target it must not reach where the road ahead is red or queued.
+    p_ts_cruise: float = 0.0
 
 
 def clean_future_track(seg) -> np.ndarray:
@@ -160,8 +173,19 @@ def make_conditions(seg, cfg: ConditionConfig, rng: np.random.Generator) -> EgoC
     wps = sample_waypoints(track[:, :2], rng, cfg.d_min, cfg.d_max, cfg.n_w) if use_w else np.zeros((0, 2))
     if len(wps) and cfg.waypoint_jitter > 0:
         wps = jitter_waypoints(wps, track, rng, cfg.waypoint_jitter)
-    tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts) if use_ts else np.zeros(0)
+    if not use_ts:
+        tss = np.zeros(0)
+    elif cfg.p_ts_cruise > 0 and rng.random() < cfg.p_ts_cruise:
+        tss = cruise_target_speed(track)
+    else:
+        tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts)
     return EgoConditions(wps, tss)
+
+
+def cruise_target_speed(track: np.ndarray) -> np.ndarray:
+    """One target speed: the top recorded speed of the ego's clean track
+    [K, 4] (from the segment's start to the end of its recording)."""
+    return np.array([float(np.max(track[:, 3]))])
 
 
 class ConditionTracker:

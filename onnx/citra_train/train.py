@@ -43,7 +43,7 @@ RUNS = ROOT / "onnx" / "runs"
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight",
-               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor")
+               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise")
 
 
 def parse(argv=None):
@@ -94,6 +94,9 @@ def parse(argv=None):
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
+    p.add_argument("--ts-cruise", type=float, default=None,
+                   help="share of target-speed segments given one cruise target (the ego's top speed over its track) "
+                        "instead of Algorithm 3's sampled future speeds (0: off)")
     p.add_argument("--ema-decay", type=float, default=None,
                    help="keep an exponential moving average of the weights with this decay per step (0: off); "
                         "saved in the checkpoint as 'ema', exported with export.py --weights ema")
@@ -326,7 +329,8 @@ def main(argv=None):
         frac = train.set_sampling_weights(standing=sw, red_approach=rw)
         log(f"[data] sampling weights: standing egos x{sw}, egos driving toward a red light x{rw}; "
             f"fractions of the training segments {frac} ({time.time() - t_w:.1f} s)")
-    ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0))
+    ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0),
+                           p_ts_cruise=float(recipe.get("ts_cruise") or 0.0))
     lcfg = loss_config(recipe)
     ema = None
     if float(recipe.get("ema_decay") or 0.0) > 0:

@@ -156,3 +156,24 @@ def test_tracker_follows_the_library_rules():
         assert r.target_speed_ever_reached == (tr.ts_reached[0] > 0)
         seen_reach |= r.target_speed_ever_reached
     assert tr.kw[0] == len(wps) and seen_reach
+
+
+def test_cruise_target_speed_is_the_tracks_top_speed_whatever_the_segment_does():
+    """A car that brakes to a stop inside its segment (a red light) and drives
+    on after it: a cruise target is its top speed over the whole clean track,
+    not the recorded future speed Algorithm 3 would give (which says 'stop')."""
+    seg = fake_segment(K=200, T=40, start=20)
+    v = np.r_[np.full(30, 9.0), np.linspace(9.0, 0.0, 30), np.zeros(60), np.linspace(0.0, 12.0, 80)]
+    seg.ego_track_states[:, 3] = v
+    seg.states[0, :, 3] = v[20:60]
+    rng = np.random.default_rng(1)
+    every = ConditionConfig(strategy="sampled", p_c=1.0, mix=(0, 1, 0), p_ts_cruise=1.0)
+    for _ in range(20):
+        c = make_conditions(seg, every, rng)
+        assert c.kind == "TS" and c.speeds.tolist() == [12.0]
+    never = ConditionConfig(strategy="sampled", p_c=1.0, mix=(0, 1, 0), p_ts_cruise=0.0)
+    lists = [make_conditions(seg, never, rng).speeds for _ in range(20)]
+    assert all(len(s) > 1 and s.min() < 1.0 for s in lists), "Algorithm 3 follows the recorded stop"
+    half = ConditionConfig(strategy="sampled", p_c=1.0, mix=(0, 1, 0), p_ts_cruise=0.5)
+    cruise = sum(make_conditions(seg, half, rng).speeds.tolist() == [12.0] for _ in range(1000))
+    assert 430 < cruise < 570
