@@ -19,6 +19,10 @@ replayed, lights from the recording; the gate's own rollout,
    against a target speed of 8 m/s: collision (the gate's synchronous
    test), off-road and red-light rates.
 
+3. Unseen towns (the gate's single-car episodes: spawn, waypoints every
+   20 m along the lane, light programme, 20 s): with the gate's target
+   speed of 8 m/s and without any: off-road, red lights per car, waypoints.
+
 Why: training's target speeds (Algorithm 3) are the recorded future speeds,
 so a car that stopped for a light or a queue was always told to stop; a
 host's target speed is a desired speed.
@@ -94,11 +98,38 @@ def moving_egos(model, root, maps, segs, n_segments):
     return {"segments": len(refs), "rates": out}
 
 
+def towns_single(model, n_episodes, town_names=("Town03", "Town07", "Town10HD")):
+    from citra_eval import towns as _towns  # noqa: F401  (the gate's towns, fetched on first use)
+    out = {}
+    for town in town_names:
+        _, m, _, _ = gate.town_env(town)
+        for name, ts in (("target_speed", gate.TARGET_SPEED), ("none", None)):
+            off = red = wps = 0.0
+            for idx in range(n_episodes):
+                spawns, lights, seed = gate.town_episode_setup(town, "single", idx, 1)
+                sc = capi.Scene(model, m, seed=seed)
+                car = sc.add_agent(gate.BODY, spawns[0].state, capi.MODE_MODEL)
+                sc.set_waypoints(car, spawns[0].waypoints)
+                if ts is not None:
+                    sc.set_target_speed(car, ts)
+                for t in range(gate.STEPS):
+                    sc.set_lights(lights[t])
+                    sc.step()
+                r = sc.report(car)
+                off += r.off_road_steps > 0
+                red += r.red_light_violations
+                wps += r.waypoints_reached / max(1, r.waypoints_total)
+            out[f"{town} {name}"] = {"off_road": off / n_episodes, "red_lights_per_car": red / n_episodes,
+                                     "waypoints": wps / n_episodes}
+    return {"episodes_per_town": n_episodes, "rates": out}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
     ap.add_argument("--data", default=str(ROOT / "onnx/datasets/v1-8s"))
     ap.add_argument("--segments", type=int, default=200, help="moving egos of experiment 2")
+    ap.add_argument("--towns-episodes", type=int, default=60, help="single-car episodes per town of experiment 3")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     root = Path(a.data).resolve()
@@ -108,7 +139,8 @@ def main(argv=None):
     segs = indist.SegmentCache(root)
     res = {"model": a.model, "data": str(root), "target_speed": TARGET_SPEED,
            "red_approaches": red_approaches(model, a.model, root, maps, segs),
-           "moving_egos": moving_egos(model, root, maps, segs, a.segments)}
+           "moving_egos": moving_egos(model, root, maps, segs, a.segments),
+           "towns_single": towns_single(model, a.towns_episodes)}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))
     print(json.dumps(res))
