@@ -72,6 +72,12 @@ class ConditionConfig:
     # and leaders (onnx/eval/diagnosis/target_speed.md). Cruise targets show
     # it a target it must not reach where the road ahead is red or queued.
     p_ts_cruise: float = 0.0
+    # over which frames the cruise target's top speed is taken: "track" (the
+    # segment and the recording beyond it; A/B 14: often a speed the segment
+    # never reaches, and target-speed reach fell 0.985 -> 0.846) or "segment"
+    # (the segment's own frames: the recording reaches it at least once, and
+    # may still slow or stop after it)
+    ts_cruise_over: str = "track"
 
 
 def clean_future_track(seg) -> np.ndarray:
@@ -176,16 +182,17 @@ def make_conditions(seg, cfg: ConditionConfig, rng: np.random.Generator) -> EgoC
     if not use_ts:
         tss = np.zeros(0)
     elif cfg.p_ts_cruise > 0 and rng.random() < cfg.p_ts_cruise:
-        tss = cruise_target_speed(track)
+        tss = cruise_target_speed(track, seg.states.shape[1] if cfg.ts_cruise_over == "segment" else None)
     else:
         tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts)
     return EgoConditions(wps, tss)
 
 
-def cruise_target_speed(track: np.ndarray) -> np.ndarray:
+def cruise_target_speed(track: np.ndarray, frames: int | None = None) -> np.ndarray:
     """One target speed: the top recorded speed of the ego's clean track
-    [K, 4] (from the segment's start to the end of its recording)."""
-    return np.array([float(np.max(track[:, 3]))])
+    [K, 4] (from the segment's start), over its first `frames` frames (None:
+    to the end of the recording)."""
+    return np.array([float(np.max(track[:frames, 3]))])
 
 
 class ConditionTracker:

@@ -43,7 +43,7 @@ RUNS = ROOT / "onnx" / "runs"
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight",
-               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise")
+               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise", "ts_cruise_over")
 
 
 def parse(argv=None):
@@ -97,6 +97,9 @@ def parse(argv=None):
     p.add_argument("--ts-cruise", type=float, default=None,
                    help="share of target-speed segments given one cruise target (the ego's top speed over its track) "
                         "instead of Algorithm 3's sampled future speeds (0: off)")
+    p.add_argument("--ts-cruise-over", choices=["track", "segment"], default=None,
+                   help="the cruise target is the top speed over the segment's frames or over the whole recorded track "
+                        "(a run that does not say: track)")
     p.add_argument("--ema-decay", type=float, default=None,
                    help="keep an exponential moving average of the weights with this decay per step (0: off); "
                         "saved in the checkpoint as 'ema', exported with export.py --weights ema")
@@ -330,7 +333,8 @@ def main(argv=None):
         log(f"[data] sampling weights: standing egos x{sw}, egos driving toward a red light x{rw}; "
             f"fractions of the training segments {frac} ({time.time() - t_w:.1f} s)")
     ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0),
-                           p_ts_cruise=float(recipe.get("ts_cruise") or 0.0))
+                           p_ts_cruise=float(recipe.get("ts_cruise") or 0.0),
+                           ts_cruise_over=recipe.get("ts_cruise_over") or "track")
     lcfg = loss_config(recipe)
     ema = None
     if float(recipe.get("ema_decay") or 0.0) > 0:
