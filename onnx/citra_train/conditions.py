@@ -69,14 +69,16 @@ class ConditionConfig:
     # car that stopped at a red light or behind a queue was always told to
     # stop; a host's target speed (8 m/s in the towns, a lane's speed limit in
     # SUMO) is a desired speed, and the model learned to obey it over lights
-    # and leaders (onnx/eval/diagnosis/target_speed.md). Cruise targets show
+    # and leaders (onnx/eval/diagnosis/README.md). Cruise targets show
     # it a target it must not reach where the road ahead is red or queued.
     p_ts_cruise: float = 0.0
     # over which frames the cruise target's top speed is taken: "track" (the
     # segment and the recording beyond it; A/B 14: often a speed the segment
     # never reaches, and target-speed reach fell 0.985 -> 0.846) or "segment"
     # (the segment's own frames: the recording reaches it at least once, and
-    # may still slow or stop after it)
+    # may still slow or stop after it; A/B 15: reach fell too, to 0.934) or
+    # "slowing" (as "segment", only for segments whose recording slows after
+    # its top speed; Algorithm 3 stays for the others)
     ts_cruise_over: str = "track"
 
 
@@ -181,11 +183,30 @@ def make_conditions(seg, cfg: ConditionConfig, rng: np.random.Generator) -> EgoC
         wps = jitter_waypoints(wps, track, rng, cfg.waypoint_jitter)
     if not use_ts:
         tss = np.zeros(0)
-    elif cfg.p_ts_cruise > 0 and rng.random() < cfg.p_ts_cruise:
-        tss = cruise_target_speed(track, seg.states.shape[1] if cfg.ts_cruise_over == "segment" else None)
+    elif cfg.p_ts_cruise > 0 and cruise_applies(track, seg.states.shape[1], cfg.ts_cruise_over) \
+            and rng.random() < cfg.p_ts_cruise:
+        tss = cruise_target_speed(track, None if cfg.ts_cruise_over == "track" else seg.states.shape[1])
     else:
         tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts)
     return EgoConditions(wps, tss)
+
+
+SLOWING_MPS = 2.0    # "slowing": the recording falls this far below its top speed after reaching it
+
+
+def cruise_applies(track: np.ndarray, frames: int, over: str) -> bool:
+    """Whether a cruise target may replace Algorithm 3's list: always for
+    "track" and "segment"; for "slowing" only where the recording, within
+    the segment's frames, slows by more than SLOWING_MPS after its top speed
+    (a light, a leader, a turn, a give-way: where Algorithm 3 would tell the
+    model to slow, a cruise target shows it slowing for what it sees)."""
+    if over in ("track", "segment"):
+        return True
+    if over != "slowing":
+        raise ValueError(f"unknown cruise target span {over!r}")
+    v = track[:frames, 3]
+    top = int(np.argmax(v))
+    return bool(np.min(v[top:]) < v[top] - SLOWING_MPS)
 
 
 def cruise_target_speed(track: np.ndarray, frames: int | None = None) -> np.ndarray:

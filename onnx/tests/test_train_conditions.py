@@ -187,3 +187,14 @@ def test_cruise_target_over_the_segment_is_reached_within_it():
     cfg = ConditionConfig(strategy="sampled", p_c=1.0, mix=(0, 1, 0), p_ts_cruise=1.0, ts_cruise_over="segment")
     c = make_conditions(seg, cfg, np.random.default_rng(0))
     assert c.speeds.tolist() == [9.0], "the segment's own top speed, not the 12 m/s reached after it"
+
+
+def test_cruise_targets_for_slowing_segments_only():
+    seg = fake_segment(K=200, T=40, start=20)
+    cfg = ConditionConfig(strategy="sampled", p_c=1.0, mix=(0, 1, 0), p_ts_cruise=1.0, ts_cruise_over="slowing")
+    rng = np.random.default_rng(0)
+    assert len(make_conditions(seg, cfg, rng).speeds) > 1, "steady 10 m/s: Algorithm 3's list stays"
+    v = np.r_[np.full(30, 9.0), np.linspace(9.0, 0.0, 30), np.zeros(60), np.linspace(0.0, 12.0, 80)]
+    seg.ego_track_states[:, 3] = v
+    seg.states[0, :, 3] = v[20:60]
+    assert make_conditions(seg, cfg, rng).speeds.tolist() == [9.0], "brakes to a stop: the cruise target"
