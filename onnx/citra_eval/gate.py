@@ -235,16 +235,19 @@ def town_episode_setup(town, kind, index, n_cars):
     return spawns, lights, _seed("towns", town, kind, index, "scene")
 
 
-def drive(m, spawns, lights, scene_seed, model=None, steps=STEPS):
+def drive(m, spawns, lights, scene_seed, model=None, steps=STEPS, target_speed=TARGET_SPEED):
     """Runs one episode: every car model-driven (model given) or driven by
-    pure pursuit as a host agent (model None). Returns per-car records."""
+    pure pursuit as a host agent (model None). Returns per-car records.
+    target_speed None: the model's cars get no target speed (a diagnosis;
+    the gate always gives one)."""
     sc = capi.Scene(model, m, seed=scene_seed)
     mode = capi.MODE_MODEL if model is not None else capi.MODE_HOST
     ids = []
     for s in spawns:
         i = sc.add_agent(BODY, s.state, mode)
         sc.set_waypoints(i, s.waypoints)
-        sc.set_target_speed(i, TARGET_SPEED)
+        if target_speed is not None:
+            sc.set_target_speed(i, target_speed)
         ids.append(i)
     pp = None if model is not None else [towns.PurePursuit(s.route, BODY, TARGET_SPEED) for s in spawns]
     idarr = np.array(ids, dtype=np.uint64)

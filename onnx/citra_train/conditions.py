@@ -10,8 +10,9 @@
   dt_r ~ U{dt_min..dt_max} steps; add v_{t_c}; continue from t_c.
 - Cruise target speeds (`p_ts_cruise`, a documented deviation from the
   paper): a share of target-speed segments get one target speed, the ego's
-  top speed over its whole clean track, which the recording need not reach
-  within the segment (it stops at a red light, queues, turns slowly).
+  top recorded speed (over its clean track, or the segment's own frames, or
+  those only for segments that slow after it: `ts_cruise_over`), which the
+  recording does not hold (it stops at a red light, queues, turns slowly).
 - "Last timestep": one waypoint = the ego's position at the segment's last
   frame, one target speed = its speed there.
 - Reach and what follows, the runtime's rules (src/scene/mod.rs,

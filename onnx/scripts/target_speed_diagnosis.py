@@ -46,7 +46,7 @@ TARGET_SPEED = 8.0      # m/s, the towns gate's
 WAYPOINT_AHEAD_M = 35.0
 
 
-def red_approaches(model, model_path, root, maps, segs):
+def red_approaches(model, root, maps, segs):
     from citra_train.data import SegmentPool
     pool = SegmentPool("val", root, maps=None, log=lambda *_: None)
     arms = {"none": (False, False), "target_speed": (False, True), "waypoint_beyond": (True, False),
@@ -99,28 +99,15 @@ def moving_egos(model, root, maps, segs, n_segments):
 
 
 def towns_single(model, n_episodes, town_names=("Town03", "Town07", "Town10HD")):
-    from citra_eval import towns as _towns  # noqa: F401  (the gate's towns, fetched on first use)
     out = {}
     for town in town_names:
         _, m, _, _ = gate.town_env(town)
         for name, ts in (("target_speed", gate.TARGET_SPEED), ("none", None)):
-            off = red = wps = 0.0
-            for idx in range(n_episodes):
-                spawns, lights, seed = gate.town_episode_setup(town, "single", idx, 1)
-                sc = capi.Scene(model, m, seed=seed)
-                car = sc.add_agent(gate.BODY, spawns[0].state, capi.MODE_MODEL)
-                sc.set_waypoints(car, spawns[0].waypoints)
-                if ts is not None:
-                    sc.set_target_speed(car, ts)
-                for t in range(gate.STEPS):
-                    sc.set_lights(lights[t])
-                    sc.step()
-                r = sc.report(car)
-                off += r.off_road_steps > 0
-                red += r.red_light_violations
-                wps += r.waypoints_reached / max(1, r.waypoints_total)
-            out[f"{town} {name}"] = {"off_road": off / n_episodes, "red_lights_per_car": red / n_episodes,
-                                     "waypoints": wps / n_episodes}
+            cars = [gate.drive(m, *gate.town_episode_setup(town, "single", idx, 1), model, target_speed=ts)[0]
+                    for idx in range(n_episodes)]
+            out[f"{town} {name}"] = {"off_road": float(np.mean([c["off_road"] for c in cars])),
+                                     "red_lights_per_car": float(np.mean([c["red_lights"] for c in cars])),
+                                     "waypoints": float(np.mean([c["waypoints"] for c in cars]))}
     return {"episodes_per_town": n_episodes, "rates": out}
 
 
@@ -138,7 +125,7 @@ def main(argv=None):
     maps = indist.MapCache(lib, root, **indist.trained_map_options(a.model))
     segs = indist.SegmentCache(root)
     res = {"model": a.model, "data": str(root), "target_speed": TARGET_SPEED,
-           "red_approaches": red_approaches(model, a.model, root, maps, segs),
+           "red_approaches": red_approaches(model, root, maps, segs),
            "moving_egos": moving_egos(model, root, maps, segs, a.segments),
            "towns_single": towns_single(model, a.towns_episodes)}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
