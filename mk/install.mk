@@ -148,12 +148,17 @@ $(BUILD)/sumo/grid.rou.xml: tests/sumo/make_grid.sh $(PYENV)/.installed
 # own statistics (collisions, emergency braking, teleports) go to stats.xml
 # and are printed after the report (the gate reads both: evaluate.py gate --parts sumo);
 # SUMO's warnings go to sumo-warnings.log (and, with everything on stderr, to stderr.txt).
+# 3000 steps (300 s) so every trip can be driven to its end: the 60 trips depart
+# over 90 s and SUMO alone has them all arrived after 201.6 s (the run stops when
+# the net is empty); at the former 120 s SUMO alone brought only 29 of 60 to
+# their route's end, which made the gate's route-end fraction meaningless.
+SUMO_STEPS ?= 3000
 SUMO_MODEL ?=
 SUMO_SHARE ?= 0.5
 test-sumo: $(INTEG)/test_frames $(INTEG)/sumo_cosim $(BUILD)/sumo/grid.rou.xml
 	$(INTEG)/test_frames
 	$(SUMO_ENV) $(INTEG)/sumo_cosim --net $(BUILD)/sumo/grid.net.xml --routes $(BUILD)/sumo/grid.rou.xml \
-	  --share $(SUMO_SHARE) --steps 1200 --seed 1 --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed 1 --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
 	  --sumo-log $(CURDIR)/$(BUILD)/sumo/sumo-warnings.log \
 	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo/stats.xml \
 	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo/report.txt 2> $(BUILD)/sumo/stderr.txt \

@@ -87,7 +87,8 @@ TRAINING_CARLA_TOWNS = ("Town05", "Town11", "Town12", "Town13", "Town15")
 
 def run_sumo(model_path, out: Path) -> dict:
     """The SUMO co-simulation gate: `make test-sumo`'s scenario (3x3
-    signalised grid, 60 trips, 120 s, share 0.5, seed 1) with this model,
+    signalised grid, 60 trips, up to 300 s: every trip to its end, share 0.5,
+    seed 1) with this model,
     SUMO's own statistics (--statistic-output, junction collisions on)
     beside the co-simulation report. Builds the example through make."""
     import re
@@ -660,7 +661,7 @@ def markdown(report):
                       + f" | {_f(a.get('off_road_rate'))} / {_f(a.get('avg_waypoints'))} / {_f(a.get('collision_rate'))} |")
     su = report.get("sumo")
     if su:
-        md += ["", "SUMO co-simulation (`make test-sumo`: 3x3 signalised grid, 60 trips, 120 s, share 0.5, seed 1; "
+        md += ["", "SUMO co-simulation (`make test-sumo`: 3x3 signalised grid, 60 trips, up to 300 s, share 0.5, seed 1; "
                "SUMO's own statistics with junction collisions on):", "",
                "| control-itra cars | SUMO cars | reached route end | abandoned | red lights run | citra collision events "
                "| SUMO collisions | SUMO emergency braking | SUMO teleports |",
