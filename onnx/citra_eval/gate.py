@@ -71,7 +71,7 @@ GATES = [
     ("indist_waypoint_reach_4s", "In distribution, moving egos, 4 s, W/TS: waypoint reach", 0.95, ">="),
     ("indist_target_speed_reach_4s", "In distribution, moving egos, 4 s, W/TS: target-speed reach", 0.97, ">="),
     ("towns_single_off_road", "Unseen towns, 1 car with waypoints, 20 s: off-road", 0.10, "<="),
-    ("towns_single_waypoints", "Unseen towns, 1 car with waypoints, 20 s: waypoints reached (fraction)", 0.95, ">="),
+    ("towns_single_waypoints", "Unseen towns, 1 car with waypoints, 20 s: waypoints reached (of those a light-obeying pure pursuit reaches)", 0.95, ">="),
     ("towns_multi_collision", "Unseen towns, 50 cars with waypoints, 20 s: collision (of cars)", 0.10, "<="),
     ("towns_multi_red_lights", "Unseen towns, 50 cars with waypoints, 20 s: red lights run per car", 0.05, "<="),
     ("tde_single_off_road", "TorchDriveEnv Table 3, single agent, W: off-road", 0.20, "<="),
@@ -217,6 +217,22 @@ def town_env(town):
     return _ENV[town]
 
 
+# who drives the towns' episodes: the model, the pure-pursuit floor (ignores
+# lights and cars) and, in single-car episodes, the floor that obeys lights
+TOWN_DRIVERS = ["model", "pure_pursuit", "lawful"]
+
+_STOP_LINES = {}
+
+
+def map_stop_lines(m):
+    """(a, b, direction, light index) of every stop line of map m, as the
+    library checks red lights against them."""
+    if id(m) not in _STOP_LINES:
+        _STOP_LINES[id(m)] = [(sl.a, sl.b, sl.direction, j) for j in range(len(m.light_ids))
+                              for sl in m.light_stop_lines(j)]
+    return _STOP_LINES[id(m)]
+
+
 _MODELS = {}
 
 
@@ -236,9 +252,10 @@ def town_episode_setup(town, kind, index, n_cars):
     return spawns, lights, _seed("towns", town, kind, index, "scene")
 
 
-def drive(m, spawns, lights, scene_seed, model=None, steps=STEPS, target_speed=TARGET_SPEED):
+def drive(m, spawns, lights, scene_seed, model=None, steps=STEPS, target_speed=TARGET_SPEED, lawful=False):
     """Runs one episode: every car model-driven (model given) or driven by
-    pure pursuit as a host agent (model None). Returns per-car records.
+    pure pursuit as a host agent (model None; `lawful`: the pure pursuit
+    that stops at red lights). Returns per-car records.
     target_speed None: the model's cars get no target speed (a diagnosis;
     the gate always gives one)."""
     sc = capi.Scene(model, m, seed=scene_seed)
@@ -250,14 +267,20 @@ def drive(m, spawns, lights, scene_seed, model=None, steps=STEPS, target_speed=T
         if target_speed is not None:
             sc.set_target_speed(i, target_speed)
         ids.append(i)
-    pp = None if model is not None else [towns.PurePursuit(s.route, BODY, TARGET_SPEED) for s in spawns]
+    if model is not None:
+        pp = None
+    elif lawful:
+        lines = map_stop_lines(m)
+        pp = [towns.LawfulPurePursuit(s.route, BODY, lines, TARGET_SPEED) for s in spawns]
+    else:
+        pp = [towns.PurePursuit(s.route, BODY, TARGET_SPEED) for s in spawns]
     idarr = np.array(ids, dtype=np.uint64)
     state = np.array([s.state for s in spawns], dtype=np.float64)
     path = np.zeros(len(spawns))
     for t in range(steps):
         sc.set_lights(lights[t])
         if pp is not None:
-            nxt = np.ascontiguousarray([c.step(x) for c, x in zip(pp, state)])
+            nxt = np.ascontiguousarray([c.step(x, lights[t]) if lawful else c.step(x) for c, x in zip(pp, state)])
             sc.set_states(idarr, nxt)
         sc.step()
         by_id = {r.id: r.state for r in sc.reports()}
@@ -270,6 +293,7 @@ def drive(m, spawns, lights, scene_seed, model=None, steps=STEPS, target_speed=T
         r = reps[i]
         out.append({"off_road": r.off_road_steps > 0, "collision": r.collision_steps > 0,
                     "red_lights": int(r.red_light_violations), "waypoints": r.waypoints_reached / max(1, r.waypoints_total),
+                    "waypoints_reached": int(r.waypoints_reached),
                     "standing": bool(path[k] < STANDING_PATH_M), "path_m": float(path[k])})
     return out
 
@@ -285,6 +309,12 @@ def _run_towns(spec):
                "starts": [[round(float(v), 3) for v in s.state] for s in spawns]}
         rec["model"] = drive(m, spawns, lights, seed, model)
         rec["pure_pursuit"] = drive(m, spawns, lights, seed, None)
+        if spec["kind"] == "single":
+            # the floor that waits at red lights: what a lawful driver reaches in 20 s
+            rec["lawful"] = drive(m, spawns, lights, seed, None, lawful=True)
+            for who in ["model", "pure_pursuit", "lawful"]:
+                for car, ref in zip(rec[who], rec["lawful"]):
+                    car["waypoints_of_lawful"] = waypoints_of_reference(car, ref)
         eps.append(rec)
     return {"part": "towns", "town": spec["town"], "kind": spec["kind"], "episodes": eps}
 
@@ -303,11 +333,22 @@ def _towns_jobs(model_path, sizes, chunk=25):
     return jobs
 
 
-CAR_METRICS = ["off_road", "collision", "red_lights", "waypoints", "standing"]
+CAR_METRICS = ["off_road", "collision", "red_lights", "waypoints", "standing", "waypoints_of_lawful"]
+
+
+def waypoints_of_reference(car, ref) -> float:
+    """The waypoints a car reached as a share of those the reference car (the
+    light-obeying pure pursuit on the same spawn and lights) reached, at most
+    1: waiting at a red light costs nothing, running it gains nothing. The
+    plain fraction would ask more than a lawful driver can do: on Town01 the
+    light-obeying floor reaches ~0.91 of the 4 waypoints in 20 s."""
+    n = ref["waypoints_reached"]
+    return min(car["waypoints_reached"], n) / n if n else 1.0
 
 
 def _rates(cars):
-    return {k: float(np.mean([float(c[k]) for c in cars])) for k in CAR_METRICS}
+    return {k: float(np.mean([float(c[k]) for c in cars if k in c])) if any(k in c for c in cars) else float("nan")
+            for k in CAR_METRICS}
 
 
 def _summarise_towns(results):
@@ -320,7 +361,7 @@ def _summarise_towns(results):
             if not eps:
                 continue
             row = {"episodes": len(eps), "cars": int(sum(e["cars"] for e in eps))}
-            for who in ["model", "pure_pursuit"]:
+            for who in [w for w in TOWN_DRIVERS if w in eps[0]]:
                 # one unit per episode: a car (single) or a scene's mean over its cars (multi)
                 units = [_rates(e[who]) for e in eps if e[who]]
                 row[who] = {}
@@ -328,7 +369,7 @@ def _summarise_towns(results):
                     row[who][k], row[who][k + "_se"] = mean_and_se([u[k] for u in units])
             per_town[town] = row
         allr = {"episodes": sum(v["episodes"] for v in per_town.values()), "cars": sum(v["cars"] for v in per_town.values())}
-        for who in ["model", "pure_pursuit"]:
+        for who in [w for w in TOWN_DRIVERS if all(w in per_town[t] for t in per_town)]:
             # towns weigh equally: mean of the town means, SE from the towns' SEs
             allr[who] = {}
             for k in CAR_METRICS:
@@ -441,7 +482,7 @@ def gate_values(indist_s, towns_s, tde_s, sumo_s=None):
     if towns_s:
         s, mu = towns_s["single"]["all"], towns_s["multi"]["all"]
         v["towns_single_off_road"] = (s["model"]["off_road"], s["model"]["off_road_se"], s["episodes"])
-        v["towns_single_waypoints"] = (s["model"]["waypoints"], s["model"]["waypoints_se"], s["episodes"])
+        v["towns_single_waypoints"] = (s["model"]["waypoints_of_lawful"], s["model"]["waypoints_of_lawful_se"], s["episodes"])
         v["towns_multi_collision"] = (mu["model"]["collision"], mu["model"]["collision_se"], mu["episodes"])
         v["towns_multi_red_lights"] = (mu["model"]["red_lights"], mu["model"]["red_lights_se"], mu["episodes"])
     if tde_s:
@@ -622,15 +663,21 @@ def markdown(report):
         md.append(f"| {g['label']} | {_f(g['value'])} | {_f(g['se'])} | {g['op']} {g['threshold']} | {g['n']} | {g['status']} |")
     ts = report.get("towns")
     if ts:
-        md += ["", "Unseen towns per town (model / pure-pursuit floor; rates of cars, red lights per car, "
-               "waypoints as the fraction of the 4 reached; SE over episodes, for 50-car scenes over scenes):", "",
-               "| Town | Setting | Episodes | Cars | Off-road | Collision | Red lights/car | Waypoints | Standing |",
-               "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+        md += ["", "Unseen towns per town (model / pure-pursuit floor / for 1 car, the floor that obeys lights; "
+               "rates of cars, red lights per car, waypoints as the fraction of the 4 reached, and as a share of those "
+               "the light-obeying floor reaches (the gate); SE over episodes, for 50-car scenes over scenes):", "",
+               "| Town | Setting | Episodes | Cars | Off-road | Collision | Red lights/car | Waypoints | Standing "
+               "| Waypoints of lawful |",
+               "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for kind, label in [("single", "1 car"), ("multi", f"{report['sizes']['cars_per_scene']} cars")]:
             rows = dict(ts[kind]["towns"])
             rows["all (towns equal)"] = ts[kind]["all"]
             for town, r in rows.items():
-                cell = lambda k: f"{_f(r['model'][k], 2)} ± {_f(r['model'][k + '_se'], 2)} / {_f(r['pure_pursuit'][k], 2)}"
+                def cell(k, r=r):
+                    if not (r["model"].get(k) == r["model"].get(k)):    # nan: not measured in this setting
+                        return "-"
+                    out = f"{_f(r['model'][k], 2)} ± {_f(r['model'][k + '_se'], 2)} / {_f(r['pure_pursuit'][k], 2)}"
+                    return out + (f" / {_f(r['lawful'][k], 2)}" if "lawful" in r else "")
                 md.append(f"| {town} | {label} | {r['episodes']} | {r['cars']} | " + " | ".join(cell(k) for k in CAR_METRICS) + " |")
     for key_, title in [("indist", "In distribution (validation split, moving egos"),
                         ("ood_split", "Held-out locations (the dataset's ood split: CARLA Town01/03/07/10HD nets and two "

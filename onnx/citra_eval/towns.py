@@ -50,6 +50,7 @@ TDS_VERSION = "0.2.3"
 # anything else is refused, so the towns kept for the outside acceptance test
 # are never named here and can never be loaded.
 from citra.torchdrive import TOWNS, check_town  # noqa: E402,F401
+from citra.types import LightState  # noqa: E402
 SUCCESSOR_TOLERANCE = 0.2     # m: end points this close are the same point
 
 
@@ -443,7 +444,9 @@ class PurePursuit:
         radius = (self.la - 1.0) / max(turn, 1e-6)
         return float(np.clip(math.sqrt(0.8 * radius), self.la_min, self.la))
 
-    def step(self, state, dt=0.1):
+    def step(self, state, dt=0.1, speed_cap=math.inf, max_brake=8.0):
+        """The next state; `speed_cap`: a speed not to exceed after the step
+        (braking up to max_brake m/s^2 to keep it)."""
         x, y, h, v = state
         rx, ry = x - self.lr * math.cos(h), y - self.lr * math.sin(h)
         s = self._progress(np.array([rx, ry]))
@@ -453,8 +456,70 @@ class PurePursuit:
         ld = max(float(np.hypot(target[0] - rx, target[1] - ry)), 1e-3)
         steer = float(np.clip(math.atan2(2.0 * self.wheelbase * math.sin(alpha), ld), -self.max_steer, self.max_steer))
         a = float(np.clip(self.gain * (self.vt - v), *self.accel))
+        if speed_cap < math.inf:
+            a = max(min(a, (speed_cap - v) / dt), -max_brake)
         v2 = max(0.0, v + a * dt)
         rx += v2 * math.cos(h) * dt
         ry += v2 * math.sin(h) * dt
         h2 = h + v2 / self.wheelbase * math.tan(steer) * dt
         return np.array([rx + self.lr * math.cos(h2), ry + self.lr * math.sin(h2), h2, v2])
+
+
+class LawfulPurePursuit(PurePursuit):
+    """The floor that obeys lights: PurePursuit, braking to stop with its
+    front `margin` m before each stop line on its route whose light shows
+    red (or yellow, where it can still stop at `comfort` m/s^2; past that it
+    goes on). It still ignores other cars. A red it cannot stop for any more
+    (it would need more than `hard` m/s^2) it runs. This is what a driver who
+    keeps the law can score on the towns' waypoints in 20 s: where the
+    plain floor runs a red light, this one waits."""
+
+    def __init__(self, route, body, stop_lines, target_speed=8.0, margin=1.0, comfort=3.0, hard=8.0, **kw):
+        super().__init__(route, body, target_speed, **kw)
+        self.front = float(body[2]) + 0.5 * float(body[0])     # rear axle to the front bumper
+        self.margin, self.comfort, self.hard = margin, comfort, hard
+        self.crossings = route_crossings(self.route, self.cum, stop_lines)
+        self.going = set()      # crossings it decided to pass on yellow (or an unstoppable red)
+
+    def step(self, state, lights=None, dt=0.1):
+        x, y, h, v = state
+        s = self._progress(np.array([x - self.lr * math.cos(h), y - self.lr * math.sin(h)]))
+        cap = math.inf
+        for k, (sc, light) in enumerate(self.crossings):
+            ahead = sc - (s + self.front)          # front bumper to the line
+            if ahead < 0:                          # on or past it
+                continue
+            shown = int(lights[light]) if lights is not None else LightState.GREEN
+            if k in self.going or shown not in (LightState.RED, LightState.YELLOW):
+                break                              # the first line ahead decides; green lets it on
+            brake = self.comfort if shown == LightState.YELLOW else self.hard
+            if v * v / (2.0 * brake) > ahead:      # cannot stop before the line any more: go on
+                self.going.add(k)
+                break
+            cap = math.sqrt(2.0 * self.comfort * max(ahead - self.margin, 0.0))
+            break
+        return super().step(state, dt, speed_cap=cap, max_brake=self.hard)
+
+
+def route_crossings(route, cum, stop_lines) -> list[tuple[float, int]]:
+    """(arc length along the route, light index) of every stop line the route
+    crosses in the line's direction, in route order. stop_lines: (a, b,
+    direction, light index) in the library's frame."""
+    out = []
+    p, q = route[:-1], route[1:]
+    d = q - p
+    for a, b, direction, light in stop_lines:
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        e = b - a
+        den = d[:, 0] * e[1] - d[:, 1] * e[0]
+        ok = np.abs(den) > 1e-12
+        w = a - p
+        t = np.where(ok, (w[:, 0] * e[1] - w[:, 1] * e[0]) / np.where(ok, den, 1.0), -1.0)
+        u = np.where(ok, (w[:, 0] * d[:, 1] - w[:, 1] * d[:, 0]) / np.where(ok, den, 1.0), -1.0)
+        # t in [0, 1) so a line through a route vertex counts once (the last segment keeps its end)
+        t_ok = (t >= 0) & ((t < 1) | ((t <= 1) & (np.arange(len(t)) == len(t) - 1)))
+        hit = np.nonzero(ok & t_ok & (u >= 0) & (u <= 1))[0]
+        for i in hit:
+            if float(d[i] @ np.asarray(direction, dtype=np.float64)) > 0:
+                out.append((float(cum[i] + t[i] * np.linalg.norm(d[i])), int(light)))
+    return sorted(out)

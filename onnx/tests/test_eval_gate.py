@@ -252,6 +252,42 @@ def test_pure_pursuit_stays_on_road_town03(lib):
     assert np.mean(reached) >= 3.5
 
 
+def _straight_run(lights_shown, steps=150, v0=8.0):
+    """A light-obeying pure pursuit on a straight 200 m route with one stop
+    line at x = 60 (light 0) crossed along +x and one at x = 120 crossed the
+    other way (it must not brake for that one). Returns the x positions."""
+    route = np.stack([np.linspace(0.0, 200.0, 201), np.zeros(201)], 1)
+    lines = [((60.0, -2.0), (60.0, 2.0), (1.0, 0.0), 0), ((120.0, -2.0), (120.0, 2.0), (-1.0, 0.0), 1)]
+    pp = towns.LawfulPurePursuit(route, gate.BODY, lines, 8.0)
+    assert [k for _, k in pp.crossings] == [0]
+    st, xs = np.array([0.0, 0.0, 0.0, v0]), []
+    for t in range(steps):
+        st = pp.step(st, np.array([lights_shown(t), 1], dtype=np.uint32))
+        xs.append(st[0])
+    return np.array(xs)
+
+
+def test_lawful_pure_pursuit_waits_at_red_and_goes_on_green():
+    red, green, yellow = int(towns.LightState.RED), int(towns.LightState.GREEN), int(towns.LightState.YELLOW)
+    xs = _straight_run(lambda t: red)
+    nose = xs + 0.5 * gate.BODY[0]                                    # box centres -> front bumper
+    assert 57.0 < nose.max() < 60.0                                   # stopped within ~1-3 m of the line
+    xs = _straight_run(lambda t: red if t < 100 else green)
+    assert xs[99] + 0.5 * gate.BODY[0] < 60.0 and xs[-1] > 75.0       # waited, then drove on
+    xs = _straight_run(lambda t: green)
+    assert xs[-1] > 110.0                                              # never braked
+    # yellow 13 m before the line: it stops (10.7 m at 3 m/s^2); 7 m before: too late, it goes on
+    assert _straight_run(lambda t: green if t < 55 else yellow).max() + 0.5 * gate.BODY[0] < 60.0
+    assert _straight_run(lambda t: green if t < 62 else yellow)[-1] > 100.0
+
+
+def test_waypoints_of_reference_caps_at_the_lawful_floor():
+    f = gate.waypoints_of_reference
+    assert f({"waypoints_reached": 4}, {"waypoints_reached": 3}) == 1.0     # ran the light: no gain
+    assert f({"waypoints_reached": 2}, {"waypoints_reached": 4}) == 0.5
+    assert f({"waypoints_reached": 0}, {"waypoints_reached": 0}) == 1.0
+
+
 def test_spawns_are_model_independent_and_spaced():
     """Common random numbers: the same (town, kind, index) gives the same
     spawns and lights; cars are >= 10 m apart and off the stop lines."""
