@@ -97,13 +97,53 @@ class SegmentPool:
         red = a["light_states"][f.astype(np.int64)] == 1                 # [F, L]
         return bool(np.any((fwd > 1.0) & (fwd < horizon) & (np.abs(lat) < lateral) & same_way & red))
 
+    def approaches_queue(self, j, T=40, horizon=25.0, lateral=1.8, v_min=2.0, v_stopped=0.5,
+                         same_way=np.pi / 6) -> bool:
+        """Whether segment j's ego drives (> v_min m/s) toward a standing car
+        within its first T/2 frames: another agent of the segment below
+        v_stopped m/s, 1-horizon m ahead, within `lateral` m of the ego's
+        heading line and heading the same way (within `same_way`): the end
+        of a queue, where a host's target speed says go and the car ahead
+        says stop (the SUMO gate's followers ran into cars that had stopped
+        at red lights)."""
+        k, i = self.index[j]
+        sh = self.shards[k]
+        a = sh.a
+        t0 = int(a["seg_start"][i])
+        n = min(T, int(a["seg_len"][i])) // 2
+        ego = int(a["seg_ego"][i])
+        st, fr = sh.track(ego)
+        lo, hi = np.searchsorted(fr, [t0, t0 + n])
+        st, fr = st[lo:hi], fr[lo:hi]
+        moving = st[:, 3] > v_min
+        st, fr = st[moving], fr[moving]
+        if len(fr) == 0:
+            return False
+        members = a["seg_agents"][a["seg_agent_offsets"][i]:a["seg_agent_offsets"][i + 1]]
+        for ag in members:
+            if int(ag) == ego:
+                continue
+            ost, ofr = sh.track(int(ag))
+            both, ie, io = np.intersect1d(fr, ofr, return_indices=True)
+            if len(both) == 0:
+                continue
+            e, o = st[ie], ost[io]
+            dx, dy = o[:, 0] - e[:, 0], o[:, 1] - e[:, 1]
+            fwd = dx * np.cos(e[:, 2]) + dy * np.sin(e[:, 2])
+            lat = -dx * np.sin(e[:, 2]) + dy * np.cos(e[:, 2])
+            aligned = np.cos(o[:, 2] - e[:, 2]) > np.cos(same_way)
+            if np.any((o[:, 3] < v_stopped) & (fwd > 1.0) & (fwd < horizon) & (np.abs(lat) < lateral) & aligned):
+                return True
+        return False
+
     def set_sampling_weights(self, standing: float = 1.0, red_approach: float = 1.0,
-                             v_standing: float = 0.5) -> dict:
+                             v_standing: float = 0.5, queue_approach: float = 1.0) -> dict:
         """Relative sampling weights (1: uniform) of segments whose ego
         never exceeds v_standing m/s (a quarter of the training segments:
-        at w < 1 more of each batch drives) and of segments whose ego
-        drives toward a red light (`approaches_red`; w > 1 shows more
-        braking for red). Returns the fraction of each kind."""
+        at w < 1 more of each batch drives), of segments whose ego drives
+        toward a red light (`approaches_red`; w > 1 shows more braking for
+        red) and of segments whose ego drives toward a standing car
+        (`approaches_queue`). Returns the fraction of each kind."""
         n = len(self.index)
         p = np.ones(n)
         out = {}
@@ -115,6 +155,10 @@ class SegmentPool:
             is_red = np.array([self.approaches_red(j) for j in range(n)])
             p[is_red] *= red_approach
             out["red_approach"] = float(is_red.mean())
+        if queue_approach != 1.0:
+            is_queue = np.array([self.approaches_queue(j) for j in range(n)])
+            p[is_queue] *= queue_approach
+            out["queue_approach"] = float(is_queue.mean())
         self._p = None if np.all(p == 1.0) else p / p.sum()
         return out
 

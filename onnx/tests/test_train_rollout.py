@@ -274,3 +274,45 @@ def test_red_approach_weight_shows_more_braking_for_red(pool):
     drawn = np.mean([_drives_toward_red(s) for s in pool.sample(rng, 300)])
     assert drawn > 3 * share                     # oversampled
     pool.set_sampling_weights()
+
+
+def _drives_toward_standing(seg, horizon=25.0, lateral=1.8):
+    """Independent re-check on a built segment: some frame of its first
+    half where the ego moves and another agent heading the same way stands
+    (< 0.5 m/s) ahead of it, within `lateral` m of its heading line."""
+    ego = seg.states[seg.ego_index]
+    for t in range(min(40, ego.shape[0]) // 2):
+        x, y, h, v = ego[t]
+        if not seg.mask[seg.ego_index, t] or v <= 2.0:
+            continue
+        for n in range(seg.states.shape[0]):
+            if n == seg.ego_index or not seg.mask[n, t]:
+                continue
+            ox, oy, oh, ov = seg.states[n, t]
+            fwd = (ox - x) * np.cos(h) + (oy - y) * np.sin(h)
+            lat = -(ox - x) * np.sin(h) + (oy - y) * np.cos(h)
+            if ov < 0.5 and 1 < fwd < horizon and abs(lat) < lateral and np.cos(oh - h) > np.cos(np.pi / 6):
+                return True
+    return False
+
+
+@pytest.fixture(scope="module")
+def train_pool(pool):
+    """The training split of the quick set (its one validation shard has no queue)."""
+    from citra_train.data import SegmentPool
+    return SegmentPool("train", maps=pool.maps, log=lambda m: None)
+
+
+def test_queue_approach_weight_shows_more_stopping_behind_a_standing_car(train_pool):
+    pool = train_pool
+    flagged = [j for j in range(len(pool)) if pool.approaches_queue(j)]
+    assert flagged, "the test pool has egos driving toward a standing car"
+    assert all(_drives_toward_standing(pool.get(j)) for j in flagged[:20])
+    plain = [j for j in range(len(pool)) if j not in set(flagged)][:40]
+    assert not any(_drives_toward_standing(pool.get(j)) for j in plain)
+    share = pool.set_sampling_weights(queue_approach=20.0)["queue_approach"]
+    rng = np.random.default_rng(0)
+    drawn = np.mean([_drives_toward_standing(s) for s in pool.sample(rng, 300)])
+    assert drawn > 3 * share                     # oversampled
+    pool.set_sampling_weights()
+    assert getattr(pool, "_p") is None
