@@ -263,17 +263,25 @@ def _drives_toward_red(seg, horizon=30.0, lateral=1.8):
     return False
 
 
-def test_red_approach_weight_shows_more_braking_for_red(pool):
-    flagged = [j for j in range(len(pool)) if pool.approaches_red(j)]
-    assert flagged, "the test pool has egos driving toward a red light"
-    assert all(_drives_toward_red(pool.get(j)) for j in flagged[:20])
-    plain = [j for j in range(len(pool)) if j not in set(flagged)][:20]
-    assert not any(_drives_toward_red(pool.get(j)) for j in plain)
-    share = pool.set_sampling_weights(red_approach=20.0)["red_approach"]
+def _check_oversampled(pool, flag, recheck, kind, n_plain=20):
+    """`flag(j)` (the pool's own test) agrees with `recheck(segment)` (an
+    independent one) on flagged and plain segments, and a weight of 20 for
+    `kind` makes such segments at least 3x more common in samples."""
+    flagged = [j for j in range(len(pool)) if flag(j)]
+    assert flagged, f"the test pool has segments of kind {kind}"
+    assert all(recheck(pool.get(j)) for j in flagged[:20])
+    plain = [j for j in range(len(pool)) if j not in set(flagged)][:n_plain]
+    assert not any(recheck(pool.get(j)) for j in plain)
+    share = pool.set_sampling_weights(**{kind: 20.0})[kind]
     rng = np.random.default_rng(0)
-    drawn = np.mean([_drives_toward_red(s) for s in pool.sample(rng, 300)])
+    drawn = np.mean([recheck(s) for s in pool.sample(rng, 300)])
     assert drawn > 3 * share                     # oversampled
     pool.set_sampling_weights()
+    assert getattr(pool, "_p") is None
+
+
+def test_red_approach_weight_shows_more_braking_for_red(pool):
+    _check_oversampled(pool, pool.approaches_red, _drives_toward_red, "red_approach")
 
 
 def _drives_toward_standing(seg, horizon=25.0, lateral=1.8):
@@ -304,15 +312,4 @@ def train_pool(pool):
 
 
 def test_queue_approach_weight_shows_more_stopping_behind_a_standing_car(train_pool):
-    pool = train_pool
-    flagged = [j for j in range(len(pool)) if pool.approaches_queue(j)]
-    assert flagged, "the test pool has egos driving toward a standing car"
-    assert all(_drives_toward_standing(pool.get(j)) for j in flagged[:20])
-    plain = [j for j in range(len(pool)) if j not in set(flagged)][:40]
-    assert not any(_drives_toward_standing(pool.get(j)) for j in plain)
-    share = pool.set_sampling_weights(queue_approach=20.0)["queue_approach"]
-    rng = np.random.default_rng(0)
-    drawn = np.mean([_drives_toward_standing(s) for s in pool.sample(rng, 300)])
-    assert drawn > 3 * share                     # oversampled
-    pool.set_sampling_weights()
-    assert getattr(pool, "_p") is None
+    _check_oversampled(train_pool, train_pool.approaches_queue, _drives_toward_standing, "queue_approach", n_plain=40)
