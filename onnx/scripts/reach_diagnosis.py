@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""Where a model misses the in-distribution 4 s W/TS targets (the gate's
+`indist_waypoint_reach_4s` / `indist_target_speed_reach_4s` rollouts: one
+waypoint at the ego's recorded position after 4 s, one target speed = its
+recorded speed there), split by what the recording did over those 4 s:
+accelerated (final speed > first + 1 m/s), slowed (< first - 1 m/s) or held.
+For each model and group: waypoint and target-speed reach, and the mean of
+(rollout's mean speed - recording's mean speed), so a model that reaches less
+because it drives slower shows it.
+
+    build/pyenv/bin/python onnx/scripts/reach_diagnosis.py --models A.onnx B.onnx --segments 300 --out FILE.json
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from citra_eval import capi, indist  # noqa: E402
+from citra_eval.metrics import WAYPOINT_RADIUS, speed_reached  # noqa: E402
+
+T = 40
+
+
+def group_of(gt) -> str:
+    dv = gt[-1, 3] - gt[0, 3]
+    return "accelerated" if dv > 1.0 else ("slowed" if dv < -1.0 else "held")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--models", nargs="+", required=True)
+    ap.add_argument("--data", default="onnx/datasets/v1-8s")
+    ap.add_argument("--segments", type=int, default=300)
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+    lib = capi.Citra()
+    root = Path(args.data)
+    refs = indist.select_segments(root, args.segments * 3, seed=20240611)
+    segs = indist.SegmentCache(root)
+    out = {"segments": 0, "models": {}}
+    models = {p: lib.load_model(p) for p in args.models}
+    rows = {p: [] for p in args.models}
+    maps = indist.MapCache(lib, root, **indist.trained_map_options(args.models[0]))
+    used = 0
+    for ref in refs:
+        if used >= args.segments:
+            break
+        seg = segs.get(ref)
+        m = maps.get(seg.map_path)
+        prep = indist.prepare(seg, m, T)
+        gt = prep.gt
+        if np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum() <= indist.MOVING_PATH_M:
+            continue                      # the gate's moving egos only
+        used += 1
+        for p, model in models.items():
+            tr, _, _ = indist.rollout(model, m, prep, T, indist.sample_seed(ref, 0), gt[-1, :2], float(gt[-1, 3]))
+            d = np.linalg.norm(tr[1:, :2] - gt[-1, :2], axis=1)
+            rows[p].append({"group": group_of(gt), "w": bool((d <= WAYPOINT_RADIUS).any()),
+                            "ts": bool(speed_reached(tr[1:, 3], float(gt[-1, 3]))),
+                            "dv": float(tr[1:, 3].mean() - gt[1:, 3].mean())})
+    out["segments"] = used
+    for p, rs in rows.items():
+        res = {}
+        for g in ["accelerated", "held", "slowed", "all"]:
+            sel = [r for r in rs if g == "all" or r["group"] == g]
+            if sel:
+                res[g] = {"n": len(sel), "waypoint_reach": float(np.mean([r["w"] for r in sel])),
+                          "target_speed_reach": float(np.mean([r["ts"] for r in sel])),
+                          "mean_speed_minus_recorded": float(np.mean([r["dv"] for r in sel]))}
+        out["models"][p] = res
+        print(p)
+        for g, v in res.items():
+            print(f"  {g:12s} n {v['n']:4d}  W {v['waypoint_reach']:.3f}  TS {v['target_speed_reach']:.3f}  "
+                  f"mean speed - recorded {v['mean_speed_minus_recorded']:+.2f} m/s")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
