@@ -312,7 +312,7 @@ def _run_towns(spec):
         if spec["kind"] == "single":
             # the floor that waits at red lights: what a lawful driver reaches in 20 s
             rec["lawful"] = drive(m, spawns, lights, seed, None, lawful=True)
-            for who in ["model", "pure_pursuit", "lawful"]:
+            for who in TOWN_DRIVERS:
                 for car, ref in zip(rec[who], rec["lawful"]):
                     car["waypoints_of_lawful"] = waypoints_of_reference(car, ref)
         eps.append(rec)
