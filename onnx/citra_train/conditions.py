@@ -11,8 +11,9 @@
 - Cruise target speeds (`p_ts_cruise`, a documented deviation from the
   paper): a share of target-speed segments get one target speed, the ego's
   top recorded speed (over its clean track, or the segment's own frames, or
-  those only for segments that slow after it: `ts_cruise_over`), which the
-  recording does not hold (it stops at a red light, queues, turns slowly).
+  those only for segments that slow after it, or those only where that
+  slowing has a visible cause: `ts_cruise_over`), which the recording does
+  not hold (it stops at a red light, queues, turns slowly).
 - "Last timestep": one waypoint = the ego's position at the segment's last
   frame, one target speed = its speed there.
 - Reach and what follows, the runtime's rules (src/scene/mod.rs,
@@ -185,7 +186,7 @@ def make_conditions(seg, cfg: ConditionConfig, rng: np.random.Generator) -> EgoC
     if not use_ts:
         tss = np.zeros(0)
     elif cfg.p_ts_cruise > 0 and cruise_applies(track, seg.states.shape[1], cfg.ts_cruise_over) \
-            and rng.random() < cfg.p_ts_cruise:
+            and (cfg.ts_cruise_over != "explained" or slowing_explained(seg)) and rng.random() < cfg.p_ts_cruise:
         tss = cruise_target_speed(track, None if cfg.ts_cruise_over == "track" else seg.states.shape[1])
     else:
         tss = sample_target_speeds(track[:, 3], rng, cfg.dt_min, cfg.dt_max, cfg.n_ts)
@@ -203,11 +204,61 @@ def cruise_applies(track: np.ndarray, frames: int, over: str) -> bool:
     model to slow, a cruise target shows it slowing for what it sees)."""
     if over in ("track", "segment"):
         return True
-    if over != "slowing":
+    if over not in ("slowing", "explained"):
         raise ValueError(f"unknown cruise target span {over!r}")
     v = track[:frames, 3]
     top = int(np.argmax(v))
     return bool(np.min(v[top:]) < v[top] - SLOWING_MPS)
+
+
+# What the ego can see that explains its slowing ("explained" cruise targets).
+STOP_LINE_AHEAD_M = 40.0   # a red or yellow stop line of the ego's way this far ahead
+LEADER_AHEAD_M = 30.0      # a slower car in the ego's lane this far ahead
+LANE_HALF_WIDTH_M = 1.8
+TURN_RAD = np.radians(25)  # the ego turns this much while slowing
+
+
+def slowing_explained(seg) -> bool:
+    """Whether the ego's slowing in the segment (from its top speed to its
+    lowest speed after it) has a cause the model can see: a red or yellow
+    stop line of its way ahead, a slower or standing car ahead in its lane,
+    or a turn. An unexplained slowing (a give-way with nothing in sight, a
+    driver's dawdling) under a cruise target would teach the model that a
+    target speed is a loose ceiling, and it then drives below targets where
+    the road is clear (the line lost waypoint and target-speed reach so)."""
+    e = seg.ego_index
+    ok = seg.mask[e]
+    v = np.where(ok, seg.states[e, :, 3], -np.inf)
+    top = int(np.argmax(v))
+    low = top + int(np.argmin(np.where(ok[top:], seg.states[e, top:, 3], np.inf)))
+    span = np.arange(top, low + 1)
+    span = span[ok[span]]
+    ego = seg.states[e, span]                                   # [F, 4]
+    x, y, h = ego[:, 0:1], ego[:, 1:2], ego[:, 2:3]
+
+    def ahead(px, py, ph, reach, same_way):
+        dx, dy = px - x, py - y
+        fwd = dx * np.cos(h) + dy * np.sin(h)
+        lat = -dx * np.sin(h) + dy * np.cos(h)
+        return (fwd > 1.0) & (fwd < reach) & (np.abs(lat) < LANE_HALF_WIDTH_M) & (np.cos(ph - h) > np.cos(same_way))
+
+    dh = np.angle(np.exp(1j * (ego[-1, 2] - ego[0, 2])))
+    if abs(dh) > TURN_RAD:
+        return True
+    lp = np.asarray(seg.light_pos).reshape(-1, 3)
+    if len(lp):
+        stop = np.isin(seg.light_states[span], (1, 2))          # red, yellow: [F, L]
+        if np.any(ahead(lp[:, 0], lp[:, 1], lp[:, 2], STOP_LINE_AHEAD_M, np.pi / 4) & stop):
+            return True
+    others = [n for n in range(len(seg.states)) if n != e]
+    if others:
+        o = seg.states[others][:, span]                          # [N, F, 4]
+        om = seg.mask[others][:, span]
+        near = ahead(o[..., 0].T, o[..., 1].T, o[..., 2].T, LEADER_AHEAD_M, np.pi / 6)   # [F, N]
+        slower = (o[..., 3].T < ego[:, 3:4] - 0.5) | (o[..., 3].T < 0.5)
+        if np.any(near & slower & om.T):
+            return True
+    return False
 
 
 def cruise_target_speed(track: np.ndarray, frames: int | None = None) -> np.ndarray:

@@ -99,10 +99,11 @@ def parse(argv=None):
     p.add_argument("--ts-cruise", type=float, default=None,
                    help="share of target-speed segments given one cruise target (the ego's top speed over its track) "
                         "instead of Algorithm 3's sampled future speeds (0: off)")
-    p.add_argument("--ts-cruise-over", choices=["track", "segment", "slowing"], default=None,
+    p.add_argument("--ts-cruise-over", choices=["track", "segment", "slowing", "explained"], default=None,
                    help="the cruise target is the top speed over the segment's frames or over the whole recorded track; "
-                        "slowing: over the segment, and only where the recording slows after it (a run that does not "
-                        "say: track)")
+                        "slowing: over the segment, and only where the recording slows after it; explained: as slowing, "
+                        "and only where the slowing has a visible cause (red/yellow stop line, slower car ahead, turn) "
+                        "(a run that does not say: track)")
     p.add_argument("--ema-decay", type=float, default=None,
                    help="keep an exponential moving average of the weights with this decay per step (0: off); "
                         "saved in the checkpoint as 'ema', exported with export.py --weights ema")

@@ -10,7 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from citra_train.conditions import (ConditionConfig, ConditionTracker, EgoConditions, clean_future_track,  # noqa: E402
                                     draw_switches, last_timestep_conditions, make_conditions,
-                                    sample_target_speeds, sample_waypoints)
+                                    sample_target_speeds, sample_waypoints, slowing_explained)
 
 
 def straight_track(K=200, v=10.0):
@@ -198,3 +198,51 @@ def test_cruise_targets_for_slowing_segments_only():
     seg.ego_track_states[:, 3] = v
     seg.states[0, :, 3] = v[20:60]
     assert make_conditions(seg, cfg, rng).speeds.tolist() == [9.0], "brakes to a stop: the cruise target"
+
+
+def slowing_scene(T=40, heading_turn=0.0):
+    """An ego that brakes from 9 m/s to 3 m/s on a straight road (or while
+    turning by heading_turn rad), with nothing else in the scene."""
+    v = np.r_[np.full(10, 9.0), np.linspace(9.0, 3.0, 20), np.full(T - 30, 3.0)]
+    x = np.cumsum(v) * 0.1
+    h = np.r_[np.zeros(10), np.linspace(0.0, heading_turn, 20), np.full(T - 30, heading_turn)]
+    ego = np.stack([x, np.zeros(T), h, v], 1)
+    return SimpleNamespace(states=ego[None], mask=np.ones((1, T), dtype=bool), ego_index=0,
+                           light_pos=np.zeros((0, 3)), light_states=np.zeros((T, 0), dtype=np.int8))
+
+
+def with_agent(seg, state):
+    seg.states = np.concatenate([seg.states, np.broadcast_to(state, (1,) + seg.states.shape[1:2] + (4,))])
+    seg.mask = np.ones(seg.states.shape[:2], dtype=bool)
+    return seg
+
+
+def test_slowing_explained_by_what_the_ego_can_see():
+    """Cruise targets (ts_cruise_over="explained") only where the slowing has a
+    visible cause; an unexplained one keeps Algorithm 3's recorded speeds."""
+    assert not slowing_explained(slowing_scene()), "straight road, nothing ahead"
+    assert slowing_explained(slowing_scene(heading_turn=0.8)), "a 46 deg turn"
+    assert not slowing_explained(slowing_scene(heading_turn=0.2)), "a bend of 11 deg"
+    red = slowing_scene()
+    red.light_pos = np.array([[30.0, 0.5, 0.0]])
+    red.light_states = np.full((40, 1), 1, dtype=np.int8)
+    assert slowing_explained(red), "a red stop line 30 m ahead of the braking ego"
+    red.light_states[:] = 3
+    assert not slowing_explained(red), "the same line green"
+    red.light_states[:] = 1
+    red.light_pos = np.array([[30.0, 0.5, np.pi]])
+    assert not slowing_explained(red), "a red line of the opposite direction"
+    assert slowing_explained(with_agent(slowing_scene(), [20.0, 0.3, 0.0, 0.0])), "a standing car ahead in the lane"
+    assert not slowing_explained(with_agent(slowing_scene(), [20.0, 4.0, 0.0, 0.0])), "standing in the next lane"
+    assert not slowing_explained(with_agent(slowing_scene(), [-10.0, 0.0, 0.0, 0.0])), "standing behind"
+    assert not slowing_explained(with_agent(slowing_scene(), [60.0, 0.0, 0.0, 0.0])), "too far ahead"
+    seg = slowing_scene()
+    seg.light_pos = np.array([[30.0, 0.5, 0.0]])
+    seg.light_states = np.full((40, 1), 1, dtype=np.int8)
+    track = seg.states[0]
+    seg.ego_track_states, seg.ego_track_frames = track, np.arange(40, dtype=np.int32)
+    seg.ego_track_flags, seg.frames = np.zeros(40, dtype=np.uint8), np.arange(40, dtype=np.int32)
+    cfg = ConditionConfig(strategy="sampled", p_c=1.0, mix=(0, 1, 0), p_ts_cruise=1.0, ts_cruise_over="explained")
+    assert make_conditions(seg, cfg, np.random.default_rng(0)).speeds.tolist() == [9.0], "red ahead: cruise target"
+    seg.light_states[:] = 3
+    assert len(make_conditions(seg, cfg, np.random.default_rng(0)).speeds) > 1, "unexplained: Algorithm 3's list"
