@@ -125,7 +125,9 @@ def test_a_stop_is_handed_back_before_it_and_the_car_retaken(scenario):
         backs = []
         sim.on_hand_back = lambda vid, why: backs.append((vid, why, conn.vehicle.getLanePosition(vid)))
         car, end_pos = None, 40.0
-        for _ in range(300):
+        # 90 s: the car first waits at the red light before the stop's edge (about 40 s
+        # in this grid's programme; a model that ran it finished in under 30 s).
+        for _ in range(900):
             sim.step()
             if car is None:
                 for vid in sim.driven():
