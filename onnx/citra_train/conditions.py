@@ -211,6 +211,19 @@ def cruise_applies(track: np.ndarray, frames: int, over: str) -> bool:
     return bool(np.min(v[top:]) < v[top] - SLOWING_MPS)
 
 
+def ahead_in_lane(x, y, h, px, py, ph, reach, lateral, same_way):
+    """Whether points (px, py) heading ph lie 1-`reach` m ahead of an ego at
+    (x, y) heading h, within `lateral` m of its heading line, and point its
+    way (headings within `same_way` rad). Broadcasts: ego arrays [F, 1]
+    against points [L] (or [F, N]) give [F, L]. The one test of "ahead in
+    the ego's lane" for the sampling weights (`SegmentPool.approaches_red`,
+    `approaches_queue`) and the explained cruise targets."""
+    dx, dy = px - x, py - y
+    fwd = dx * np.cos(h) + dy * np.sin(h)
+    lat = -dx * np.sin(h) + dy * np.cos(h)
+    return (fwd > 1.0) & (fwd < reach) & (np.abs(lat) < lateral) & (np.cos(ph - h) > np.cos(same_way))
+
+
 # What the ego can see that explains its slowing ("explained" cruise targets).
 STOP_LINE_AHEAD_M = 40.0   # a red or yellow stop line of the ego's way this far ahead
 LEADER_AHEAD_M = 30.0      # a slower car in the ego's lane this far ahead
@@ -237,10 +250,7 @@ def slowing_explained(seg) -> bool:
     x, y, h = ego[:, 0:1], ego[:, 1:2], ego[:, 2:3]
 
     def ahead(px, py, ph, reach, same_way):
-        dx, dy = px - x, py - y
-        fwd = dx * np.cos(h) + dy * np.sin(h)
-        lat = -dx * np.sin(h) + dy * np.cos(h)
-        return (fwd > 1.0) & (fwd < reach) & (np.abs(lat) < LANE_HALF_WIDTH_M) & (np.cos(ph - h) > np.cos(same_way))
+        return ahead_in_lane(x, y, h, px, py, ph, reach, LANE_HALF_WIDTH_M, same_way)
 
     dh = np.angle(np.exp(1j * (ego[-1, 2] - ego[0, 2])))
     if abs(dh) > TURN_RAD:

@@ -19,6 +19,7 @@ if str(ONNX_DIR) not in sys.path:
 
 from citra_data.loader import DEFAULT_ROOT, Shard, list_shards, load_manifest  # noqa: E402
 
+from .conditions import ahead_in_lane  # noqa: E402
 from .render import CHANNELS, PARK_X, PARK_Y, CitraError, MapCache, RenderScene  # noqa: E402
 
 
@@ -90,12 +91,8 @@ class SegmentPool:
         if len(f) == 0:
             return False
         x, y, h = st[:, 0:1], st[:, 1:2], st[:, 2:3]                  # [F, 1] against lights [L]
-        dx, dy = lp[:, 0] - x, lp[:, 1] - y
-        fwd = dx * np.cos(h) + dy * np.sin(h)
-        lat = -dx * np.sin(h) + dy * np.cos(h)
-        same_way = np.cos(lp[:, 2] - h) > np.cos(np.pi / 4)
         red = a["light_states"][f.astype(np.int64)] == 1                 # [F, L]
-        return bool(np.any((fwd > 1.0) & (fwd < horizon) & (np.abs(lat) < lateral) & same_way & red))
+        return bool(np.any(ahead_in_lane(x, y, h, lp[:, 0], lp[:, 1], lp[:, 2], horizon, lateral, np.pi / 4) & red))
 
     def approaches_queue(self, j, T=40, horizon=25.0, lateral=1.8, v_min=2.0, v_stopped=0.5,
                          same_way=np.pi / 6) -> bool:
@@ -128,11 +125,8 @@ class SegmentPool:
             if len(both) == 0:
                 continue
             e, o = st[ie], ost[io]
-            dx, dy = o[:, 0] - e[:, 0], o[:, 1] - e[:, 1]
-            fwd = dx * np.cos(e[:, 2]) + dy * np.sin(e[:, 2])
-            lat = -dx * np.sin(e[:, 2]) + dy * np.cos(e[:, 2])
-            aligned = np.cos(o[:, 2] - e[:, 2]) > np.cos(same_way)
-            if np.any((o[:, 3] < v_stopped) & (fwd > 1.0) & (fwd < horizon) & (np.abs(lat) < lateral) & aligned):
+            ahead = ahead_in_lane(e[:, 0], e[:, 1], e[:, 2], o[:, 0], o[:, 1], o[:, 2], horizon, lateral, same_way)
+            if np.any((o[:, 3] < v_stopped) & ahead):
                 return True
         return False
 

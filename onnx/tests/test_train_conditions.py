@@ -10,7 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from citra_train.conditions import (ConditionConfig, ConditionTracker, EgoConditions, clean_future_track,  # noqa: E402
                                     draw_switches, last_timestep_conditions, make_conditions,
-                                    sample_target_speeds, sample_waypoints, slowing_explained)
+                                    sample_target_speeds, sample_waypoints, slowing_explained, ahead_in_lane)
 
 
 def straight_track(K=200, v=10.0):
@@ -215,6 +215,32 @@ def with_agent(seg, state):
     seg.states = np.concatenate([seg.states, np.broadcast_to(state, (1,) + seg.states.shape[1:2] + (4,))])
     seg.mask = np.ones(seg.states.shape[:2], dtype=bool)
     return seg
+
+
+def test_ahead_in_lane_in_the_egos_frame():
+    """The one "ahead in the ego's lane" test of the sampling weights and the
+    explained cruise targets, for an ego heading north-east (45 deg)."""
+    h = np.pi / 4
+    x, y = 10.0, -5.0
+
+    def at(fwd, left, heading=h):
+        return (x + fwd * np.cos(h) - left * np.sin(h), y + fwd * np.sin(h) + left * np.cos(h), heading)
+
+    def ok(point, reach=30.0, lateral=1.8, same_way=np.pi / 6):
+        return bool(ahead_in_lane(x, y, h, *point, reach, lateral, same_way))
+
+    assert ok(at(20.0, 0.5)), "20 m ahead, half a metre left"
+    assert not ok(at(0.5, 0.0)), "closer than 1 m"
+    assert not ok(at(-5.0, 0.0)), "behind"
+    assert not ok(at(31.0, 0.0)), "beyond the reach"
+    assert not ok(at(20.0, 2.0)) and not ok(at(20.0, -2.0)), "the next lane, either side"
+    assert not ok(at(20.0, 0.0, h + np.pi)), "oncoming"
+    assert ok(at(20.0, 0.0, h + 0.4), same_way=np.pi / 4) and not ok(at(20.0, 0.0, h + 0.6), same_way=np.pi / 6)
+    # broadcasting: egos [F, 1] against points [L] give [F, L]
+    ex, ey, eh = np.array([[x], [x - 100.0]]), np.array([[y], [y]]), np.array([[h], [h]])
+    px, py, ph = (np.array(v) for v in zip(at(20.0, 0.0), at(40.0, 0.0)))
+    got = ahead_in_lane(ex, ey, eh, px, py, ph, 30.0, 1.8, np.pi / 6)
+    assert got.shape == (2, 2) and got.tolist() == [[True, False], [False, False]]
 
 
 def test_slowing_explained_by_what_the_ego_can_see():
