@@ -70,6 +70,22 @@ class SegmentPool:
         lo, hi = np.searchsorted(fr, [t0, t0 + min(T, int(a["seg_len"][i]))])
         return float(st[lo:hi, 3].max()) if hi > lo else 0.0
 
+    def ego_turns(self, j, T=80, min_turn=0.5) -> bool:
+        """Whether segment j's ego heads more than `min_turn` rad away from
+        where it started (net, wrapped; last frame of its first T against the
+        first): a turn at a junction or a sharp bend. Such segments left the
+        road twice as often as the others in distribution (13 of 55 against
+        12 of 95, onnx/eval/diagnosis/README.md) and are ~a third of them."""
+        k, i = self.index[j]
+        sh = self.shards[k]
+        a = sh.a
+        t0 = int(a["seg_start"][i])
+        st, fr = sh.track(int(a["seg_ego"][i]))
+        lo, hi = np.searchsorted(fr, [t0, t0 + min(T, int(a["seg_len"][i]))])
+        if hi - lo < 2:
+            return False
+        return bool(abs(np.angle(np.exp(1j * (st[hi - 1, 2] - st[lo, 2])))) > min_turn)
+
     def approaches_red(self, j, T=40, horizon=30.0, lateral=1.8, v_min=2.0) -> bool:
         """Whether segment j's ego drives (> v_min m/s) toward a red light
         within its first T/2 frames: a stop line of the ego's direction
@@ -131,13 +147,15 @@ class SegmentPool:
         return False
 
     def set_sampling_weights(self, standing: float = 1.0, red_approach: float = 1.0,
-                             v_standing: float = 0.5, queue_approach: float = 1.0) -> dict:
+                             v_standing: float = 0.5, queue_approach: float = 1.0, turn: float = 1.0) -> dict:
         """Relative sampling weights (1: uniform) of segments whose ego
         never exceeds v_standing m/s (a quarter of the training segments:
         at w < 1 more of each batch drives), of segments whose ego drives
         toward a red light (`approaches_red`; w > 1 shows more braking for
         red) and of segments whose ego drives toward a standing car
-        (`approaches_queue`). Returns the fraction of each kind."""
+        (`approaches_queue`), and of segments whose ego turns (`ego_turns`;
+        w > 1 shows more of where it leaves the road). Returns the fraction of
+        each kind."""
         n = len(self.index)
         p = np.ones(n)
         out = {}
@@ -153,6 +171,10 @@ class SegmentPool:
             is_queue = np.array([self.approaches_queue(j) for j in range(n)])
             p[is_queue] *= queue_approach
             out["queue_approach"] = float(is_queue.mean())
+        if turn != 1.0:
+            is_turn = np.array([self.ego_turns(j) for j in range(n)])
+            p[is_turn] *= turn
+            out["turn"] = float(is_turn.mean())
         self._p = None if np.all(p == 1.0) else p / p.sum()
         return out
 

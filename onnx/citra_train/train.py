@@ -43,7 +43,8 @@ RUNS = ROOT / "onnx" / "runs"
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
-               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise", "ts_cruise_over")
+               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise", "ts_cruise_over",
+               "turn_weight", "sigma_heading")
 
 
 def parse(argv=None):
@@ -95,6 +96,10 @@ def parse(argv=None):
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--queue-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a standing car ahead (1: uniform)")
+    p.add_argument("--turn-weight", type=float, default=None,
+                   help="relative sampling weight of segments whose ego turns by more than 0.5 rad (1: uniform)")
+    p.add_argument("--sigma-heading", type=float, default=None,
+                   help="heading sigma (rad) of the imitation loss (default 0.1; smaller weighs heading errors more)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
     p.add_argument("--ts-cruise", type=float, default=None,
                    help="share of target-speed segments given one cruise target (the ego's top speed over its track) "
@@ -131,7 +136,7 @@ def manifest_hash(data_root=None) -> str:
 def loss_config(recipe) -> LossConfig:
     lc = LossConfig()
     for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos",
-              "perturb_lateral", "offroad_weight", "collision_weight", "redlight_weight"):
+              "perturb_lateral", "offroad_weight", "collision_weight", "redlight_weight", "sigma_heading"):
         if recipe.get(k) is not None:
             setattr(lc, k, recipe[k])
     return lc
@@ -332,11 +337,13 @@ def main(argv=None):
     sw = float(recipe.get("standing_weight") or 1.0)
     rw = float(recipe.get("red_approach_weight") or 1.0)
     qw = float(recipe.get("queue_approach_weight") or 1.0)
-    if sw != 1.0 or rw != 1.0 or qw != 1.0:
+    tw = float(recipe.get("turn_weight") or 1.0)
+    if sw != 1.0 or rw != 1.0 or qw != 1.0 or tw != 1.0:
         t_w = time.time()
-        frac = train.set_sampling_weights(standing=sw, red_approach=rw, queue_approach=qw)
+        frac = train.set_sampling_weights(standing=sw, red_approach=rw, queue_approach=qw, turn=tw)
         log(f"[data] sampling weights: standing egos x{sw}, egos driving toward a red light x{rw}, "
-            f"toward a standing car x{qw}; fractions of the training segments {frac} ({time.time() - t_w:.1f} s)")
+            f"toward a standing car x{qw}, turning x{tw}; fractions of the training segments {frac} "
+            f"({time.time() - t_w:.1f} s)")
     ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0),
                            p_ts_cruise=float(recipe.get("ts_cruise") or 0.0),
                            ts_cruise_over=recipe.get("ts_cruise_over") or "track")

@@ -272,3 +272,14 @@ def test_slowing_explained_by_what_the_ego_can_see():
     assert make_conditions(seg, cfg, np.random.default_rng(0)).speeds.tolist() == [9.0], "red ahead: cruise target"
     seg.light_states[:] = 3
     assert len(make_conditions(seg, cfg, np.random.default_rng(0)).speeds) > 1, "unexplained: Algorithm 3's list"
+
+
+def test_loss_settings_of_a_recipe_reach_the_loss():
+    """Every loss setting train.py records in a recipe (e.g. --sigma-heading)
+    is what the rollout's LossConfig uses; unset ones keep the defaults."""
+    from citra_train.rollout import LossConfig
+    from citra_train.train import loss_config
+    lc = loss_config({"sigma_heading": 0.05, "sigma_pos": 0.4, "offroad_weight": 1000.0, "turn_weight": 3.0})
+    assert (lc.sigma_heading, lc.sigma_pos, lc.offroad_weight) == (0.05, 0.4, 1000.0)
+    assert lc.p_prior == LossConfig().p_prior
+    assert loss_config({}).sigma_heading == LossConfig().sigma_heading == 0.1

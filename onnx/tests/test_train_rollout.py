@@ -313,3 +313,15 @@ def train_pool(pool):
 
 def test_queue_approach_weight_shows_more_stopping_behind_a_standing_car(train_pool):
     _check_oversampled(train_pool, train_pool.approaches_queue, _drives_toward_standing, "queue_approach", n_plain=40)
+
+
+def _turns(seg, min_turn=0.5):
+    """Independent re-check on a built segment: the ego's heading at its last
+    valid frame of the first 80 against its first, wrapped."""
+    ok = np.nonzero(seg.mask[seg.ego_index, :80])[0]
+    h = seg.states[seg.ego_index, ok, 2]
+    return len(ok) > 1 and abs((h[-1] - h[0] + np.pi) % (2 * np.pi) - np.pi) > min_turn
+
+
+def test_turn_weight_shows_more_turning_egos(train_pool):
+    _check_oversampled(train_pool, train_pool.ego_turns, _turns, "turn", n_plain=40)
