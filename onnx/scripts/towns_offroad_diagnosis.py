@@ -56,9 +56,12 @@ def kind_of(lateral, turn):
     return "inside" if np.sign(turn) == np.sign(lateral) else "outside"
 
 
-def episode(m, model, town, idx, waypoints=True, target_speed=True):
+def episode(m, model, town, idx, waypoints=True, target_speed=True, waypoint_every=None):
     spawns, lights, seed = gate.town_episode_setup(town, "single", idx, 1)
     car = spawns[0]
+    if waypoint_every:   # denser (or sparser) waypoints along the same route, as far as the gate's last one
+        n = int(round(np.linalg.norm(car.waypoints[-1] - car.state[:2]) / waypoint_every)) + 1
+        car.waypoints = np.array([towns.point_at(car.route, waypoint_every * (j + 1)) for j in range(n)])
     sc = capi.Scene(model, m, seed=seed)
     i = sc.add_agent(gate.BODY, car.state, capi.MODE_MODEL)
     if waypoints:
@@ -101,16 +104,19 @@ def main():
     ap.add_argument("--episodes", type=int, default=80, help="the gate's first N single-car episodes of the town")
     ap.add_argument("--no-waypoints", action="store_true")
     ap.add_argument("--no-target-speed", action="store_true")
+    ap.add_argument("--waypoint-every", type=float, default=None,
+                    help="waypoints every this many metres along the route instead of the gate's 20 m")
     ap.add_argument("--out", default=None, help="JSON with every episode and the summary")
     a = ap.parse_args()
     _, m, _, _ = gate.town_env(a.town)
     model = gate._model(a.model)
-    rows = [episode(m, model, a.town, i, not a.no_waypoints, not a.no_target_speed) for i in range(a.episodes)]
+    rows = [episode(m, model, a.town, i, not a.no_waypoints, not a.no_target_speed, a.waypoint_every) for i in range(a.episodes)]
     s = summary(rows)
     print(json.dumps(s, indent=1))
     if a.out:
         Path(a.out).write_text(json.dumps({"model": a.model, "town": a.town, "waypoints": not a.no_waypoints,
-                                           "target_speed": not a.no_target_speed, "summary": s, "episodes": rows},
+                                           "target_speed": not a.no_target_speed,
+                                           "waypoint_every": a.waypoint_every, "summary": s, "episodes": rows},
                                           indent=1))
 
 
