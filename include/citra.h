@@ -2312,7 +2312,9 @@ citra_status citra_map_sample_spawns(const citra_map *map,
  * lanes), driving on through successors and changing to a same-direction
  * neighbour where that saves more than 25 m (a change is spread over the
  * lanes' shared stretch). Copies waypoints every `spacing` metres (> 0;
- * the scene counts a waypoint reached within 2 m, so a few metres or more)
+ * the scene counts a waypoint reached within 2 m, so a few metres or more;
+ * 5-10 m for the shipped model, which at 20 m heads for a waypoint round
+ * a junction turn across the corner)
  * from the start, then the end, into `buf`. CITRA_STATUS_NOT_FOUND when
  * the lane graph has no way there; CITRA_STATUS_INVALID_ARGUMENT when the
  * spacing would give more than 100,000 waypoints (what a scene takes per
