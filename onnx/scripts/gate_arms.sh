@@ -20,6 +20,7 @@ for run in "$@"; do
     --checkpoint "onnx/runs/$run/ckpt.pt" --out "/tmp/${run}_$step.onnx" \
     --data onnx/datasets/v1-8s --weights ema
   build/pyenv/bin/python onnx/scripts/evaluate.py gate --model "/tmp/${run}_$step.onnx" \
-    --out "$out/${run}_$step" --parts indist,towns,tde,sumo --jobs 2 --data onnx/datasets/v1-8s
+    --out "$out/${run}_$step" --parts indist,towns,tde,sumo --jobs 2 --data onnx/datasets/v1-8s \
+    || [ -s "$out/${run}_$step/gate.json" ]   # the gate exits 1 when a gate fails: expected
   echo "$run $step $(date -u +%H:%M)" >> "$log"
 done
