@@ -17,6 +17,7 @@ import numpy as np
 
 from . import DATASET_VERSION, __version__
 from .locations import Location, all_locations, build_location_map, quick_locations
+from .loader import manifest_content_hash
 from .maps import light_table, net_stats
 from .shards import write_shard
 from .tracks import cut_segments
@@ -35,6 +36,12 @@ class SplitPlan:
 FULL = {"train": SplitPlan(3, 0.0, 360.0, 40, 20, 3),
         "val": SplitPlan(1, 240.0, 240.0, 80, 40, 1),
         "ood": SplitPlan(2, 0.0, 300.0, 80, 40, 2)}
+# The supplement with stopped cars (`make_dataset.py --stops SHARE`): new
+# traffic (its own seeds) on the maps of an existing build, train cut as
+# v1-8s's (8 s windows every 2 s), one run per location; a val split to
+# watch it, no ood.
+STOPS = {"train": SplitPlan(1, 0.0, 360.0, 80, 20, 3),
+         "val": SplitPlan(1, 240.0, 240.0, 80, 40, 1)}
 QUICK = {"train": SplitPlan(1, 0.0, 90.0, 40, 20, 2),
          "val": SplitPlan(1, 60.0, 60.0, 80, 40, 1),
          "ood": SplitPlan(1, 0.0, 60.0, 80, 40, 1)}
@@ -96,12 +103,13 @@ def _rates(loc: Location, st: dict, rng: np.random.Generator, phases: int = 3) -
 
 def _run_job(args):
     from .traffic import RunConfig, run_sumo
-    loc, split, k, plan, st, root, keep = args
-    seed = stable_seed(loc.name, split, k)
+    loc, split, k, plan, st, root, keep, stops = args
+    # a supplement with stops draws other traffic than the build it extends
+    seed = stable_seed(loc.name, split, k) if stops <= 0 else stable_seed(loc.name, split, k, "stops", stops)
     rng = np.random.default_rng(seed)
     rates, fringe, mind, warm = _rates(loc, st, rng)
     cfg = RunConfig(loc.name, Path(root) / "maps" / f"{loc.name}.net.xml", seed % 1000003,
-                    warm + plan.warmup_extra, plan.duration, rates, fringe, mind)
+                    warm + plan.warmup_extra, plan.duration, rates, fringe, mind, stop_share=stops)
     work = Path(root) / "_work" / "runs" / f"{loc.name}_{split}_{k}"
     t = time.time()
     rec = {"location": loc.name, "split": split, "run": k, "seed": cfg.seed, "rates_veh_per_s": [round(r, 4) for r in rates],
@@ -136,7 +144,23 @@ def _run_job(args):
     return rec
 
 
-def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_work: bool = False, log=print) -> dict:
+def _copied_map_job(args):
+    """The maps phase of a supplement: the existing build's net, copied."""
+    loc, root, src = args
+    out = Path(root) / "maps" / f"{loc.name}.net.xml"
+    shutil.copyfile(Path(src) / "maps" / f"{loc.name}.net.xml", out)
+    st = net_stats(out)
+    ids, _, _, _ = light_table(out)
+    return loc.name, {"ok": True, "copied_from": Path(src).name, **st, "lights": int(len(ids))}
+
+
+def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_work: bool = False, log=print,
+             stops: float = 0.0, maps_from: Path | None = None) -> dict:
+    """Build a dataset under root. With stops > 0 it is a supplement: that
+    share of trips halts once in a lane, on the maps of the build at
+    maps_from (required), for the locations that build has a map of."""
+    if stops > 0 and maps_from is None:
+        raise ValueError("a supplement with stops needs maps_from (the build whose maps it uses)")
     t0 = time.time()
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -148,8 +172,14 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
         locs = [l for l in locs if l.name in set(only)]
     plans = QUICK if quick else FULL
     ctx = get_context("fork")
-    with ctx.Pool(procs) as pool:
-        maps = dict(pool.imap(_map_job, [(l, str(root)) for l in locs]))
+    if maps_from is not None:
+        locs = [l for l in locs if l.role == "train" and (Path(maps_from) / "maps" / f"{l.name}.net.xml").exists()]
+        plans = dict(STOPS) if not quick else {"train": QUICK["train"], "val": QUICK["val"]}
+        with ctx.Pool(procs) as pool:
+            maps = dict(pool.imap(_copied_map_job, [(l, str(root), str(maps_from)) for l in locs]))
+    else:
+        with ctx.Pool(procs) as pool:
+            maps = dict(pool.imap(_map_job, [(l, str(root)) for l in locs]))
     for n, r in maps.items():
         log(f"map {n}: {'ok' if r['ok'] else r['error']}")
     ok = [l for l in locs if maps[l.name]["ok"]]
@@ -158,7 +188,7 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
         splits = ["train", "val"] if l.role == "train" else ["ood"]
         for sp in splits:
             for k in range(plans[sp].runs):
-                jobs.append((l, sp, k, plans[sp], maps[l.name], str(root), keep_work))
+                jobs.append((l, sp, k, plans[sp], maps[l.name], str(root), keep_work, stops))
     # biggest nets first (load balancing)
     jobs.sort(key=lambda j: (-j[4]["lane_km"], j[0].name, j[1], j[2]))
     t1 = time.time()
@@ -182,13 +212,16 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
             drops.setdefault(r["split"], {}).setdefault(k, 0)
             drops[r["split"]][k] += v
     manifest = {
-        "dataset": f"citra-sim-{DATASET_VERSION}", "quick": quick, "dt": 0.1,
+        "dataset": f"citra-sim-{DATASET_VERSION}" if maps_from is None else f"citra-sim-stops-on-{Path(maps_from).name}",
+        "quick": quick, "dt": 0.1,
         "conventions": {"frame": "SUMO net frame (raw .net.xml shape coordinates, netOffset not applied), metres",
                         "position": "bounding-box centre", "heading": "radians CCW from +x",
                         "classes": {"0": "car", "1": "van", "2": "truck", "3": "bus", "4": "motorcycle"},
                         "lights": {"id": "{tlLogicId}:{linkIndex}", "0": "off", "1": "red", "2": "yellow", "3": "green"},
                         "lr": "box centre to rear axle; SUMO gives none: 0.39 L car, 0.36 van, 0.30 truck, 0.25 bus, 0.35 motorcycle"},
         "plans": {k: asdict(v) for k, v in plans.items()},
+        **({"supplement": {"stop_share": stops, "maps_from": Path(maps_from).name,
+                           "maps_from_hash": manifest_content_hash(Path(maps_from))}} if maps_from is not None else {}),
         "versions": _versions(),
         "locations": {l.name: {"category": l.category, "role": l.role, "source": l.source, "dataset": l.dataset,
                                "map": f"maps/{l.name}.net.xml" if maps[l.name]["ok"] else None, **maps[l.name]}

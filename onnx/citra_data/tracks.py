@@ -33,10 +33,13 @@ class RunTracks:
     light_pos: np.ndarray = None     # [L, 3] float32 (x, y, heading of stop line)
     dt: float = DT
     time0: float = 0.0               # time of frame 0 in the source (s)
+    never_ego: np.ndarray = None     # [A] bool: agents no segment takes as its ego (cars told to halt in a lane)
 
     def __post_init__(self):
         if self.track_flag is None:
             self.track_flag = np.zeros(len(self.track_frame), dtype=np.uint8)
+        if self.never_ego is None:
+            self.never_ego = np.zeros(len(self.agent_ids), dtype=bool)
         if self.light_states is None:
             self.light_states = np.zeros((self.num_frames, len(self.light_ids)), dtype=np.int8)
         if self.light_pos is None:
@@ -212,7 +215,7 @@ def cut_segments(run: RunTracks, seg_len: int = 40, stride: int = 20, egos_per_w
             continue
         ra = agent_row[rows]
         cnt = np.bincount(ra, minlength=run.num_agents)
-        cand = np.nonzero((cnt == seg_len) & (last >= t1 - 1 + min_ego_track_after))[0]
+        cand = np.nonzero((cnt == seg_len) & (last >= t1 - 1 + min_ego_track_after) & ~run.never_ego)[0]
         if len(cand) == 0:
             continue
         pick = rng.choice(cand, size=min(egos_per_window, len(cand)), replace=False)

@@ -92,6 +92,13 @@ class RunConfig:
     rates: list            # insertion rates (veh/s), one per equal time phase
     fringe_factor: str = "5"
     min_distance: float = 50.0
+    # Stopped cars in the lane (issue 10: no run of v1 has a car standing in
+    # a lane for any reason but a light or a queue). A share of the trips
+    # halts once, on the rightmost passenger lane of its last edge, for a
+    # time drawn from stop_seconds; the cars behind queue or change lanes
+    # around it. Those cars are never egos (their halt has no visible cause).
+    stop_share: float = 0.0
+    stop_seconds: tuple = (10.0, 60.0)
 
 
 def run_sumo(cfg: RunConfig, work: Path, keep_files: bool = False):
@@ -116,6 +123,7 @@ def run_sumo(cfg: RunConfig, work: Path, keep_files: bool = False):
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, cwd=work)
     if r.returncode != 0 or not (work / "trips.xml").exists():
         raise RuntimeError(f"randomTrips failed: {r.stderr[-1500:]}")
+    stopping = add_stops(work / "trips.xml", cfg.net, rng, cfg.stop_share, cfg.stop_seconds) if cfg.stop_share > 0 else set()
     ids, pos, tl_of, link_of = light_table(cfg.net)
     tls = sorted(set(tl_of))
     with open(work / "tls.add.xml", "w") as f:
@@ -137,6 +145,8 @@ def run_sumo(cfg: RunConfig, work: Path, keep_files: bool = False):
     if r.returncode != 0:
         raise RuntimeError(f"sumo failed: {r.stderr[-1500:]}")
     run, info = parse_outputs(work, cfg, tdict, ids, pos, tl_of, link_of)
+    run.never_ego = np.isin(run.agent_ids, sorted(stopping))
+    info["stopping_vehicles"] = int(run.never_ego.sum())
     if not keep_files:
         for f in ("fcd.parquet", "trips.xml", "tls.xml"):
             try:
@@ -144,6 +154,45 @@ def run_sumo(cfg: RunConfig, work: Path, keep_files: bool = False):
             except FileNotFoundError:
                 pass
     return run, info
+
+
+def stop_lanes(net: Path) -> dict:
+    """Edge id -> (lane id, length) of its rightmost lane that passenger cars
+    may use, for every normal edge of at least 20 m."""
+    out = {}
+    for ev, el in ET.iterparse(str(net), events=("end",)):
+        if el.tag != "edge":
+            continue
+        if el.get("function") is None:
+            for ln in el.findall("lane"):      # lanes are listed right to left
+                allow, disallow = ln.get("allow"), ln.get("disallow")
+                ok = ("passenger" in allow.split()) if allow else not (disallow and "passenger" in disallow.split())
+                length = float(ln.get("length", "0"))
+                if ok and length >= 20.0:
+                    out[el.get("id")] = (ln.get("id"), length)
+                    break
+        el.clear()
+    return out
+
+
+def add_stops(trips: Path, net: Path, rng: np.random.Generator, share: float, seconds=(10.0, 60.0)) -> set:
+    """Give `share` of the trips in `trips` (randomTrips output) one halt in
+    the lane on their destination edge (not parking: the car stays in the
+    lane). Rewrites the file; returns the ids of the trips that halt."""
+    lanes = stop_lanes(net)
+    tree = ET.parse(trips)
+    chosen = set()
+    for trip in tree.getroot().iter("trip"):
+        # one draw per trip in file order, whether or not its edge qualifies, so the choice is reproducible
+        u, frac, dur = rng.random(), rng.uniform(0.3, 0.8), rng.uniform(*seconds)
+        lane = lanes.get(trip.get("to"))
+        if u >= share or lane is None:
+            continue
+        ET.SubElement(trip, "stop", {"lane": lane[0], "endPos": f"{frac * lane[1]:.1f}", "duration": f"{dur:.1f}",
+                                     "parking": "false", "friendlyPos": "true"})
+        chosen.add(trip.get("id"))
+    tree.write(trips)
+    return chosen
 
 
 def parse_outputs(work: Path, cfg: RunConfig, tdict, ids, pos, tl_of, link_of):

@@ -48,6 +48,48 @@ class SegmentPool:
         if not self.index:
             raise RuntimeError(f"no usable segments in split {split!r} under {self.root}")
         self.split = split
+        self.source = np.zeros(len(self.index), dtype=np.int8)   # 0: this root, 1: the supplement
+        self.supplement_share = 0.0
+        self._p = None
+
+    def add_supplement(self, root, share: float, log=print) -> int:
+        """Mix in the same split of another build (a supplement such as the
+        stopped-car one, `make_dataset.py --stops`): `share` of every draw
+        comes from it, whatever the two sizes. Its segments name their maps by
+        absolute path, so one MapCache serves both. Returns its segment count."""
+        if not 0.0 < share < 1.0:
+            raise ValueError(f"supplement share must be in (0, 1), got {share}")
+        root = Path(root).resolve()
+        before = len(self.index)
+        for p in list_shards(self.split, root):
+            sh = Shard(p, root)
+            sh.meta["map"] = str(root / sh.meta["map"])
+            try:
+                self.maps.get(sh.meta["map"])
+            except CitraError as e:
+                log(f"[data] supplement {self.split}: skipping location {sh.meta['location']}: {e}")
+                continue
+            k = len(self.shards)
+            self.shards.append(sh)
+            self.index.extend((k, i) for i in range(len(sh)))
+        added = len(self.index) - before
+        if added == 0:
+            raise RuntimeError(f"no usable segments in split {self.split!r} under {root}")
+        self.source = np.concatenate([self.source, np.ones(added, dtype=np.int8)])
+        self.supplement_share = float(share)
+        self._p = self._mixed(np.ones(len(self.index)))
+        return added
+
+    def _mixed(self, p):
+        """Per-segment draw probabilities from relative weights p: each
+        source's weights normalised to its share."""
+        if self.supplement_share <= 0.0:
+            return None if np.all(p == 1.0) else p / p.sum()
+        out = np.zeros(len(p))
+        for src, share in ((0, 1.0 - self.supplement_share), (1, self.supplement_share)):
+            m = self.source == src
+            out[m] = p[m] / p[m].sum() * share
+        return out
 
     def __len__(self):
         return len(self.index)
@@ -175,11 +217,11 @@ class SegmentPool:
             is_turn = np.array([self.ego_turns(j) for j in range(n)])
             p[is_turn] *= turn
             out["turn"] = float(is_turn.mean())
-        self._p = None if np.all(p == 1.0) else p / p.sum()
+        self._p = self._mixed(p)
         return out
 
     def sample(self, rng, n):
-        if getattr(self, "_p", None) is not None:
+        if self._p is not None:
             return [self.get(int(j)) for j in rng.choice(len(self.index), n, p=self._p)]
         return [self.get(int(j)) for j in rng.integers(0, len(self.index), n)]
 

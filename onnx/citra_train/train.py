@@ -44,7 +44,7 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise", "ts_cruise_over",
-               "turn_weight", "sigma_heading")
+               "turn_weight", "sigma_heading", "supplement_share")
 
 
 def parse(argv=None):
@@ -98,6 +98,10 @@ def parse(argv=None):
                    help="relative sampling weight of segments whose ego drives toward a standing car ahead (1: uniform)")
     p.add_argument("--turn-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego turns by more than 0.5 rad (1: uniform)")
+    p.add_argument("--supplement", default=None,
+                   help="a second build mixed into the training split (e.g. the stopped-car one, make_dataset.py --stops)")
+    p.add_argument("--supplement-share", type=float, default=None,
+                   help="share of every training batch drawn from --supplement (recipe: a resumed run keeps it)")
     p.add_argument("--sigma-heading", type=float, default=None,
                    help="heading sigma (rad) of the imitation loss (default 0.1; smaller weighs heading errors more)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
@@ -328,6 +332,18 @@ def main(argv=None):
     val = SegmentPool("val", args.data, max_shards=2 if args.quick else None, seed=args.seed, maps=maps, log=log)
     data_version = dataset_version(args.data)
     data_hash = manifest_hash(args.data)
+    sup_share = float(recipe.get("supplement_share") or 0.0)
+    if sup_share > 0:
+        if not args.supplement:
+            raise SystemExit(f"the recipe mixes in a supplement (share {sup_share}): give --supplement DIR")
+        n_sup = train.add_supplement(args.supplement, sup_share, log=log)
+        phase["supplement"] = {"version": dataset_version(args.supplement),
+                               "manifest_sha256_16": manifest_hash(args.supplement), "train_segments": n_sup,
+                               "share": sup_share}
+        log(f"[data] supplement {phase['supplement']['version']} ({phase['supplement']['manifest_sha256_16']}): "
+            f"{n_sup} train segments, {sup_share:.0%} of every batch")
+    elif args.supplement:
+        raise SystemExit("--supplement needs --supplement-share (the share of every batch drawn from it)")
     if resumed and ck.get("data_hash") not in (None, data_hash):
         log(f"[data] WARNING: the dataset manifest changed ({ck.get('data_hash')} -> {data_hash}); recorded in the phase")
     phase["data"] = {"version": data_version, "manifest_sha256_16": data_hash, "train_segments": len(train)}

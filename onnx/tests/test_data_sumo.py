@@ -77,3 +77,51 @@ def test_deterministic(quick, tmp_path):
         assert hashlib.sha256(p.read_bytes()).digest() == hashlib.sha256(q.read_bytes()).digest()
     assert hashlib.sha256((root / "maps/sumo_cross.net.xml").read_bytes()).digest() == \
         hashlib.sha256((tmp_path / "maps/sumo_cross.net.xml").read_bytes()).digest()
+
+
+def _longest_standstill(run, a):
+    """Frames of agent a's longest stretch below 0.1 m/s."""
+    sp = run.track_speed[run.track_offsets[a]:run.track_offsets[a + 1]]
+    edges = np.nonzero(np.diff(np.concatenate([[0], (sp < 0.1).astype(int), [0]])))[0]
+    return int((edges[1::2] - edges[::2]).max()) if len(edges) else 0
+
+
+def test_stopped_cars_halt_in_their_lane_and_are_never_egos(quick, tmp_path):
+    """`RunConfig.stop_share`: the chosen trips halt once in a lane (most stand
+    still for 8 s or more), no segment takes them as its ego,
+    and a run without stops is the run v1 always made (same trips, no halts)."""
+    from citra_data.traffic import RunConfig, run_sumo
+    from citra_data.tracks import cut_segments
+    root, _ = quick
+    net = root / "maps" / "sumo_cross.net.xml"
+    cfg = RunConfig("sumo_cross", net, 5, 60.0, 120.0, [0.3], "max", 20.0, stop_share=0.3)
+    run, info = run_sumo(cfg, tmp_path / "stops")
+    halting = np.nonzero(run.never_ego)[0]
+    assert info["stopping_vehicles"] == len(halting) > 3
+    longest = [_longest_standstill(run, a) for a in halting]
+    assert max(longest) >= 80 and np.mean(np.array(longest) >= 80) > 0.5, longest
+    seg, _ = cut_segments(run, 40, 20, 3, rng=np.random.default_rng(0))
+    assert len(seg) > 0 and not np.isin(seg.ego, halting).any()
+    # the halting cars are there as other agents
+    assert np.isin(seg.agents, halting).any()
+    plain, _ = run_sumo(RunConfig("sumo_cross", net, 5, 60.0, 120.0, [0.3], "max", 20.0), tmp_path / "plain")
+    assert not plain.never_ego.any()
+    # the same cars without their halts stand far less
+    ids = set(run.agent_ids[halting])
+    plain_longest = [_longest_standstill(plain, a) for a in range(plain.num_agents) if plain.agent_ids[a] in ids]
+    assert np.mean(plain_longest) < 0.5 * np.mean(longest), (plain_longest, longest)
+
+
+def test_stops_supplement_uses_the_builds_maps_and_its_training_locations(quick, tmp_path):
+    from citra_data.loader import manifest_content_hash
+    root, _ = quick
+    sup = tmp_path / "sup"
+    m = generate(sup, quick=True, procs=2, only=LOCS, log=lambda s: None, stops=0.3, maps_from=root)
+    assert m["supplement"] == {"stop_share": 0.3, "maps_from": root.name, "maps_from_hash": manifest_content_hash(root)}
+    assert set(m["segments"]) == {"train", "val"}
+    assert set(m["segments"]["train"]) == {"gen_grid_4x4_1lane_tls", "sumo_cross"}   # no held-out town
+    for n in m["segments"]["train"]:
+        assert (sup / "maps" / f"{n}.net.xml").read_bytes() == (root / "maps" / f"{n}.net.xml").read_bytes()
+    assert sum(r["stopping_vehicles"] for r in m["runs"]) > 0
+    with pytest.raises(ValueError):
+        generate(tmp_path / "bad", quick=True, only=LOCS, stops=0.3, log=lambda s: None)

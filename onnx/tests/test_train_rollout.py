@@ -325,3 +325,27 @@ def _turns(seg, min_turn=0.5):
 
 def test_turn_weight_shows_more_turning_egos(train_pool):
     _check_oversampled(train_pool, train_pool.ego_turns, _turns, "turn", n_plain=40)
+
+
+def test_a_supplement_gives_its_share_of_every_draw_and_renders(pool):
+    """`SegmentPool.add_supplement`: the supplement's segments are drawn at
+    its share whatever the two sizes, also under sampling weights, and name
+    their maps by absolute path so the one MapCache renders them."""
+    from citra_train.data import SceneBatch, SegmentPool
+    mixed = SegmentPool("train", maps=pool.maps, log=lambda m: None)
+    n_main = len(mixed)
+    added = mixed.add_supplement(mixed.root, 0.25, log=lambda m: None)   # the same build as its own supplement
+    assert added == n_main and len(mixed) == 2 * n_main
+    for weights in ({}, {"queue_approach": 5.0}):
+        if weights:
+            mixed.set_sampling_weights(**weights)
+        assert abs(mixed._p[mixed.source == 1].sum() - 0.25) < 1e-9
+        segs = mixed.sample(np.random.default_rng(1), 800)
+        share = np.mean([Path(s.map_path).is_absolute() for s in segs])
+        assert abs(share - 0.25) < 0.05, share
+    sup = [s for s in segs if Path(s.map_path).is_absolute()][:2]
+    b = SceneBatch(sup, mixed.maps, T=4)
+    bv = b.render(0, b.ego_gt()[:, 0])
+    assert np.isfinite(bv).all() and bv.any()
+    with pytest.raises(ValueError):
+        mixed.add_supplement(mixed.root, 1.0)
