@@ -184,6 +184,7 @@ void report(const Args& o, const citra::sumo::CoSim& sim, const std::vector<doub
                                  s.handed_back_requested,
               s.handed_back_stop, s.handed_back_requested, s.retaken, s.rerouted, s.missed_turns);
   std::printf("  waypoints skipped     %ld (passed within 6 m without being reached)\n", s.waypoints_skipped);
+  std::printf("  stops dropped         %ld (came to too fast to brake for)\n", s.stops_dropped);
   std::printf("  SUMO teleports        %ld; SUMO-detected collisions %ld (pairs that begin to collide)\n", s.sumo_teleports,
               s.sumo_collisions_reported);
   std::printf("  wall time per step    mean %.2f ms, p50 %.2f, p95 %.2f, max %.2f\n", 1e3 * mean(t_total),

@@ -177,6 +177,9 @@ struct Stats {
   long rerouted = 0;           ///< driven cars whose route SUMO changed: waypoints re-planned
   long missed_turns = 0;       ///< driven cars found off their planned edges, re-routed from there to their destination
   long waypoints_skipped = 0;
+  /// Stops a handed-back car came to too fast to brake for by SUMO's rule
+  /// (position + brake gap before the stop), dropped so SUMO does not end the run.
+  long stops_dropped = 0;
   long steps = 0, model_steps = 0, max_agents = 0;
   double agent_steps = 0;
   long sumo_teleports = 0;           ///< Simulation::getStartingTeleportNumber, summed

@@ -154,6 +154,8 @@ struct Car {
   std::vector<std::string> plan_edges;  // the edges wps runs along
   long off_plan_run = 0;                // SUMO steps in a row on an edge not in plan_edges, heading along it
   bool ends_at_stop = false;
+  std::vector<double> wps_left;  // path length from each of wps to the plan's end (the stop's end where it ends at one)
+  double tau = 1, decel = 4.5;   // SUMO's headway time and deceleration for the car: its brake gap
   std::string stop_key;          // the next stop when planned ("" none): a new one re-plans
   size_t wp_base = 0;            // index in wps of the scene's waypoint 0
   size_t wp_shown = SIZE_MAX;    // wps index whose lane speed is the target now
@@ -297,6 +299,9 @@ struct CoSim::Impl {
     if (p.points.size() < 2) return false;
     c.wps = std::move(p.points);
     c.plan_edges = std::move(p.edges);
+    c.wps_left.assign(c.wps.size(), p.ends_at_stop ? 0.5 * c.length + wp_radius + route_detail::kStopRoom : 0.0);
+    for (size_t i = c.wps.size() - 1; i-- > 0;)
+      c.wps_left[i] = c.wps_left[i + 1] + std::hypot(c.wps[i + 1].x - c.wps[i].x, c.wps[i + 1].y - c.wps[i].y);
     c.off_plan_run = 0;
     c.wp_base = 0;
     c.wp_shown = SIZE_MAX;
@@ -344,6 +349,8 @@ struct CoSim::Impl {
     if (!plan(id, c)) return false;
     c.driven = true;
     c.max_speed = S::Vehicle::getMaxSpeed(id);
+    c.tau = S::Vehicle::getTau(id);
+    c.decel = std::max(0.5, S::Vehicle::getDecel(id));
     c.speed_factor = S::Vehicle::getSpeedFactor(id);
     c.route_seen = S::Vehicle::getRoute(id);
     c.destination = c.route_seen.empty() ? "" : c.route_seen.back();
@@ -400,8 +407,34 @@ struct CoSim::Impl {
       S::Vehicle::setParameter(id, "citra.controlled", "0");
       S::Vehicle::setParameter(id, "citra.handBack", to_string(why));
     }
+    if (why == HandBack::stop) drop_unreachable_stop(id, c);
     if (why == HandBack::stop && opt.retake_after_stop) waiting_stop[id] = S::Vehicle::getStops(id).size();
     if (hand_back_cb) hand_back_cb(id, why);
+  }
+
+  // m: how far before a stop write_back checks the brake gap (a TraCI call a car and step).
+  static constexpr double kStopLookout = 100.0;
+
+  // SUMO's brake gap (MSCFModel::brakeGap) is at most this.
+  static double brake_gap(const Car& c, double speed) { return speed * c.tau + speed * speed / (2.0 * c.decel); }
+
+  // SUMO ends its simulation with an error when a stop fails its own test
+  // (MSBaseVehicle::addStop: position + brake gap before the stop's end),
+  // which it applies again at the step after a placement that changed the
+  // route. Cars are handed back in time for it (write_back); one that still
+  // comes too fast, pushed on by the model within one step, has its stop
+  // dropped (Stats::stops_dropped) rather than the simulation ended.
+  void drop_unreachable_stop(const std::string& id, const Car& c) {
+    const auto next = S::Vehicle::getStops(id, 1);
+    const std::string lane = S::Vehicle::getLaneID(id);
+    if (next.empty() || lane.empty() || S::Lane::getEdgeID(next[0].lane) != S::Lane::getEdgeID(lane)) return;
+    if (S::Vehicle::getLanePosition(id) + brake_gap(c, S::Vehicle::getSpeed(id)) <= next[0].endPos) return;
+    try {
+      S::Vehicle::replaceStop(id, 0, "");
+      st.stops_dropped++;
+    } catch (const libsumo::TraCIException&) {
+      // SUMO refused: it reports the stop as it would have.
+    }
   }
 
   // An exact placement off the route makes SUMO replace the route by the
@@ -592,6 +625,15 @@ struct CoSim::Impl {
         const RoutePoint& b = c.wps[cur];
         const double ex = r.state.x - b.x, ey = r.state.y - b.y;
         if (ex * (b.x - a.x) + ey * (b.y - a.y) > 0 && std::hypot(ex, ey) < opt.waypoint_skip_radius) cur++;
+      }
+      // Near a stop: SUMO takes the car back while it can still brake for the
+      // stop by its own rule (drop_unreachable_stop), 2 m to spare, at the
+      // faster of the model's speed and SUMO's (which SUMO derives from the
+      // last placement's displacement).
+      if (c.ends_at_stop && cur < c.wps.size()) {
+        const double left = c.wps_left[cur] + std::hypot(r.state.x - c.wps[cur].x, r.state.y - c.wps[cur].y);
+        if (left < kStopLookout && left <= brake_gap(c, std::max(r.state.speed, S::Vehicle::getSpeed(id))) + 2.0)
+          cur = c.wps.size();
       }
       if (cur >= c.wps.size()) {
         if (!c.ends_at_stop) st.citra_reached_end++;

@@ -120,6 +120,7 @@ class Stats:
     rerouted: int = 0
     missed_turns: int = 0
     waypoints_skipped: int = 0
+    stops_dropped: int = 0
     steps: int = 0
     model_steps: int = 0
     sumo_teleports: int = 0
@@ -184,6 +185,8 @@ def _link(link):
 # before a stop allow for, and the room left before the stop (see there).
 STOP_DECEL = 2.0
 STOP_ROOM = 3.0
+# m: how far before a stop its brake gap is checked (CoSim::Impl's kStopLookout).
+STOP_LOOKOUT = 100.0
 
 
 def plan_route(conn, veh: str, spacing: float, stop=None, half_length: float = 2.5, radius: float = 2.0):
@@ -291,6 +294,9 @@ class _Car:
     plan_edges: list = dataclasses.field(default_factory=list)
     off_plan_run: int = 0
     ends_at_stop: bool = False
+    wps_left: list = dataclasses.field(default_factory=list)  # path length from each of wps to the plan's end
+    tau: float = 1.0    # SUMO's headway time and deceleration for the car: its brake gap
+    decel: float = 4.5
     stop_key: str = ""
     wp_base: int = 0
     wp_shown: int = -1
@@ -494,6 +500,10 @@ class CoSim:
         if len(wps) < 2:
             return False
         c.wps, c.plan_edges, c.off_plan_run, c.wp_base, c.wp_shown = wps, edges, 0, 0, -1
+        left = [0.5 * c.length + self.scene.step_rules.waypoint_radius + STOP_ROOM if at_stop else 0.0]
+        for i in range(len(wps) - 2, -1, -1):
+            left.append(left[-1] + math.dist(wps[i + 1][:2], wps[i][:2]))
+        c.wps_left = left[::-1]
         self.scene.set_waypoints(c.agent, [(x, y) for x, y, _ in wps])
         return True
 
@@ -527,6 +537,7 @@ class CoSim:
             return False
         c.driven = True
         c.max_speed, c.speed_factor = v.getMaxSpeed(vid), v.getSpeedFactor(vid)
+        c.tau, c.decel = v.getTau(vid), max(0.5, v.getDecel(vid))
         c.route_seen = tuple(v.getRoute(vid))
         c.destination = c.route_seen[-1] if c.route_seen else ""
         c.speed_mode, c.lane_change_mode = v.getSpeedMode(vid), v.getLaneChangeMode(vid)
@@ -556,6 +567,27 @@ class CoSim:
         except Exception:  # noqa: BLE001 - no way there: SUMO drives it to its route's end
             pass
 
+    @staticmethod
+    def _brake_gap(c, speed: float) -> float:
+        """At most SUMO's brake gap (MSCFModel::brakeGap)."""
+        return speed * c.tau + speed * speed / (2.0 * c.decel)
+
+    def _drop_unreachable_stop(self, vid, c):
+        """A stop that fails SUMO's own test (position + brake gap before its end),
+        which SUMO applies again the step after a placement that changed the
+        route and then ends the simulation: dropped (CoSim::Impl::drop_unreachable_stop)."""
+        v = self.conn.vehicle
+        stops, lane = v.getStops(vid, 1), v.getLaneID(vid)
+        if not stops or not lane or self.conn.lane.getEdgeID(stops[0].lane) != self.conn.lane.getEdgeID(lane):
+            return
+        if v.getLanePosition(vid) + self._brake_gap(c, v.getSpeed(vid)) <= stops[0].endPos:
+            return
+        try:
+            v.replaceStop(vid, 0, "")
+            self.stats.stops_dropped += 1
+        except Exception:  # noqa: BLE001 - SUMO refused: it reports the stop as it would have
+            pass
+
     def _give_back(self, vid, c, why: HandBack):
         v, st = self.conn.vehicle, self.stats
         c.driven = False
@@ -583,6 +615,8 @@ class CoSim:
             v.setColor(vid, c.color)
             v.setParameter(vid, "citra.controlled", "0")
             v.setParameter(vid, "citra.handBack", why.value)
+        if why is HandBack.STOP:
+            self._drop_unreachable_stop(vid, c)
         if why is HandBack.STOP and self.retake_after_stop:
             self._waiting_stop[vid] = len(v.getStops(vid))
         if self.on_hand_back is not None:
@@ -707,6 +741,14 @@ class CoSim:
                 ex, ey = r.state.x - bx, r.state.y - by
                 if ex * (bx - ax) + ey * (by - ay) > 0 and math.hypot(ex, ey) < self.skip_radius:
                     cur += 1
+            # Near a stop: SUMO takes the car back while it can still brake for it by its own
+            # rule, 2 m to spare, at the faster of the model's speed and SUMO's (which SUMO
+            # derives from the last placement's displacement).
+            if c.ends_at_stop and cur < len(c.wps):
+                left = c.wps_left[cur] + math.hypot(r.state.x - c.wps[cur][0], r.state.y - c.wps[cur][1])
+                if left < STOP_LOOKOUT and left <= self._brake_gap(
+                        c, max(r.state.speed, self.conn.vehicle.getSpeed(vid))) + 2.0:
+                    cur = len(c.wps)
             if cur >= len(c.wps):
                 if not c.ends_at_stop:
                     self.stats.citra_reached_end += 1

@@ -117,14 +117,16 @@ def test_selection_by_param_and_predicate(scenario):
 
 def test_a_stop_is_handed_back_before_it_and_the_car_retaken(scenario):
     # A stop added by TraCI on a driven car's route: its waypoints end before the
-    # stop and slow down, so it is handed back while the stop is still ahead
-    # (SUMO's step fails for a car placed past its stop), SUMO stops it, and it
-    # is taken again once the stop is done. The C++ component's `reroute` case.
+    # stop and slow down, and it is handed back while SUMO can still brake for
+    # the stop (position + brake gap before it: SUMO ends the run otherwise),
+    # SUMO stops it, and it is taken again once the stop is done. The C++
+    # component's `reroute` case.
     with _sumo(scenario, "stop") as conn:
         sim = cs.CoSim(conn, select=cs.Selection(share=1.0), seed=1)
         backs = []
-        sim.on_hand_back = lambda vid, why: backs.append((vid, why, conn.vehicle.getLanePosition(vid)))
-        car, end_pos = None, 40.0
+        sim.on_hand_back = lambda vid, why: backs.append(
+            (vid, why, conn.vehicle.getRoadID(vid), conn.vehicle.getLanePosition(vid)))
+        car, end_pos, stop_edge = None, 40.0, None
         # 90 s: the car first waits at the red light before the stop's edge (about 40 s
         # in this grid's programme; a model that ran it finished in under 30 s).
         for _ in range(900):
@@ -134,12 +136,12 @@ def test_a_stop_is_handed_back_before_it_and_the_car_retaken(scenario):
                     r, i = conn.vehicle.getRoute(vid), conn.vehicle.getRouteIndex(vid)
                     if 0 <= i and len(r) >= i + 2 and conn.lane.getLength(r[i + 1] + "_0") > 60:
                         conn.vehicle.setStop(vid, r[i + 1], end_pos, 0, 2.0)
-                        car = vid
+                        car, stop_edge = vid, r[i + 1]
                         break
             elif sim.stats.retaken:
                 break
         assert car is not None, "no driven car with a long next edge"
-        stops = [(vid, pos) for vid, why, pos in backs if why is cs.HandBack.STOP]
-        assert [vid for vid, _ in stops] == [car]
-        assert stops[0][1] < end_pos, "handed back before the stop's end position"
-        assert sim.stats.handed_back_stop == 1 and sim.stats.retaken == 1
+        stops = [(vid, edge, pos) for vid, why, edge, pos in backs if why is cs.HandBack.STOP]
+        assert [vid for vid, _, _ in stops] == [car]
+        assert stops[0][1] != stop_edge or stops[0][2] < end_pos, "handed back before the stop's end position"
+        assert sim.stats.handed_back_stop == 1 and sim.stats.retaken == 1 and sim.stats.stops_dropped == 0

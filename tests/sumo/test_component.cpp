@@ -52,11 +52,12 @@ void print_stats(const char* name, const citra::sumo::Stats& s) {
       "%s: steps %ld, control-itra %ld / SUMO %ld vehicles; collisions citra %ld (with citra %ld, with SUMO %ld), "
       "SUMO-driven %ld; SUMO-detected %ld; off-road citra %ld; red lights citra %ld; reached end %ld; "
       "hand-backs %ld (off road %ld, unplaceable %ld, stop %ld, requested %ld), retaken %ld, rerouted %ld, missed turns %ld; "
-      "teleports %ld\n",
+      "stops dropped %ld; teleports %ld\n",
       name, s.steps, s.citra_vehicles, s.sumo_vehicles, s.citra_collisions, s.citra_collisions_with_citra,
       s.citra_collisions_with_sumo, s.sumo_collisions, s.sumo_collisions_reported, s.citra_off_road,
       s.citra_red_lights, s.citra_reached_end, s.handed_back, s.handed_back_off_road, s.handed_back_unplaceable,
-      s.handed_back_stop, s.handed_back_requested, s.retaken, s.rerouted, s.missed_turns, s.sumo_teleports);
+      s.handed_back_stop, s.handed_back_requested, s.retaken, s.rerouted, s.missed_turns, s.stops_dropped,
+      s.sumo_teleports);
 }
 
 // Every driven car is marked in SUMO; no SUMO-driven car is.
@@ -236,6 +237,7 @@ int run_reroute(const std::string& dir) {
   std::printf("reroute: %s to %s, stop car %s\n", car.c_str(), target.c_str(), stop_car.c_str());
   CHECK(arrived);
   CHECK(stopped);
+  CHECK(sim.stats().stops_dropped == 0);  // handed back in time for SUMO to brake for the stop
   CHECK(sim.stats().handed_back_stop >= 1);
   CHECK(sim.stats().retaken >= 1);
   citra::sumo::close();
