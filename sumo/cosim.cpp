@@ -154,7 +154,6 @@ struct Car {
   std::vector<std::string> plan_edges;  // the edges wps runs along
   long off_plan_run = 0;                // SUMO steps in a row on an edge not in plan_edges, heading along it
   bool ends_at_stop = false;
-  std::vector<double> wps_left;  // path length from each of wps to the plan's end (the stop's end where it ends at one)
   double tau = 1, decel = 4.5;   // SUMO's headway time and deceleration for the car: its brake gap
   std::string stop_key;          // the next stop when planned ("" none): a new one re-plans
   size_t wp_base = 0;            // index in wps of the scene's waypoint 0
@@ -299,9 +298,6 @@ struct CoSim::Impl {
     if (p.points.size() < 2) return false;
     c.wps = std::move(p.points);
     c.plan_edges = std::move(p.edges);
-    c.wps_left.assign(c.wps.size(), p.ends_at_stop ? 0.5 * c.length + wp_radius + route_detail::kStopRoom : 0.0);
-    for (size_t i = c.wps.size() - 1; i-- > 0;)
-      c.wps_left[i] = c.wps_left[i + 1] + std::hypot(c.wps[i + 1].x - c.wps[i].x, c.wps[i + 1].y - c.wps[i].y);
     c.off_plan_run = 0;
     c.wp_base = 0;
     c.wp_shown = SIZE_MAX;
@@ -631,7 +627,7 @@ struct CoSim::Impl {
       // faster of the model's speed and SUMO's (which SUMO derives from the
       // last placement's displacement).
       if (c.ends_at_stop && cur < c.wps.size()) {
-        const double left = c.wps_left[cur] + std::hypot(r.state.x - c.wps[cur].x, r.state.y - c.wps[cur].y);
+        const double left = c.wps[cur].to_end + std::hypot(r.state.x - c.wps[cur].x, r.state.y - c.wps[cur].y);
         if (left < kStopLookout && left <= brake_gap(c, std::max(r.state.speed, S::Vehicle::getSpeed(id))) + 2.0)
           cur = c.wps.size();
       }

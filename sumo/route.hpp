@@ -15,7 +15,9 @@
 // last waypoint lies `half_length + radius + kStopRoom` before the stop's end
 // position, and the speed limits there allow for braking at `kStopDecel` to
 // the stop: the car is handed back a few metres before the stop, slow enough
-// for SUMO to do the stop.
+// for SUMO to do the stop. Each point carries its path length to the stop
+// (`to_end`), so the co-simulation can tell when SUMO must take over
+// without repeating this rule.
 #ifndef CITRA_SUMO_ROUTE_HPP
 #define CITRA_SUMO_ROUTE_HPP
 
@@ -31,6 +33,7 @@ namespace sumo {
 struct RoutePoint {
   double x, y;
   double speed_limit;  // of the lane the point lies on, m/s
+  double to_end;       // path length from here to the plan's end: the stop's end position, or the route's end
 };
 
 struct RoutePlan {
@@ -59,11 +62,11 @@ inline void append_lane(const std::string& lane, double from, double to, std::ve
     if (i > 0 && s + seg > to) {  // the part of this segment up to `to`
       const double u = seg > 0 ? (to - s) / seg : 0;
       if (to >= from) out.push_back({shape[i - 1].x + u * (shape[i].x - shape[i - 1].x),
-                                     shape[i - 1].y + u * (shape[i].y - shape[i - 1].y), limit});
+                                     shape[i - 1].y + u * (shape[i].y - shape[i - 1].y), limit, 0});
       return;
     }
     s += seg;
-    if (s >= from) out.push_back({shape[i].x, shape[i].y, limit});
+    if (s >= from) out.push_back({shape[i].x, shape[i].y, limit, 0});
   }
 }
 
@@ -149,7 +152,7 @@ inline RoutePlan plan_route(const std::string& veh, double spacing, const libsum
       const double u = (next - s) / seg;
       double limit = dense[i].speed_limit;
       if (at_stop) limit = std::min(limit, std::sqrt(2.0 * kStopDecel * std::max(0.0, total - next - half_length)));
-      plan.points.push_back({dense[i - 1].x + u * dx, dense[i - 1].y + u * dy, limit});
+      plan.points.push_back({dense[i - 1].x + u * dx, dense[i - 1].y + u * dy, limit, total - next});
       if (next >= end) next = end + 1;
       else next = std::min(next + spacing, end);
     }

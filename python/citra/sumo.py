@@ -190,7 +190,7 @@ STOP_LOOKOUT = 100.0
 
 
 def plan_route(conn, veh: str, spacing: float, stop=None, half_length: float = 2.5, radius: float = 2.0):
-    """Waypoints (x, y, speed limit) along `veh`'s route from where it is, to
+    """Waypoints (x, y, speed limit, path length to the plan's end) along `veh`'s route from where it is, to
     1 m before its end or towards `stop` (lane, endPos), ending
     `half_length + radius + STOP_ROOM` before the stop with speed limits that
     allow braking at STOP_DECEL to it; and whether it ends at the stop; and
@@ -278,7 +278,7 @@ def plan_route(conn, veh: str, spacing: float, stop=None, half_length: float = 2
             u = (nxt - s) / seg
             if at_stop:
                 lim = min(lim, math.sqrt(2.0 * STOP_DECEL * max(0.0, total - nxt - half_length)))
-            out.append((x0 + u * (x1 - x0), y0 + u * (y1 - y0), lim))
+            out.append((x0 + u * (x1 - x0), y0 + u * (y1 - y0), lim, total - nxt))
             nxt = end + 1 if nxt >= end else min(nxt + spacing, end)
         s += seg
     return out, at_stop, edges
@@ -294,7 +294,6 @@ class _Car:
     plan_edges: list = dataclasses.field(default_factory=list)
     off_plan_run: int = 0
     ends_at_stop: bool = False
-    wps_left: list = dataclasses.field(default_factory=list)  # path length from each of wps to the plan's end
     tau: float = 1.0    # SUMO's headway time and deceleration for the car: its brake gap
     decel: float = 4.5
     stop_key: str = ""
@@ -500,11 +499,7 @@ class CoSim:
         if len(wps) < 2:
             return False
         c.wps, c.plan_edges, c.off_plan_run, c.wp_base, c.wp_shown = wps, edges, 0, 0, -1
-        left = [0.5 * c.length + self.scene.step_rules.waypoint_radius + STOP_ROOM if at_stop else 0.0]
-        for i in range(len(wps) - 2, -1, -1):
-            left.append(left[-1] + math.dist(wps[i + 1][:2], wps[i][:2]))
-        c.wps_left = left[::-1]
-        self.scene.set_waypoints(c.agent, [(x, y) for x, y, _ in wps])
+        self.scene.set_waypoints(c.agent, [w[:2] for w in wps])
         return True
 
     def _missed_turn(self, vid, c) -> bool:
@@ -737,7 +732,7 @@ class CoSim:
             cur = c.wp_base + r.waypoints_reached
             # The last waypoint passed within the skip radius without being reached counts as reached.
             if cur + 1 == len(c.wps) and cur > 0:
-                (ax, ay, _), (bx, by, _) = c.wps[cur - 1], c.wps[cur]
+                (ax, ay), (bx, by) = c.wps[cur - 1][:2], c.wps[cur][:2]
                 ex, ey = r.state.x - bx, r.state.y - by
                 if ex * (bx - ax) + ey * (by - ay) > 0 and math.hypot(ex, ey) < self.skip_radius:
                     cur += 1
@@ -745,7 +740,7 @@ class CoSim:
             # rule, 2 m to spare, at the faster of the model's speed and SUMO's (which SUMO
             # derives from the last placement's displacement).
             if c.ends_at_stop and cur < len(c.wps):
-                left = c.wps_left[cur] + math.hypot(r.state.x - c.wps[cur][0], r.state.y - c.wps[cur][1])
+                left = c.wps[cur][3] + math.hypot(r.state.x - c.wps[cur][0], r.state.y - c.wps[cur][1])
                 if left < STOP_LOOKOUT and left <= self._brake_gap(
                         c, max(r.state.speed, self.conn.vehicle.getSpeed(vid))) + 2.0:
                     cur = len(c.wps)
@@ -758,12 +753,12 @@ class CoSim:
                 back.append((vid, HandBack.OFF_ROAD))
                 continue
             if cur + 1 < len(c.wps):
-                (ax, ay, _), (bx, by, _) = c.wps[cur], c.wps[cur + 1]
+                (ax, ay), (bx, by) = c.wps[cur][:2], c.wps[cur + 1][:2]
                 ex, ey = r.state.x - ax, r.state.y - ay
                 if ex * (bx - ax) + ey * (by - ay) > 0 and math.hypot(ex, ey) < self.skip_radius:
                     cur += 1
                     c.wp_base = cur
-                    self.scene.set_waypoints(r.id, [(x, y) for x, y, _ in c.wps[cur:]])
+                    self.scene.set_waypoints(r.id, [w[:2] for w in c.wps[cur:]])
                     self.stats.waypoints_skipped += 1
             if cur != c.wp_shown:
                 c.wp_shown = cur
