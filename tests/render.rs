@@ -292,3 +292,59 @@ fn a_long_lane_drawn_in_pieces_is_one_line_and_a_raster_may_hold_only_lane_centr
     render_birdview(&s, &input, &mut out);
     assert!(out.iter().all(|v| *v == 0.0));
 }
+
+/// A two-way road along y = 0: an eastbound lane at y = -3.5, a westbound one at y = +3.5 (3.5 m wide each).
+fn two_way_road() -> std::sync::Arc<citra::map::Map> {
+    use citra::map::{Lane, LoadOptions, Map};
+    let mut parts = common::junction_parts();
+    let lane = |id: &str, centre: Vec<Vec2>| Lane { id: id.into(), centre, width: 3.5, speed_limit: None, successors: vec![], left: None, right: None };
+    parts.lanes = vec![
+        lane("east", vec![Vec2::new(-200.0, -3.5), Vec2::new(200.0, -3.5)]),
+        lane("west", vec![Vec2::new(200.0, 3.5), Vec2::new(-200.0, 3.5)]),
+    ];
+    std::sync::Arc::new(Map::new(parts, "two-way road", &LoadOptions::default()).unwrap())
+}
+
+#[test]
+fn oncoming_lanes_plane_shows_the_lane_against_the_ego_whatever_its_heading() {
+    let map = two_way_road();
+    let standard = spec();
+    let mut names = standard.channel_names();
+    names.push("oncoming_lanes".into());
+    let s = RasterSpec::new(standard.width, standard.height, standard.meters_per_pixel, standard.ego_col, standard.ego_row, &names).unwrap();
+    let tiles = TileCache::default();
+    let render = |e: OrientedBox| {
+        let input = BirdviewInput { map: &map, tiles: &tiles, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+        let mut out = vec![0.0; s.len()];
+        render_birdview(&s, &input, &mut out);
+        let mut plain = vec![0.0; standard.len()];
+        render_birdview(&standard, &input, &mut plain);
+        assert_eq!(&out[..standard.len()], &plain[..], "the standard planes are those of the standard raster");
+        out
+    };
+    // The lane 7 m to the ego's left (11.7 pixels) runs against it, its own lane not, on either lane.
+    for e in [ego(-50.0, -3.5, 0.0), ego(40.0, 3.5, std::f64::consts::PI), ego(-50.0, -3.5, 0.02)] {
+        let out = render(e);
+        let o = plane(&s, &out, Channel::OncomingLanes);
+        for row in [4, 30, 44, 60] {
+            assert!(at(&s, o, 20, row) > 0.97, "{e:?} row {row}: the oncoming lane shows {}", at(&s, o, 20, row));
+            assert!(at(&s, o, 32, row) < 0.01 && at(&s, o, 31, row) < 0.01, "{e:?} row {row}: its own lane");
+            assert_eq!(at(&s, o, 2, row), 0.0, "{e:?} row {row}: beyond the road");
+            assert_eq!(at(&s, o, 60, row), 0.0, "{e:?} row {row}: beyond the road");
+        }
+        // The lane edge lies 5.25 m (8.75 pixels) left of the ego: the plane rises there, within two pixels.
+        assert!(at(&s, o, 25, 30) < 0.05 && at(&s, o, 22, 30) > 0.95, "{e:?}: {} {}", at(&s, o, 25, 30), at(&s, o, 22, 30));
+    }
+    // Across the road (heading north) neither lane opposes the ego; heading 135 degrees, the eastbound one does by cos 45.
+    let across = render(ego(-50.0, -3.5, std::f64::consts::FRAC_PI_2));
+    assert!(plane(&s, &across, Channel::OncomingLanes).iter().all(|v| *v < 0.02));
+    let slanted = render(ego(-50.0, -3.5, 0.75 * std::f64::consts::PI));
+    let o = plane(&s, &slanted, Channel::OncomingLanes);
+    let v = at(&s, o, 32, 44);
+    assert!((v - std::f32::consts::FRAC_1_SQRT_2).abs() < 0.02, "under the ego: {v}");
+    // A map without lanes has an empty plane.
+    let input = BirdviewInput { map: &common::junction(), tiles: &TileCache::default(), ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let mut out = vec![0.0; s.len()];
+    render_birdview(&s, &input, &mut out);
+    assert!(plane(&s, &out, Channel::OncomingLanes).iter().all(|v| *v == 0.0));
+}

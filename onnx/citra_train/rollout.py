@@ -51,6 +51,9 @@ class LossConfig:
     # are exactly the renderer's; 0 turns each off
     collision_weight: float = 0.0
     redlight_weight: float = 0.0
+    # auxiliary wrong-side loss (same deviation): the next box's corners
+    # sampled on the oncoming_lanes plane (the model must list it); 0: off
+    oncoming_weight: float = 0.0
 
 
 def perturb_start(s0: np.ndarray, rng, cfg: LossConfig) -> np.ndarray:
@@ -170,6 +173,18 @@ def collision_penalty(others, points_px):
     return collision_from_means(box_means(integral_image(others[:, None]), points_px, NEAR_RADII)[:, 0])
 
 
+def oncoming_from_means(m):
+    """Wrong-side penalty from the oncoming-lanes means [B, 4] (each corner's 3x3 pixels, 1.8 m): sum over
+    corners of d^2, zero while the box keeps ~1 m off every lane running against it (a car centred in its
+    lane keeps ~0.85 m), growing as it enters one."""
+    return (m ** 2).sum(1).mean()
+
+
+def oncoming_penalty(oncoming, corners_px):
+    """oncoming_from_means of the oncoming_lanes plane [B, H, W] at the box corners [B, 4, 2] (pixels)."""
+    return oncoming_from_means(box_means(integral_image(oncoming[:, None]), corners_px, NEAR_RADII[:1])[:, 0, :, 0])
+
+
 def redlight_penalty(red, front_px):
     """Mean over boxes of sum over the box's front points of d, d the mean of
     the red-light channel (1 m thick stop lines) over 3x3 and 7x7 pixels
@@ -210,9 +225,15 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
     if post and prior_mask is not None:
         prior_rows = torch.as_tensor(prior_mask, dtype=torch.bool, device=dev)
     pred = [s.detach().cpu().numpy().astype(np.float64)]
-    nll_pos, nll_head, nll_speed, kls, offroad_pen, coll_pen, red_pen = [], [], [], [], [], [], []
+    nll_pos, nll_head, nll_speed, kls, offroad_pen, coll_pen, red_pen, onc_pen = [], [], [], [], [], [], [], []
     interact = post and (lc.collision_weight > 0 or lc.redlight_weight > 0)
-    if post and (lc.offroad_weight > 0 or interact):
+    aux_channels = list(AUX_CHANNELS)
+    if post and lc.oncoming_weight > 0:
+        names = cfg.channels(CHANNELS)
+        if "oncoming_lanes" not in names:
+            raise ValueError("the wrong-side loss samples the oncoming_lanes plane, which this model does not see")
+        aux_channels.append(names.index("oncoming_lanes"))
+    if post and (lc.offroad_weight > 0 or interact or lc.oncoming_weight > 0):
         dims = torch.as_tensor(batch.ego_dims(), dtype=torch.float32, device=dev)   # [B, 2] length, width
     collide = np.zeros(B, dtype=bool)
     offroad = np.zeros(B, dtype=bool)
@@ -253,7 +274,7 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 a, h, _ = core.step(bv, h, speed, ts, m, z=z)
             s_in = s.detach() if (post and lc.detach_every and (t + 1) % lc.detach_every == 0) else s
             s = K.step(s_in, a.float(), lr, K.DT, cfg.max_speed, wrap=False)   # kinematics in fp32 under bf16 autocast
-            if post and (lc.offroad_weight > 0 or interact):
+            if post and (lc.offroad_weight > 0 or interact or lc.oncoming_weight > 0):
                 # The auxiliary losses, sampled on bv in one pass: the next box's
                 # corners on the drivable area (differentiable in s^_{t+1}); and
                 # from t = 1 on, as bv was rendered at s^_t with the others at
@@ -262,11 +283,13 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                 frame = s_rendered.detach()
                 corners = box_corners_px(frame, s, dims[:, 0], dims[:, 1])
                 box = box_corners_px(frame, s_rendered, dims[:, 0], dims[:, 1], offsets=BOX_POINTS + FRONT_POINTS)
-                S = integral_image(bv[:, AUX_CHANNELS].float())
-                means = box_means(S, torch.cat([corners, box], 1), ALL_RADII)      # [B, 3, 4 + 9 + 3, 3]
+                S = integral_image(bv[:, aux_channels].float())
+                means = box_means(S, torch.cat([corners, box], 1), ALL_RADII)      # [B, 3 (4), 4 + 9 + 3, 3]
                 n_box = len(BOX_POINTS)
                 if lc.offroad_weight > 0:
                     offroad_pen.append(offroad_from_means(means[:, 0, :4, 1:]))
+                if lc.oncoming_weight > 0:
+                    onc_pen.append(oncoming_from_means(means[:, 3, :4, 0]))
                 if interact and t > 0:
                     if lc.collision_weight > 0:
                         coll_pen.append(collision_from_means(means[:, 1, 4:4 + n_box, :2]))
@@ -295,6 +318,7 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
             "offroad": torch.stack(offroad_pen).mean() if offroad_pen else torch.zeros((), device=dev),
             "collision": torch.stack(coll_pen).mean() if coll_pen else torch.zeros((), device=dev),
             "redlight": torch.stack(red_pen).mean() if red_pen else torch.zeros((), device=dev),
+            "oncoming": torch.stack(onc_pen).mean() if onc_pen else torch.zeros((), device=dev),
         })
     return out
 

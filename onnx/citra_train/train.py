@@ -42,8 +42,8 @@ RUNS = ROOT / "onnx" / "runs"
 # records the change).
 RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb", "free_bits", "p_prior",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
-               "collision_weight", "redlight_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
-               "junctions_from_lanes", "ema_decay", "lane_centres", "lr_floor", "ts_cruise", "ts_cruise_over",
+               "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
+               "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
                "turn_weight", "sigma_heading", "supplement_share")
 
 
@@ -84,6 +84,9 @@ def parse(argv=None):
     p.add_argument("--offroad-weight", type=float, default=None, help="weight of the auxiliary off-road loss (0: off)")
     p.add_argument("--collision-weight", type=float, default=None, help="weight of the auxiliary collision loss (0: off)")
     p.add_argument("--redlight-weight", type=float, default=None, help="weight of the auxiliary red-light loss (0: off)")
+    p.add_argument("--oncoming-weight", type=float, default=None,
+                   help="weight of the auxiliary wrong-side loss (the next box's corners on the oncoming_lanes plane; "
+                        "needs --oncoming-lanes 1; 0: off)")
     p.add_argument("--standing-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego stands still throughout (1: uniform)")
     p.add_argument("--junctions-from-lanes", type=int, choices=[0, 1], default=None,
@@ -92,6 +95,9 @@ def parse(argv=None):
     p.add_argument("--lane-centres", type=int, choices=[0, 1], default=None,
                    help="add the lane_centres birdview plane (every lane's centre line, junction connectors included); "
                         "a checkpoint trained without it, resumed with it, gets conv1 widened by a zero-weight input plane")
+    p.add_argument("--oncoming-lanes", type=int, choices=[0, 1], default=None,
+                   help="add the oncoming_lanes birdview plane (the area of every lane running against the ego); "
+                        "widens a checkpoint trained without it as --lane-centres does")
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--queue-approach-weight", type=float, default=None,
@@ -140,7 +146,8 @@ def manifest_hash(data_root=None) -> str:
 def loss_config(recipe) -> LossConfig:
     lc = LossConfig()
     for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos",
-              "perturb_lateral", "offroad_weight", "collision_weight", "redlight_weight", "sigma_heading"):
+              "perturb_lateral", "offroad_weight", "collision_weight", "redlight_weight", "oncoming_weight",
+              "sigma_heading"):
         if recipe.get(k) is not None:
             setattr(lc, k, recipe[k])
     return lc
@@ -173,7 +180,8 @@ class Trainer:
                         device=self.device)
         nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
         loss = (nll + beta * r["kl_fb"] + self.lcfg.offroad_weight * r["offroad"]
-                + self.lcfg.collision_weight * r["collision"] + self.lcfg.redlight_weight * r["redlight"])
+                + self.lcfg.collision_weight * r["collision"] + self.lcfg.redlight_weight * r["redlight"]
+                + self.lcfg.oncoming_weight * r["oncoming"])
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
@@ -184,7 +192,7 @@ class Trainer:
         rec = {k: float(v.detach()) for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
                                                   ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn),
                                                   ("offroad", r["offroad"]), ("collision", r["collision"]),
-                                                  ("redlight", r["redlight"]))}
+                                                  ("redlight", r["redlight"]), ("oncoming", r["oncoming"]))}
         rec["ade_post"] = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
         rec["segments"] = len(segs)
         return rec
@@ -291,7 +299,8 @@ def main(argv=None):
     else:
         recipe = {k: (v if v is not None else DEFAULTS.get(k)) for k, v in given.items()}
     recipe["bf16"] = int(recipe.get("bf16") or 0)
-    want_extra = ("lane_centres",) if recipe.get("lane_centres") else ()
+    # the extra planes, in the order they were added to the line (a run adds planes, never drops them)
+    want_extra = tuple(name for name in ("lane_centres", "oncoming_lanes") if recipe.get(name))
     widen = ()
     if resumed and want_extra != tuple(mcfg.extra_channels):
         if tuple(mcfg.extra_channels) != want_extra[:len(mcfg.extra_channels)]:
@@ -442,7 +451,7 @@ def main(argv=None):
                       "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
             state["history"].append(h)
             log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
-                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
+                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} onc {h.get('oncoming', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
                 f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
             agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
         if state["step"] % args.val_every == 0:

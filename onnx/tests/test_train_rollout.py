@@ -213,6 +213,46 @@ def test_redlight_penalty_is_felt_only_near_a_red_line():
     pen.backward()
     assert float(pen) > 0 and float(close.grad[0, :, 1].sum()) < 0   # pushed back: away from the line
 
+def test_oncoming_penalty_pushes_out_of_a_lane_running_against_the_box():
+    from citra_train.rollout import oncoming_penalty
+    oncoming = torch.zeros(1, 64, 64)
+    oncoming[:, :, :26] = 1.0                                    # the lane left of column 26 runs against the ego
+    own = torch.tensor([[[28.0, 30.0], [31.0, 30.0], [31.0, 38.0], [28.0, 38.0]]])   # left corners 2 px (1.2 m) off it
+    assert float(oncoming_penalty(oncoming, own)) == 0.0
+    over = (own - torch.tensor([3.0, 0.0])).requires_grad_(True)  # left corners 1 px inside it
+    pen = oncoming_penalty(oncoming, over)
+    pen.backward()
+    assert float(pen) > 0 and float(over.grad[0, :, 0].sum()) < 0  # descending the gradient moves right (back)
+
+
+def test_wrong_side_loss_needs_and_trains_the_oncoming_lanes_plane(pool):
+    from citra_train.conditions import ConditionConfig, make_conditions
+    from citra_train.data import SceneBatch
+    from citra_train.model import Core, ModelConfig
+    from citra_train.render import CHANNELS, MapCache
+    from citra_train.rollout import LossConfig, rollout
+    cfg = ModelConfig(conv_channels=(4, 8, 8), embed=16, recurrent=16, latent=2, dec_hidden=16, film_hidden=8,
+                      post_hidden=8, extra_channels=("oncoming_lanes",), in_channels=len(CHANNELS) + 1)
+    maps = MapCache(pool.maps.root, channels=cfg.channels(CHANNELS))
+    cand = pool.fixed(min(24, len(pool.index)))
+    first = SceneBatch(cand, maps, T=6).render(0, SceneBatch(cand, maps, T=6).ego_gt()[:, 0])
+    assert first.shape[1] == len(CHANNELS) + 1
+    segs = [s for s, bv in zip(cand, first) if bv[-1].max() > 0.5][:3]
+    assert segs, "no validation segment shows a lane running against its ego"
+    rng = np.random.default_rng(0)
+    conds = [make_conditions(s, ConditionConfig(strategy="sampled", p_c=1.0), rng) for s in segs]
+    lc = LossConfig(oncoming_weight=1000.0)
+    with pytest.raises(ValueError, match="oncoming_lanes"):
+        rollout(small_core(), SceneBatch(segs, pool.maps, T=6), conds, "posterior", T=6, loss_cfg=lc)
+    torch.manual_seed(0)
+    core = Core(cfg)
+    b = SceneBatch(segs, maps, T=6)
+    r = rollout(core, b, conds, "posterior", T=6, loss_cfg=lc)
+    assert torch.isfinite(r["oncoming"]) and float(r["oncoming"]) >= 0.0
+    (r["nll_pos"] + 1000.0 * r["oncoming"]).backward()
+    assert torch.isfinite(core.conv1.weight.grad).all() and core.conv1.weight.grad[:, -1].abs().sum() > 0
+
+
 def test_box_means_are_pixel_means_for_every_channel_radius_and_point():
     """One box_means pass over several planes and radii (what a training
     step does) gives, for each, what one plane and one radius alone give,

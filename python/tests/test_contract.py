@@ -68,7 +68,7 @@ def test_standard_raster_is_what_render_only_scenes_and_the_default_model_use(c,
     assert c["standard_raster"] == {"width": r.width, "height": r.height, "meters_per_pixel": r.meters_per_pixel,
                                     "ego_col": r.ego_col, "ego_row": r.ego_row, "channels": list(r.channels)}
     # "channels" lists every plane the renderer draws, the standard ones first
-    assert c["channels"][:len(r.channels)] == list(r.channels) and "lane_centres" in c["channels"]
+    assert c["channels"][:len(r.channels)] == list(r.channels) and c["channels"][len(r.channels):] == ["lane_centres", "oncoming_lanes"]
     assert citra.Model.default().info.raster == r
     with citra.Scene(junction) as sc:
         assert sc.raster == r and sc.birdview_shape == (len(r.channels), r.height, r.width)

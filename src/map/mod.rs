@@ -534,6 +534,18 @@ impl Map {
         })
     }
 
+    /// As [`Map::lane_centres_near`], each piece with its lane's width
+    /// (metres): the pieces whose centre line may touch `area` (a caller
+    /// that draws lanes as wide as they are widens `area` by half the
+    /// widest lane first).
+    pub fn lane_pieces_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = (f64, &'a [Vec2])> + 'a {
+        self.centre_index.query(area).map(move |i| {
+            let (l, a, b) = self.centre_chunks[i];
+            let lane = &self.lanes[l as usize];
+            (lane.width, &lane.centre[a as usize..=b as usize])
+        })
+    }
+
     /// Stop lines that may touch `area`, with their indices.
     pub fn stop_lines_near_indexed<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = (usize, &'a StopLine)> + 'a {
         self.stop_line_index.query(area).map(move |i| (i, &self.stop_lines[i]))

@@ -94,11 +94,13 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
 
     let mut static_planes: [Option<usize>; 2] = [None, None];
     let mut centres_plane = None;
+    let mut oncoming_plane = None;
     for (k, ch) in spec.channels.iter().enumerate() {
         match ch {
             Channel::DrivableArea => static_planes[0] = Some(k * plane_len),
             Channel::LaneBoundaries => static_planes[1] = Some(k * plane_len),
             Channel::LaneCentres => centres_plane = Some(k * plane_len),
+            Channel::OncomingLanes => oncoming_plane = Some(k * plane_len),
             _ => crate::render::simd::clear(&mut out[k * plane_len..(k + 1) * plane_len]),
         }
     }
@@ -169,6 +171,28 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
     if let Some(c) = centres_plane {
         // The centre lines live in tiles of their own (low byte), resampled the same way.
         sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), out, [Some(c), None]);
+    }
+    if let Some(at) = oncoming_plane {
+        oncoming_lanes(spec, &frame, input, style, &mut out[at..at + plane_len]);
+    }
+}
+
+/// The oncoming_lanes plane: the lane-direction field (x and y components
+/// times coverage, each in a tile style of its own, positive and negative
+/// parts apart) resampled under every pixel, then against the ego's
+/// heading: max(0, -(direction . forward)).
+fn oncoming_lanes(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, style: TileStyle, plane: &mut [f32]) {
+    let n = plane.len();
+    let mut parts = vec![0.0f32; 4 * n]; // x+, x-, y+, y-
+    sample_static(spec, frame, input.map, input.tiles, style.lane_direction(false), &mut parts, [Some(0), Some(n)]);
+    sample_static(spec, frame, input.map, input.tiles, style.lane_direction(true), &mut parts, [Some(2 * n), Some(3 * n)]);
+    let (fx, fy) = (frame.forward.x as f32, frame.forward.y as f32);
+    let (xp, rest) = parts.split_at(n);
+    let (xm, rest) = rest.split_at(n);
+    let (yp, ym) = rest.split_at(n);
+    for k in 0..n {
+        let along = (xp[k] - xm[k]) * fx + (yp[k] - ym[k]) * fy;
+        plane[k] = (-along).clamp(0.0, 1.0);
     }
 }
 

@@ -30,6 +30,14 @@ pub enum Channel {
     /// inside junctions. Not in the standard raster; a model lists it to
     /// get it.
     LaneCentres,
+    /// The area of every lane running against the ego: each lane's centre
+    /// line stroked as wide as the lane, valued by how much its direction
+    /// opposes the ego's heading (max(0, -cos of the angle between them):
+    /// 1 for a lane coming head-on, 0 for one crossing or going the ego's
+    /// way). The painted boundaries look the same between lanes of one
+    /// direction and of two, so without it a model can tell its side of a
+    /// two-way road only from the other cars. Not in the standard raster.
+    OncomingLanes,
 }
 
 impl Channel {
@@ -47,13 +55,14 @@ impl Channel {
     ];
 
     /// Every channel the renderer draws: the standard ones, then the others.
-    pub const KNOWN: [Channel; 10] = {
-        let mut all = [Channel::LaneCentres; 10];
+    pub const KNOWN: [Channel; 11] = {
+        let mut all = [Channel::LaneCentres; 11];
         let mut i = 0;
         while i < Channel::STANDARD.len() {
             all[i] = Channel::STANDARD[i];
             i += 1;
         }
+        all[i + 1] = Channel::OncomingLanes;
         all
     };
 
@@ -70,6 +79,7 @@ impl Channel {
             Channel::LightYellow => "light_yellow",
             Channel::LightGreen => "light_green",
             Channel::LaneCentres => "lane_centres",
+            Channel::OncomingLanes => "oncoming_lanes",
         }
     }
 
@@ -176,12 +186,12 @@ mod tests {
         for c in Channel::KNOWN {
             let standard = match c {
                 Channel::DrivableArea | Channel::LaneBoundaries | Channel::OtherAgents | Channel::AgentFronts | Channel::Ego | Channel::Waypoint | Channel::LightRed | Channel::LightYellow | Channel::LightGreen => true,
-                Channel::LaneCentres => false,
+                Channel::LaneCentres | Channel::OncomingLanes => false,
             };
             assert_eq!(Channel::STANDARD.contains(&c), standard, "{c:?}");
         }
         assert_eq!(Channel::KNOWN[..Channel::STANDARD.len()], Channel::STANDARD);
-        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 1);
+        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 2);
     }
 
     #[test]

@@ -12,7 +12,7 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, RwLock, Weak};
 
-use tiny_skia::{FillRule, Mask, PathBuilder, Stroke, StrokeDash, Transform};
+use tiny_skia::{Color, FillRule, Mask, Paint, PathBuilder, Pixmap, Stroke, StrokeDash, Transform};
 
 use crate::geometry::{Aabb, Vec2};
 use crate::map::index::BuildCellHasher;
@@ -93,7 +93,19 @@ pub enum TileLayers {
     Map,
     /// Lane centre lines (low byte; the high byte stays empty).
     LaneCentres,
+    /// One component of the lane direction, x (`sine` false) or y, over
+    /// each lane's area, times the area's coverage: its positive part in
+    /// the low byte, its negative part in the high byte. Both parts are
+    /// linear in what was drawn, so bilinear sampling of the two tiles
+    /// gives the direction field exactly (up to 8-bit steps), and a view
+    /// turns it into "how much against me" with its own heading
+    /// (birdview's oncoming_lanes plane).
+    LaneDirection { sine: bool },
 }
+
+/// Lanes wider than this (metres) are drawn this wide in direction tiles:
+/// the tile's lane query is widened by half of it.
+pub const MAX_LANE_WIDTH_M: f64 = 8.0;
 
 /// Texel size, line width, layers and apron of one raster.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,6 +138,11 @@ impl TileStyle {
     /// The same raster's lane-centre tiles.
     pub fn lane_centres(self) -> TileStyle {
         TileStyle { layers: TileLayers::LaneCentres, ..self }
+    }
+
+    /// The same raster's lane-direction tiles (x component, or y with `sine`).
+    pub fn lane_direction(self, sine: bool) -> TileStyle {
+        TileStyle { layers: TileLayers::LaneDirection { sine }, ..self }
     }
 
     /// Side of a stored tile in texels: the core and the apron.
@@ -198,8 +215,10 @@ fn tile_area(style: TileStyle, i: i64, j: i64) -> Aabb {
 /// Rasterises the static layers of one tile. Texel (u, v) covers world
 /// x in [x0 + u t, x0 + (u+1) t), y likewise with v (v grows with y).
 fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
-    if style.layers == TileLayers::LaneCentres {
-        return render_centre_tile(map, style, i, j);
+    match style.layers {
+        TileLayers::LaneCentres => return render_centre_tile(map, style, i, j),
+        TileLayers::LaneDirection { sine } => return render_direction_tile(map, style, i, j, sine),
+        TileLayers::Map => {}
     }
     let area = tile_area(style, i, j);
     let origin = area.min;
@@ -310,6 +329,59 @@ fn render_centre_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
         return Tile { texels: Vec::new() };
     }
     Tile { texels: mask.data().iter().map(|m| *m as u16).collect() }
+}
+
+/// Rasterises one component of the lane direction over the lanes near one
+/// tile (texel (u, v) as in [`render_tile`]; layout in
+/// [`TileLayers::LaneDirection`]). Each centre-line segment is stroked as
+/// wide as its lane with round caps (they close the joints of a bend),
+/// opaque, in map order, so where lanes overlap (junctions) the last drawn
+/// shows. The colour's red carries (1 + component) / 2; tiny-skia keeps it
+/// premultiplied by coverage a, so 2 red - a is coverage times the
+/// component, in [-a, a].
+fn render_direction_tile(map: &Map, style: TileStyle, i: i64, j: i64, sine: bool) -> Tile {
+    let area = tile_area(style, i, j);
+    let origin = area.min;
+    let to_px = |p: Vec2| (((p.x - origin.x) / style.texel) as f32, ((p.y - origin.y) / style.texel) as f32);
+    let query = area.expanded(0.5 * MAX_LANE_WIDTH_M + style.texel * 2.0);
+    let stored = style.stored() as u32;
+    let mut canvas: Option<Pixmap> = None;
+    let mut paint = Paint { anti_alias: true, ..Paint::default() };
+    for (width, piece) in map.lane_pieces_near(&query) {
+        let stroke = Stroke { width: (width.clamp(0.5, MAX_LANE_WIDTH_M) / style.texel) as f32, line_cap: tiny_skia::LineCap::Round, ..Stroke::default() };
+        for seg in piece.windows(2) {
+            let d = seg[1] - seg[0];
+            let len = d.norm();
+            if len <= 0.0 {
+                continue;
+            }
+            let component = if sine { d.y / len } else { d.x / len };
+            let mut pb = PathBuilder::new();
+            let (a, b) = (to_px(seg[0]), to_px(seg[1]));
+            pb.move_to(a.0, a.1);
+            pb.line_to(b.0, b.1);
+            let Some(outline) = pb.finish().and_then(|p| p.stroke(&stroke, 1.0)) else { continue };
+            if canvas.is_none() {
+                canvas = Pixmap::new(stored, stored);
+            }
+            let Some(c) = canvas.as_mut() else { return Tile { texels: Vec::new() } };
+            paint.set_color(Color::from_rgba(((1.0 + component) * 0.5) as f32, 0.0, 0.0, 1.0).unwrap_or(Color::BLACK));
+            c.fill_path(&outline, &paint, FillRule::Winding, Transform::identity(), None);
+        }
+    }
+    let Some(canvas) = canvas else { return Tile { texels: Vec::new() } };
+    let texels: Vec<u16> = canvas
+        .pixels()
+        .iter()
+        .map(|p| {
+            let v = 2 * p.red() as i32 - p.alpha() as i32; // coverage x component, in -255 ..= 255
+            (v.max(0) as u16) | (((-v).max(0) as u16) << 8)
+        })
+        .collect();
+    if texels.iter().all(|t| *t == 0) {
+        return Tile { texels: Vec::new() };
+    }
+    Tile { texels }
 }
 
 fn signed_area(poly: &[Vec2]) -> f64 {
