@@ -14,8 +14,13 @@ fn fixture_and_default_load() {
     let m = common::fixture_model();
     assert_eq!(m.spec.raster, citra::render::RasterSpec::standard());
     assert_eq!(m.spec.recurrent_size, 32);
+    // The shipped model sees the standard raster and, beyond it, the lanes running against the ego.
     let d = Model::default_model().unwrap();
-    assert_eq!(d.spec.raster, citra::render::RasterSpec::standard());
+    let standard = citra::render::RasterSpec::standard();
+    let mut names = standard.channel_names();
+    names.push("oncoming_lanes".into());
+    let expected = citra::render::RasterSpec::new(standard.width, standard.height, standard.meters_per_pixel, standard.ego_col, standard.ego_row, &names).unwrap();
+    assert_eq!(d.spec.raster, expected);
 }
 
 #[test]

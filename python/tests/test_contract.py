@@ -1,5 +1,6 @@
 """citra.contract() says what the runtime actually applies: each value is
 checked against the library's behaviour, not against a copy of it."""
+import dataclasses
 import math
 
 import numpy as np
@@ -69,7 +70,8 @@ def test_standard_raster_is_what_render_only_scenes_and_the_default_model_use(c,
                                     "ego_col": r.ego_col, "ego_row": r.ego_row, "channels": list(r.channels)}
     # "channels" lists every plane the renderer draws, the standard ones first
     assert c["channels"][:len(r.channels)] == list(r.channels) and c["channels"][len(r.channels):] == ["lane_centres", "oncoming_lanes"]
-    assert citra.Model.default().info.raster == r
+    # the shipped model sees the standard raster and, beyond it, the lanes running against the ego
+    assert citra.Model.default().info.raster == dataclasses.replace(r, channels=r.channels + ("oncoming_lanes",))
     with citra.Scene(junction) as sc:
         assert sc.raster == r and sc.birdview_shape == (len(r.channels), r.height, r.width)
         a = sc.add_agent((20.0, 58.4, 0.0, 0.0), mode=HOST)

@@ -1,5 +1,7 @@
 """Models: loading from the library, a file and bytes; refusals carry the
 library's status and message; handles close once."""
+import dataclasses
+
 import pytest
 from conftest import BAD_MODELS, FIXTURE_MODEL
 
@@ -10,7 +12,8 @@ from citra import CitraError, Status
 def test_default_model_is_the_embedded_control_itra(lib_available):
     with citra.Model.default() as m:
         assert m.variant == "control-itra"
-        assert m.info.raster == citra.Raster.standard()
+        r = citra.Raster.standard()   # and, beyond it, the lanes running against the ego
+        assert m.info.raster == dataclasses.replace(r, channels=r.channels + ("oncoming_lanes",))
         assert m.info.recurrent_size > 0 and m.info.latent_size > 0 and m.info.max_speed > 0
     assert m.closed
 

@@ -41,7 +41,8 @@ pub enum Channel {
 }
 
 impl Channel {
-    /// The channels of the standard raster, in its order (the shipped model's).
+    /// The channels of the standard raster, in its order (the fixture model's and render-only
+    /// scenes'; the shipped model lists oncoming_lanes after them).
     pub const STANDARD: [Channel; 9] = [
         Channel::DrivableArea,
         Channel::LaneBoundaries,
