@@ -1,5 +1,6 @@
 //! The static map layers (drivable area, lane boundaries; lane centre lines
-//! in tiles of their own for models that list them) rasterised once with
+//! and the lane-direction field in tiles of their own for models that list
+//! lane_centres or oncoming_lanes) rasterised once with
 //! tiny-skia into world-aligned tiles, then resampled per birdview. Drawing
 //! hundreds of map polygons for every agent at every step would cost far more
 //! than the bilinear lookups that replace it.
