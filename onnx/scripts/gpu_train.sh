@@ -13,7 +13,9 @@ cd "$(dirname "$0")/../.."
 export CITRA_LIB="$PWD/.gpu/libcitra.so" PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 run="$(cat .gpu/run)"
-python3 onnx/scripts/train.py --variant control-itra --run-dir "$run" --device cuda --data .gpu/data \
+supplement=()
+if [ -d .gpu/supplement ]; then supplement=(--supplement .gpu/supplement); fi
+python3 onnx/scripts/train.py --variant control-itra --run-dir "$run" --device cuda --data .gpu/data "${supplement[@]}" \
   --minutes "$minutes" --threads 8 --no-export --eval-segments 0 2>&1 | tail -n 60
 out="${OUT:-/tmp/gpu_out}"
 mkdir -p "$out"
