@@ -59,6 +59,11 @@ def test_export_roundtrip(tmp_path):
     assert (np.abs(a3[:, 1]) <= k["max_steering"] + 1e-5).all()
 
 
+# the planes each shipped model sees beyond the standard raster's
+EXTRA_PLANES = {"itra.onnx": [], "control_itra_last_timestep.onnx": [], "control_itra.onnx": ["oncoming_lanes"],
+                "default.onnx": ["oncoming_lanes"]}
+
+
 @pytest.mark.parametrize("name,variant", [("itra.onnx", "itra"),
                                           ("control_itra_last_timestep.onnx", "control-itra-last-timestep"),
                                           ("control_itra.onnx", "control-itra"),
@@ -74,7 +79,8 @@ def test_shipped_models(name, variant):
     sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
     spec = json.loads(sess.get_modelmeta().custom_metadata_map[CONTRACT["metadata_key"]])
     assert SPEC_KEYS <= set(spec) <= SPEC_KEYS | OPTIONAL_KEYS and spec["variant"] == variant
-    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"]
+    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + EXTRA_PLANES[name]
+    assert set(EXTRA_PLANES[name]) <= set(CONTRACT["channels"])   # planes the renderer draws
     assert [i.name for i in sess.get_inputs()] == [i["name"] for i in CONTRACT["inputs"]]
     assert [o.name for o in sess.get_outputs()] == [o["name"] for o in CONTRACT["outputs"]]
 
