@@ -11,6 +11,14 @@ fn spec() -> RasterSpec {
     RasterSpec::standard()
 }
 
+/// The standard raster with one more plane after its own.
+fn standard_plus(name: &str) -> RasterSpec {
+    let standard = spec();
+    let mut names = standard.channel_names();
+    names.push(name.into());
+    RasterSpec::new(standard.width, standard.height, standard.meters_per_pixel, standard.ego_col, standard.ego_row, &names).unwrap()
+}
+
 fn plane<'a>(spec: &RasterSpec, out: &'a [f32], ch: Channel) -> &'a [f32] {
     let k = spec.channels.iter().position(|c| *c == ch).unwrap();
     &out[k * spec.plane_len()..(k + 1) * spec.plane_len()]
@@ -236,9 +244,7 @@ fn junction_with_lanes() -> std::sync::Arc<citra::map::Map> {
 fn lane_centres_plane_shows_the_centre_lines_and_leaves_the_others_alone() {
     let map = junction_with_lanes();
     let standard = spec();
-    let mut names = standard.channel_names();
-    names.push("lane_centres".into());
-    let s = RasterSpec::new(standard.width, standard.height, standard.meters_per_pixel, standard.ego_col, standard.ego_row, &names).unwrap();
+    let s = standard_plus("lane_centres");
     let tiles = TileCache::default();
     let input = BirdviewInput { map: &map, tiles: &tiles, ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
     let mut out = vec![0.0; s.len()];
@@ -309,9 +315,7 @@ fn two_way_road() -> std::sync::Arc<citra::map::Map> {
 fn oncoming_lanes_plane_shows_the_lane_against_the_ego_whatever_its_heading() {
     let map = two_way_road();
     let standard = spec();
-    let mut names = standard.channel_names();
-    names.push("oncoming_lanes".into());
-    let s = RasterSpec::new(standard.width, standard.height, standard.meters_per_pixel, standard.ego_col, standard.ego_row, &names).unwrap();
+    let s = standard_plus("oncoming_lanes");
     let tiles = TileCache::default();
     let render = |e: OrientedBox| {
         let input = BirdviewInput { map: &map, tiles: &tiles, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
