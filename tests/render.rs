@@ -312,10 +312,17 @@ fn two_way_road() -> std::sync::Arc<citra::map::Map> {
 }
 
 #[test]
-fn oncoming_lanes_plane_shows_the_lane_against_the_ego_whatever_its_heading() {
+fn oncoming_lanes_planes_show_the_lane_against_the_ego_whatever_its_heading() {
+    // Where no lanes overlap, the plane of the last-drawn lane and the net one agree.
+    for channel in [Channel::OncomingLanes, Channel::OncomingLanesNet] {
+        oncoming_plane_on_a_two_way_road(channel);
+    }
+}
+
+fn oncoming_plane_on_a_two_way_road(channel: Channel) {
     let map = two_way_road();
     let standard = spec();
-    let s = standard_plus("oncoming_lanes");
+    let s = standard_plus(channel.name());
     let tiles = TileCache::default();
     let render = |e: OrientedBox| {
         let input = BirdviewInput { map: &map, tiles: &tiles, ego: e, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
@@ -329,7 +336,7 @@ fn oncoming_lanes_plane_shows_the_lane_against_the_ego_whatever_its_heading() {
     // The lane 7 m to the ego's left (11.7 pixels) runs against it, its own lane not, on either lane.
     for e in [ego(-50.0, -3.5, 0.0), ego(40.0, 3.5, std::f64::consts::PI), ego(-50.0, -3.5, 0.02)] {
         let out = render(e);
-        let o = plane(&s, &out, Channel::OncomingLanes);
+        let o = plane(&s, &out, channel);
         for row in [4, 30, 44, 60] {
             assert!(at(&s, o, 20, row) > 0.97, "{e:?} row {row}: the oncoming lane shows {}", at(&s, o, 20, row));
             assert!(at(&s, o, 32, row) < 0.01 && at(&s, o, 31, row) < 0.01, "{e:?} row {row}: its own lane");
@@ -341,14 +348,50 @@ fn oncoming_lanes_plane_shows_the_lane_against_the_ego_whatever_its_heading() {
     }
     // Across the road (heading north) neither lane opposes the ego; heading 135 degrees, the eastbound one does by cos 45.
     let across = render(ego(-50.0, -3.5, std::f64::consts::FRAC_PI_2));
-    assert!(plane(&s, &across, Channel::OncomingLanes).iter().all(|v| *v < 0.02));
+    assert!(plane(&s, &across, channel).iter().all(|v| *v < 0.02));
     let slanted = render(ego(-50.0, -3.5, 0.75 * std::f64::consts::PI));
-    let o = plane(&s, &slanted, Channel::OncomingLanes);
+    let o = plane(&s, &slanted, channel);
     let v = at(&s, o, 32, 44);
     assert!((v - std::f32::consts::FRAC_1_SQRT_2).abs() < 0.02, "under the ego: {v}");
     // A map without lanes has an empty plane.
     let input = BirdviewInput { map: &common::junction(), tiles: &TileCache::default(), ego: ego(-50.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
     let mut out = vec![0.0; s.len()];
     render_birdview(&s, &input, &mut out);
-    assert!(plane(&s, &out, Channel::OncomingLanes).iter().all(|v| *v == 0.0));
+    assert!(plane(&s, &out, channel).iter().all(|v| *v == 0.0));
+}
+
+#[test]
+fn net_oncoming_plane_keeps_the_egos_own_lane_clear_where_other_lanes_lie_over_it() {
+    use citra::map::{Lane, LoadOptions, Map};
+    let mut parts = common::junction_parts();
+    let lane = |id: &str, centre: Vec<Vec2>| Lane { id: id.into(), centre, width: 3.5, speed_limit: None, successors: vec![], left: None, right: None };
+    // The ego's eastbound lane; a lane at 225 degrees crossing it 6 m ahead of the ego (as a
+    // junction's left turn from the other side would), and a westbound one lying right on it
+    // 5-15 m behind the ego (opposite connectors overlapping): both drawn after the ego's lane.
+    parts.lanes = vec![
+        lane("east", vec![Vec2::new(-100.0, -3.5), Vec2::new(100.0, -3.5)]),
+        lane("crossing", vec![Vec2::new(21.0, 11.5), Vec2::new(-9.0, -18.5)]),
+        lane("back", vec![Vec2::new(-5.0, -3.5), Vec2::new(-15.0, -3.5)]),
+    ];
+    let map = std::sync::Arc::new(Map::new(parts, "overlapping lanes", &LoadOptions::default()).unwrap());
+    let s = standard_plus("oncoming_lanes_net");
+    let tiles = TileCache::default();
+    let input = BirdviewInput { map: &map, tiles: &tiles, ego: ego(0.0, -3.5, 0.0), others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[LightState::Off] };
+    let mut out = vec![0.0; s.len()];
+    render_birdview(&s, &input, &mut out);
+    let o = plane(&s, &out, Channel::OncomingLanesNet);
+    // Pixel (col, row) lies (43.5 - row) 0.6 m ahead of the ego and (31.5 - col) 0.6 m left of it.
+    for (col, row) in [(31, 33), (32, 34), (31, 60), (32, 59), (32, 44)] {
+        assert!(at(&s, o, col, row) < 0.02, "the ego's own lane at ({col}, {row}): {}", at(&s, o, col, row));
+    }
+    // Away from the ego's lane the crossing lane opposes it by cos 45 degrees: 14 m ahead, 8 m left.
+    let v = at(&s, o, 18, 20);
+    assert!((v - std::f32::consts::FRAC_1_SQRT_2).abs() < 0.03, "the crossing lane alone: {v}");
+    // An ego going west on the eastbound lane has it against it, except where the westbound one cancels it.
+    let input = BirdviewInput { ego: ego(30.0, -3.5, std::f64::consts::PI), ..input };
+    render_birdview(&s, &input, &mut out);
+    let o = plane(&s, &out, Channel::OncomingLanesNet);
+    assert!(at(&s, o, 32, 44) > 0.97, "under a wrong-way ego: {}", at(&s, o, 32, 44));
+    // The westbound piece lies 35-45 m ahead of it (rows -15 .. -31): beyond the view; 20 m ahead, the lane alone.
+    assert!(at(&s, o, 32, 10) > 0.97);
 }

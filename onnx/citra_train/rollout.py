@@ -52,7 +52,7 @@ class LossConfig:
     collision_weight: float = 0.0
     redlight_weight: float = 0.0
     # auxiliary wrong-side loss (same deviation): the next box's corners
-    # sampled on the oncoming_lanes plane (the model must list it); 0: off
+    # sampled on the model's oncoming_lanes or oncoming_lanes_net plane; 0: off
     oncoming_weight: float = 0.0
 
 
@@ -230,9 +230,10 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
     aux_channels = list(AUX_CHANNELS)
     if post and lc.oncoming_weight > 0:
         names = cfg.channels(CHANNELS)
-        if "oncoming_lanes" not in names:
-            raise ValueError("the wrong-side loss samples the oncoming_lanes plane, which this model does not see")
-        aux_channels.append(names.index("oncoming_lanes"))
+        seen = [n for n in ("oncoming_lanes", "oncoming_lanes_net") if n in names]
+        if not seen:
+            raise ValueError("the wrong-side loss samples an oncoming_lanes plane, which this model does not see")
+        aux_channels.append(names.index(seen[0]))
     if post and (lc.offroad_weight > 0 or interact or lc.oncoming_weight > 0):
         dims = torch.as_tensor(batch.ego_dims(), dtype=torch.float32, device=dev)   # [B, 2] length, width
     collide = np.zeros(B, dtype=bool)

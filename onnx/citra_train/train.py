@@ -37,6 +37,8 @@ VARIANTS = {
     "control-itra": ("sampled", "control_itra.onnx"),
 }
 RUNS = ROOT / "onnx" / "runs"
+# --oncoming-lanes N: which plane of the lanes running against the ego
+ONCOMING_PLANES = {1: "oncoming_lanes", 2: "oncoming_lanes_net"}
 # Arguments that define the optimisation; a resumed run keeps the checkpoint's
 # values unless they are given again on the command line (then a new phase
 # records the change).
@@ -85,8 +87,8 @@ def parse(argv=None):
     p.add_argument("--collision-weight", type=float, default=None, help="weight of the auxiliary collision loss (0: off)")
     p.add_argument("--redlight-weight", type=float, default=None, help="weight of the auxiliary red-light loss (0: off)")
     p.add_argument("--oncoming-weight", type=float, default=None,
-                   help="weight of the auxiliary wrong-side loss (the next box's corners on the oncoming_lanes plane; "
-                        "needs --oncoming-lanes 1; 0: off)")
+                   help="weight of the auxiliary wrong-side loss (the next box's corners on the model's oncoming-lanes plane; "
+                        "needs --oncoming-lanes 1 or 2; 0: off)")
     p.add_argument("--standing-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego stands still throughout (1: uniform)")
     p.add_argument("--junctions-from-lanes", type=int, choices=[0, 1], default=None,
@@ -95,9 +97,11 @@ def parse(argv=None):
     p.add_argument("--lane-centres", type=int, choices=[0, 1], default=None,
                    help="add the lane_centres birdview plane (every lane's centre line, junction connectors included); "
                         "a checkpoint trained without it, resumed with it, gets conv1 widened by a zero-weight input plane")
-    p.add_argument("--oncoming-lanes", type=int, choices=[0, 1], default=None,
-                   help="add the oncoming_lanes birdview plane (the area of every lane running against the ego); "
-                        "widens a checkpoint trained without it as --lane-centres does")
+    p.add_argument("--oncoming-lanes", type=int, choices=[0, 1, 2], default=None,
+                   help="add the oncoming_lanes birdview plane (the area of every lane running against the ego; 1: "
+                        "where lanes overlap the last drawn shows, 2: their net direction, oncoming_lanes_net); "
+                        "widens a checkpoint trained without it as --lane-centres does; a run on 1 resumed with 2 "
+                        "swaps the plane in place (conv1's weights for it kept: the planes agree off junctions)")
     p.add_argument("--red-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--queue-approach-weight", type=float, default=None,
@@ -301,6 +305,11 @@ def main(argv=None):
     recipe["bf16"] = int(recipe.get("bf16") or 0)
     # the extra planes, in the order they were added to the line (a run adds planes, never drops them)
     want_extra = tuple(name for name in ("lane_centres", "oncoming_lanes") if recipe.get(name))
+    want_extra = tuple(ONCOMING_PLANES[int(recipe["oncoming_lanes"])] if name == "oncoming_lanes" else name for name in want_extra)
+    if resumed and "oncoming_lanes" in mcfg.extra_channels and "oncoming_lanes_net" in want_extra:
+        # the net plane replaces the last-drawn one in place: same input of conv1, same weights
+        mcfg.extra_channels = tuple("oncoming_lanes_net" if c == "oncoming_lanes" else c for c in mcfg.extra_channels)
+        log("[model] the oncoming_lanes plane is now oncoming_lanes_net (conv1's weights for it kept)")
     widen = ()
     if resumed and want_extra != tuple(mcfg.extra_channels):
         if tuple(mcfg.extra_channels) != want_extra[:len(mcfg.extra_channels)]:

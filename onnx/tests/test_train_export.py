@@ -167,3 +167,25 @@ def test_a_run_resumed_with_lane_centres_widens_trains_and_exports_the_plane(tmp
     assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
     with pytest.raises(SystemExit, match="add planes, not drop them"):
         main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0", "--lane-centres", "0"])
+
+
+def test_a_run_on_the_oncoming_lanes_plane_resumed_on_the_net_one_swaps_it_in_place(tmp_path):
+    """--oncoming-lanes 2 on a checkpoint trained with --oncoming-lanes 1:
+    conv1 keeps its width and its weights for the plane, which is now
+    oncoming_lanes_net (rendered by libcitra, listed in the export); going
+    back is dropping a plane."""
+    torch = pytest.importorskip("torch")
+    from citra_train.train import main
+    run = tmp_path / "run"
+    main(["--quick", "--run-dir", str(run), "--steps", "4", "--eval-segments", "0", "--no-export", "--oncoming-lanes", "1"])
+    before = torch.load(run / "ckpt.pt", weights_only=False)
+    assert before["model_cfg"]["extra_channels"] == ["oncoming_lanes"]
+    s = main(["--quick", "--run-dir", str(run), "--steps", "6", "--eval-segments", "0", "--oncoming-lanes", "2",
+              "--oncoming-weight", "100"])
+    assert s["steps"] == 6 and s["onnx_max_abs_err"] < 1e-4
+    ck = torch.load(run / "ckpt.pt", weights_only=False)
+    assert ck["model_cfg"]["extra_channels"] == ["oncoming_lanes_net"] and ck["model"]["conv1.weight"].shape[1] == 10
+    spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
+    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + ["oncoming_lanes_net"]
+    with pytest.raises(SystemExit, match="add planes, not drop them"):
+        main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--oncoming-lanes", "1"])

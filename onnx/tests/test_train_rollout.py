@@ -225,14 +225,15 @@ def test_oncoming_penalty_pushes_out_of_a_lane_running_against_the_box():
     assert float(pen) > 0 and float(over.grad[0, :, 0].sum()) < 0  # descending the gradient moves right (back)
 
 
-def test_wrong_side_loss_needs_and_trains_the_oncoming_lanes_plane(pool):
+@pytest.mark.parametrize("plane", ["oncoming_lanes", "oncoming_lanes_net"])
+def test_wrong_side_loss_needs_and_trains_the_oncoming_lanes_plane(pool, plane):
     from citra_train.conditions import ConditionConfig, make_conditions
     from citra_train.data import SceneBatch
     from citra_train.model import Core, ModelConfig
     from citra_train.render import CHANNELS, MapCache
     from citra_train.rollout import LossConfig, rollout
     cfg = ModelConfig(conv_channels=(4, 8, 8), embed=16, recurrent=16, latent=2, dec_hidden=16, film_hidden=8,
-                      post_hidden=8, extra_channels=("oncoming_lanes",), in_channels=len(CHANNELS) + 1)
+                      post_hidden=8, extra_channels=(plane,), in_channels=len(CHANNELS) + 1)
     maps = MapCache(pool.maps.root, channels=cfg.channels(CHANNELS))
     cand = pool.fixed(min(24, len(pool.index)))
     first = SceneBatch(cand, maps, T=6).render(0, SceneBatch(cand, maps, T=6).ego_gt()[:, 0])

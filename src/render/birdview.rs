@@ -4,7 +4,7 @@ use crate::geometry::{Aabb, OrientedBox, Vec2};
 use crate::map::{LightState, Map};
 use crate::render::coverage::Plane;
 use crate::render::spec::{Channel, RasterSpec};
-use crate::render::tiles::{PixelGrid, TileCache, TileStyle};
+use crate::render::tiles::{PixelGrid, TileCache, TileStyle, DIRECTION_ZERO};
 
 /// Stop lines are drawn as bars this thick (metres) across the lane.
 pub const STOP_LINE_THICKNESS_M: f64 = 1.0;
@@ -94,13 +94,14 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
 
     let mut static_planes: [Option<usize>; 2] = [None, None];
     let mut centres_plane = None;
-    let mut oncoming_plane = None;
+    let mut oncoming_planes = [None, None]; // last drawn shows, net
     for (k, ch) in spec.channels.iter().enumerate() {
         match ch {
             Channel::DrivableArea => static_planes[0] = Some(k * plane_len),
             Channel::LaneBoundaries => static_planes[1] = Some(k * plane_len),
             Channel::LaneCentres => centres_plane = Some(k * plane_len),
-            Channel::OncomingLanes => oncoming_plane = Some(k * plane_len),
+            Channel::OncomingLanes => oncoming_planes[0] = Some(k * plane_len),
+            Channel::OncomingLanesNet => oncoming_planes[1] = Some(k * plane_len),
             _ => crate::render::simd::clear(&mut out[k * plane_len..(k + 1) * plane_len]),
         }
     }
@@ -172,28 +173,39 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         // The centre lines live in tiles of their own (low byte), resampled the same way.
         sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), out, [Some(c), None]);
     }
-    if let Some(at) = oncoming_plane {
-        oncoming_lanes(spec, &frame, input, style, &mut out[at..at + plane_len]);
+    for (net, at) in [false, true].into_iter().zip(oncoming_planes) {
+        if let Some(at) = at {
+            oncoming_lanes(spec, &frame, input, style, net, &mut out[at..at + plane_len]);
+        }
     }
 }
 
+thread_local! {
+    /// oncoming_lanes' two resampled direction components, kept per thread
+    /// so that a view allocates nothing.
+    static DIRECTION: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// The oncoming_lanes plane: the lane-direction field (x and y components
-/// times coverage, each in a tile style of its own, positive and negative
-/// parts apart) resampled under every pixel, then against the ego's
-/// heading: max(0, -(direction . forward)).
-fn oncoming_lanes(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, style: TileStyle, plane: &mut [f32]) {
+/// times coverage, the two layers of one tile style) resampled under every
+/// pixel, then against the ego's heading: max(0, -(direction . forward)).
+/// `net`: of the net direction (Channel::OncomingLanesNet).
+fn oncoming_lanes(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, style: TileStyle, net: bool, plane: &mut [f32]) {
     let n = plane.len();
-    let mut parts = vec![0.0f32; 4 * n]; // x+, x-, y+, y-
-    sample_static(spec, frame, input.map, input.tiles, style.lane_direction(false), &mut parts, [Some(0), Some(n)]);
-    sample_static(spec, frame, input.map, input.tiles, style.lane_direction(true), &mut parts, [Some(2 * n), Some(3 * n)]);
-    let (fx, fy) = (frame.forward.x as f32, frame.forward.y as f32);
-    let (xp, rest) = parts.split_at(n);
-    let (xm, rest) = rest.split_at(n);
-    let (yp, ym) = rest.split_at(n);
-    for k in 0..n {
-        let along = (xp[k] - xm[k]) * fx + (yp[k] - ym[k]) * fy;
-        plane[k] = (-along).clamp(0.0, 1.0);
-    }
+    DIRECTION.with(|xy| {
+        let mut xy = xy.borrow_mut();
+        xy.resize(2 * n, 0.0); // every value is written by the resampling
+        sample_static(spec, frame, input.map, input.tiles, style.lane_direction(net), &mut xy, [Some(0), Some(n)]);
+        // A sample s in [0, 1] is (DIRECTION_ZERO + 127 c) / 255 for the component c.
+        let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
+        let (fx, fy) = (frame.forward.x as f32 * scale, frame.forward.y as f32 * scale);
+        let offset = zero * (frame.forward.x + frame.forward.y) as f32;
+        let (x, y) = xy.split_at(n);
+        for k in 0..n {
+            let along = x[k] * fx + y[k] * fy - offset;
+            plane[k] = (-along).clamp(0.0, 1.0);
+        }
+    });
 }
 
 /// Resamples the map tiles of `style` under every pixel centre: their low
@@ -208,7 +220,7 @@ fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCac
     match PixelGrid::new(style, start, frame.left * -mpp, frame.forward * -mpp, w, h) {
         Some(grid) => crate::render::tiles::sample_view(map, tiles, style, &grid, out, planes[0], planes[1]),
         // An ego at a position no map reaches (beyond 2^40 texels): nothing of a map in view.
-        None => crate::render::tiles::clear_planes(out, planes, spec.plane_len()),
+        None => crate::render::tiles::empty_planes(out, planes, spec.plane_len(), style),
     }
 }
 

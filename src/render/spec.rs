@@ -37,7 +37,15 @@ pub enum Channel {
     /// way). The painted boundaries look the same between lanes of one
     /// direction and of two, so without it a model can tell its side of a
     /// two-way road only from the other cars. Not in the standard raster.
+    /// Lanes are drawn in map order, so where lanes overlap (junctions)
+    /// the last drawn shows.
     OncomingLanes,
+    /// OncomingLanes of the net lane direction: where lanes overlap their
+    /// directions add up (each component clamped to [-1, 1]) before the
+    /// ego's heading is applied, so a turning car's own connector is never
+    /// shown against it because an opposite one was drawn over it, and
+    /// opposite lanes that overlap cancel. Not in the standard raster.
+    OncomingLanesNet,
 }
 
 impl Channel {
@@ -56,14 +64,15 @@ impl Channel {
     ];
 
     /// Every channel the renderer draws: the standard ones, then the others.
-    pub const KNOWN: [Channel; 11] = {
-        let mut all = [Channel::LaneCentres; 11];
+    pub const KNOWN: [Channel; 12] = {
+        let mut all = [Channel::LaneCentres; 12];
         let mut i = 0;
         while i < Channel::STANDARD.len() {
             all[i] = Channel::STANDARD[i];
             i += 1;
         }
         all[i + 1] = Channel::OncomingLanes;
+        all[i + 2] = Channel::OncomingLanesNet;
         all
     };
 
@@ -81,6 +90,7 @@ impl Channel {
             Channel::LightGreen => "light_green",
             Channel::LaneCentres => "lane_centres",
             Channel::OncomingLanes => "oncoming_lanes",
+            Channel::OncomingLanesNet => "oncoming_lanes_net",
         }
     }
 
@@ -187,12 +197,12 @@ mod tests {
         for c in Channel::KNOWN {
             let standard = match c {
                 Channel::DrivableArea | Channel::LaneBoundaries | Channel::OtherAgents | Channel::AgentFronts | Channel::Ego | Channel::Waypoint | Channel::LightRed | Channel::LightYellow | Channel::LightGreen => true,
-                Channel::LaneCentres | Channel::OncomingLanes => false,
+                Channel::LaneCentres | Channel::OncomingLanes | Channel::OncomingLanesNet => false,
             };
             assert_eq!(Channel::STANDARD.contains(&c), standard, "{c:?}");
         }
         assert_eq!(Channel::KNOWN[..Channel::STANDARD.len()], Channel::STANDARD);
-        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 2);
+        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 3);
     }
 
     #[test]

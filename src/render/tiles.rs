@@ -1,6 +1,6 @@
 //! The static map layers (drivable area, lane boundaries; lane centre lines
 //! and the lane-direction field in tiles of their own for models that list
-//! lane_centres or oncoming_lanes) rasterised once with
+//! lane_centres or an oncoming-lanes plane) rasterised once with
 //! tiny-skia into world-aligned tiles, then resampled per birdview. Drawing
 //! hundreds of map polygons for every agent at every step would cost far more
 //! than the bilinear lookups that replace it.
@@ -94,15 +94,23 @@ pub enum TileLayers {
     Map,
     /// Lane centre lines (low byte; the high byte stays empty).
     LaneCentres,
-    /// One component of the lane direction, x (`sine` false) or y, over
-    /// each lane's area, times the area's coverage: its positive part in
-    /// the low byte, its negative part in the high byte. Both parts are
-    /// linear in what was drawn, so bilinear sampling of the two tiles
-    /// gives the direction field exactly (up to 8-bit steps), and a view
-    /// turns it into "how much against me" with its own heading
-    /// (birdview's oncoming_lanes plane).
-    LaneDirection { sine: bool },
+    /// The lane direction over each lane's area, times the area's
+    /// coverage: its x component in the low byte, its y component in the
+    /// high byte, each c in [-1, 1] stored as DIRECTION_ZERO + 127 c (so
+    /// 127 is no lane, and the value of a tile with nothing drawn, see
+    /// [`TileStyle::empty_value`]). The stored value is linear in what was
+    /// drawn, so bilinear sampling gives the direction field exactly (up
+    /// to 1/127 steps), and a view turns it into "how much against me"
+    /// with its own heading (birdview's oncoming_lanes plane). With `net`,
+    /// lanes add up where they overlap (the net direction, each component
+    /// clamped to [-1, 1]) instead of the last drawn hiding the others:
+    /// the oncoming_lanes_net plane.
+    LaneDirection { net: bool },
 }
+
+/// The stored byte of a direction component of 0 (see
+/// [`TileLayers::LaneDirection`]); 127 + 127 c for a component c.
+pub const DIRECTION_ZERO: u16 = 127;
 
 /// Lanes wider than this (metres) are drawn this wide in direction tiles:
 /// the tile's lane query is widened by half of it.
@@ -141,9 +149,19 @@ impl TileStyle {
         TileStyle { layers: TileLayers::LaneCentres, ..self }
     }
 
-    /// The same raster's lane-direction tiles (x component, or y with `sine`).
-    pub fn lane_direction(self, sine: bool) -> TileStyle {
-        TileStyle { layers: TileLayers::LaneDirection { sine }, ..self }
+    /// The same raster's lane-direction tiles (lanes summed where they
+    /// overlap with `net`).
+    pub fn lane_direction(self, net: bool) -> TileStyle {
+        TileStyle { layers: TileLayers::LaneDirection { net }, ..self }
+    }
+
+    /// What both layers read where nothing is drawn (a tile with no
+    /// texels, beyond the map): 0, or a direction of 0 in direction tiles.
+    pub fn empty_value(&self) -> f32 {
+        match self.layers {
+            TileLayers::LaneDirection { .. } => DIRECTION_ZERO as f32 / 255.0,
+            TileLayers::Map | TileLayers::LaneCentres => 0.0,
+        }
     }
 
     /// Side of a stored tile in texels: the core and the apron.
@@ -218,7 +236,7 @@ fn tile_area(style: TileStyle, i: i64, j: i64) -> Aabb {
 fn render_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
     match style.layers {
         TileLayers::LaneCentres => return render_centre_tile(map, style, i, j),
-        TileLayers::LaneDirection { sine } => return render_direction_tile(map, style, i, j, sine),
+        TileLayers::LaneDirection { net } => return render_direction_tile(map, style, i, j, net),
         TileLayers::Map => {}
     }
     let area = tile_area(style, i, j);
@@ -332,57 +350,107 @@ fn render_centre_tile(map: &Map, style: TileStyle, i: i64, j: i64) -> Tile {
     Tile { texels: mask.data().iter().map(|m| *m as u16).collect() }
 }
 
-/// Rasterises one component of the lane direction over the lanes near one
-/// tile (texel (u, v) as in [`render_tile`]; layout in
-/// [`TileLayers::LaneDirection`]). Each centre-line segment is stroked as
-/// wide as its lane with round caps (they close the joints of a bend),
-/// opaque, in map order, so where lanes overlap (junctions) the last drawn
-/// shows. The colour's red carries (1 + component) / 2; tiny-skia keeps it
-/// premultiplied by coverage a, so 2 red - a is coverage times the
-/// component, in [-a, a].
-fn render_direction_tile(map: &Map, style: TileStyle, i: i64, j: i64, sine: bool) -> Tile {
+/// Rasterises the lane direction over the lanes near one tile (texel
+/// (u, v) as in [`render_tile`]; layout in [`TileLayers::LaneDirection`]).
+/// Each centre-line segment is stroked as wide as its lane with round caps
+/// (they close the joints of a bend), opaque. The colour's red carries
+/// (1 + x) / 2 and its green (1 + y) / 2, (x, y) the segment's direction;
+/// tiny-skia keeps them premultiplied by coverage a, so 2 red - a is
+/// coverage times x, in [-a, a], and 2 green - a coverage times y.
+///
+/// Without `net` every lane is drawn onto one canvas in map order, so where
+/// lanes overlap (junctions) the last drawn shows: a car turning through a
+/// junction may find its own path valued as an opposite lane drawn over
+/// it. With `net` each lane piece is drawn onto a canvas of its own and the
+/// pieces are added up, so overlapping lanes give their net direction
+/// (opposite ones cancel, and wherever the ego's own lane lies under
+/// others, the sum never runs against it by more than those others do
+/// together).
+fn render_direction_tile(map: &Map, style: TileStyle, i: i64, j: i64, net: bool) -> Tile {
     let area = tile_area(style, i, j);
     let origin = area.min;
     let to_px = |p: Vec2| (((p.x - origin.x) / style.texel) as f32, ((p.y - origin.y) / style.texel) as f32);
     let query = area.expanded(0.5 * MAX_LANE_WIDTH_M + style.texel * 2.0);
-    let stored = style.stored() as u32;
+    let stored = style.stored();
+    // Coverage times (x, y), in 1/255: one canvas's (opaque drawing) or the sum of every piece's.
+    let mut field: Option<Vec<(i32, i32)>> = None;
     let mut canvas: Option<Pixmap> = None;
     let mut paint = Paint { anti_alias: true, ..Paint::default() };
     for (width, piece) in map.lane_pieces_near(&query) {
-        let stroke = Stroke { width: (width.clamp(0.5, MAX_LANE_WIDTH_M) / style.texel) as f32, line_cap: tiny_skia::LineCap::Round, ..Stroke::default() };
+        let half_px = 0.5 * width.clamp(0.5, MAX_LANE_WIDTH_M) / style.texel;
+        let stroke = Stroke { width: (2.0 * half_px) as f32, line_cap: tiny_skia::LineCap::Round, ..Stroke::default() };
+        // The texels this piece can touch: all of the tile's, or (net) its own box within them.
+        let (x0, y0, x1, y1) = if net {
+            let (mut lo, mut hi) = ((f32::INFINITY, f32::INFINITY), (f32::NEG_INFINITY, f32::NEG_INFINITY));
+            for p in piece {
+                let q = to_px(*p);
+                lo = (lo.0.min(q.0), lo.1.min(q.1));
+                hi = (hi.0.max(q.0), hi.1.max(q.1));
+            }
+            let reach = half_px as f32 + 2.0;
+            let clip = |v: f32| v.clamp(0.0, stored as f32) as usize;
+            (clip((lo.0 - reach).floor()), clip((lo.1 - reach).floor()), clip((hi.0 + reach).ceil()), clip((hi.1 + reach).ceil()))
+        } else {
+            (0, 0, stored, stored)
+        };
+        if x0 >= x1 || y0 >= y1 {
+            continue;
+        }
+        let shift = Transform::from_translate(-(x0 as f32), -(y0 as f32));
+        let mut drawn = false;
         for seg in piece.windows(2) {
             let d = seg[1] - seg[0];
             let len = d.norm();
             if len <= 0.0 {
                 continue;
             }
-            let component = if sine { d.y / len } else { d.x / len };
+            let (x, y) = (d.x / len, d.y / len);
             let mut pb = PathBuilder::new();
             let (a, b) = (to_px(seg[0]), to_px(seg[1]));
             pb.move_to(a.0, a.1);
             pb.line_to(b.0, b.1);
             let Some(outline) = pb.finish().and_then(|p| p.stroke(&stroke, 1.0)) else { continue };
             if canvas.is_none() {
-                canvas = Pixmap::new(stored, stored);
+                canvas = Pixmap::new((x1 - x0) as u32, (y1 - y0) as u32);
             }
             let Some(c) = canvas.as_mut() else { return Tile { texels: Vec::new() } };
-            paint.set_color(Color::from_rgba(((1.0 + component) * 0.5) as f32, 0.0, 0.0, 1.0).unwrap_or(Color::BLACK));
-            c.fill_path(&outline, &paint, FillRule::Winding, Transform::identity(), None);
+            paint.set_color(Color::from_rgba(((1.0 + x) * 0.5) as f32, ((1.0 + y) * 0.5) as f32, 0.0, 1.0).unwrap_or(Color::BLACK));
+            c.fill_path(&outline, &paint, FillRule::Winding, shift, None);
+            drawn = true;
+        }
+        if net && drawn {
+            // Add this piece's canvas into the field and start the next piece on a fresh one.
+            let Some(c) = canvas.take() else { continue };
+            let sum = field.get_or_insert_with(|| vec![(0, 0); stored * stored]);
+            let w = x1 - x0;
+            for (r, row) in c.pixels().chunks_exact(w).enumerate() {
+                let at = (y0 + r) * stored + x0;
+                for (acc, p) in sum[at..at + w].iter_mut().zip(row) {
+                    let (dx, dy) = along(p);
+                    *acc = (acc.0 + dx, acc.1 + dy);
+                }
+            }
         }
     }
-    let Some(canvas) = canvas else { return Tile { texels: Vec::new() } };
-    let texels: Vec<u16> = canvas
-        .pixels()
-        .iter()
-        .map(|p| {
-            let v = 2 * p.red() as i32 - p.alpha() as i32; // coverage x component, in -255 ..= 255
-            (v.max(0) as u16) | (((-v).max(0) as u16) << 8)
-        })
-        .collect();
-    if texels.iter().all(|t| *t == 0) {
+    if !net {
+        let Some(canvas) = canvas else { return Tile { texels: Vec::new() } };
+        field = Some(canvas.pixels().iter().map(along).collect());
+    }
+    let Some(field) = field else { return Tile { texels: Vec::new() } };
+    // 1/255 units -> DIRECTION_ZERO + 127 c, rounded to nearest.
+    let byte = |v: i32| (DIRECTION_ZERO as i32 + (v.clamp(-255, 255) * 127 + v.signum() * 127) / 255) as u16;
+    let texels: Vec<u16> = field.iter().map(|&(x, y)| byte(x) | (byte(y) << 8)).collect();
+    let zero = DIRECTION_ZERO | (DIRECTION_ZERO << 8);
+    if texels.iter().all(|t| *t == zero) {
         return Tile { texels: Vec::new() };
     }
     Tile { texels }
+}
+
+/// A direction canvas pixel's coverage times (x, y), in 1/255 (see
+/// [`render_direction_tile`]).
+fn along(p: &tiny_skia::PremultipliedColorU8) -> (i32, i32) {
+    (2 * p.red() as i32 - p.alpha() as i32, 2 * p.green() as i32 - p.alpha() as i32)
 }
 
 fn signed_area(poly: &[Vec2]) -> f64 {
@@ -465,6 +533,15 @@ pub fn clear_planes(out: &mut [f32], planes: [Option<usize>; 2], n: usize) {
     }
 }
 
+/// The planes given, `n` values each, set to what `style` reads where
+/// nothing is drawn ([`TileStyle::empty_value`]).
+pub fn empty_planes(out: &mut [f32], planes: [Option<usize>; 2], n: usize, style: TileStyle) {
+    match style.empty_value() {
+        0.0 => clear_planes(out, planes, n),
+        v => planes.into_iter().flatten().for_each(|at| out[at..at + n].fill(v)),
+    }
+}
+
 /// Writes one pixel's two layers to the planes given, at offset `k` in each.
 #[inline]
 fn put_pair(out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>, k: usize, (a, b): (f32, f32)) {
@@ -498,7 +575,7 @@ fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &Pixel
     for at in [lo_at, hi_at].into_iter().flatten() {
         assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_view output range");
     }
-    let zero = |out: &mut [f32]| clear_planes(out, [lo_at, hi_at], n);
+    let zero = |out: &mut [f32]| empty_planes(out, [lo_at, hi_at], n, style);
     let ext = grid.extent();
     // The texels the view can read, in metres, against the map's extent.
     let to_m = |f: i64, extra: i64| ((f >> 16) + extra) as f64 * style.texel;
@@ -597,7 +674,7 @@ fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &Pixel
                 current = Some((key, cache.get(map, style, key.0, key.1)));
             }
             let tile = &current.as_ref().expect("fetched above").1;
-            let pair = if tile.texels.is_empty() { (0.0, 0.0) } else { texel_pair(&tile.texels, stride, u - (key.0 << TILE_FIXED), v - (key.1 << TILE_FIXED)) };
+            let pair = if tile.texels.is_empty() { (style.empty_value(), style.empty_value()) } else { texel_pair(&tile.texels, stride, u - (key.0 << TILE_FIXED), v - (key.1 << TILE_FIXED)) };
             put_pair(out, lo_at, hi_at, r * g.len + k, pair);
         }
     }
