@@ -144,7 +144,8 @@ $(BUILD)/sumo/grid.rou.xml: tests/sumo/make_grid.sh $(PYENV)/.installed
 	tests/sumo/make_grid.sh $(PYENV)/bin/python $(BUILD)/sumo
 
 # Fails on crashes and citra/SUMO errors (non-zero exit), not on collisions.
-# SUMO_MODEL=FILE.onnx runs another model (default: the embedded one); SUMO's
+# SUMO_MODEL=FILE.onnx runs another model (default: the embedded one), SUMO_SEED=N
+# another seed (SUMO's, the car selection's, the model's noise; the gate runs 1-5); SUMO's
 # own statistics (collisions, emergency braking, teleports) go to stats.xml
 # and are printed after the report (the gate reads both: evaluate.py gate --parts sumo);
 # SUMO's warnings go to sumo-warnings.log (and, with everything on stderr, to stderr.txt).
@@ -155,10 +156,11 @@ $(BUILD)/sumo/grid.rou.xml: tests/sumo/make_grid.sh $(PYENV)/.installed
 SUMO_STEPS ?= 3000
 SUMO_MODEL ?=
 SUMO_SHARE ?= 0.5
+SUMO_SEED ?= 1
 test-sumo: $(INTEG)/test_frames $(INTEG)/sumo_cosim $(BUILD)/sumo/grid.rou.xml
 	$(INTEG)/test_frames
 	$(SUMO_ENV) $(INTEG)/sumo_cosim --net $(BUILD)/sumo/grid.net.xml --routes $(BUILD)/sumo/grid.rou.xml \
-	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed 1 --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed $(SUMO_SEED) --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
 	  --sumo-log $(CURDIR)/$(BUILD)/sumo/sumo-warnings.log \
 	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo/stats.xml \
 	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo/report.txt 2> $(BUILD)/sumo/stderr.txt \

@@ -85,21 +85,38 @@ REPO = ONNX.parent
 TRAINING_CARLA_TOWNS = ("Town05", "Town11", "Town12", "Town13", "Town15")
 
 
-def run_sumo(model_path, out: Path) -> dict:
+SUMO_SEEDS = (1, 2, 3, 4, 5)   # one run is 27 cars: its counts moved by 7 collisions between two near-equal
+                               # models (onnx/eval/gate/shipped_45a7cd1); five seeds cut the Poisson SE by sqrt(5)
+
+
+def run_sumo(model_path, out: Path, seeds=SUMO_SEEDS) -> dict:
     """The SUMO co-simulation gate: `make test-sumo`'s scenario (3x3
-    signalised grid, 60 trips, up to 300 s: every trip to its end, share 0.5,
-    seed 1) with this model,
-    SUMO's own statistics (--statistic-output, junction collisions on)
-    beside the co-simulation report. Builds the example through make."""
+    signalised grid, 60 trips, up to 300 s: every trip to its end, share 0.5)
+    with this model, once per seed (the seed picks SUMO's randomness, which
+    trips control-itra drives and the model's latent noise; seed 1 is
+    `make test-sumo` itself). SUMO's own statistics (--statistic-output,
+    junction collisions on) beside the co-simulation report. Counts are
+    reported per run (the mean over the seeds), the route-end fraction over
+    every control-itra car of every run. Builds the example through make."""
+    runs = [_run_sumo_once(model_path, out, seed) for seed in seeds]
+    res = {k: sum(r[k] for r in runs) / len(runs) for k in runs[0] if k != "seed"}
+    res["route_end_fraction"] = (sum(r["reached_end"] for r in runs) / sum(r["citra_vehicles"] for r in runs)
+                                 if sum(r["citra_vehicles"] for r in runs) else float("nan"))
+    res["seeds"] = list(seeds)
+    res["runs"] = runs
+    return res
+
+
+def _run_sumo_once(model_path, out: Path, seed: int) -> dict:
     import re
     import subprocess
-    r = subprocess.run(["make", "-s", "test-sumo", f"SUMO_MODEL={Path(model_path).resolve()}"], cwd=REPO,
-                       capture_output=True, text=True)
+    r = subprocess.run(["make", "-s", "test-sumo", f"SUMO_MODEL={Path(model_path).resolve()}", f"SUMO_SEED={seed}"],
+                       cwd=REPO, capture_output=True, text=True)
     if r.returncode != 0:
         raise RuntimeError(f"make test-sumo failed ({r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")
     report = (REPO / "build/sumo/report.txt").read_text()
     stats = (REPO / "build/sumo/stats.xml").read_text()
-    (out / "sumo_report.txt").write_text(report)
+    (out / ("sumo_report.txt" if seed == 1 else f"sumo_report_seed{seed}.txt")).write_text(report)
 
     def num(pattern, text):
         m = re.search(pattern, text)
@@ -107,7 +124,7 @@ def run_sumo(model_path, out: Path) -> dict:
             raise RuntimeError(f"co-simulation output has no match for {pattern!r}")
         return float(m.group(1))
     citra = num(r"vehicles\s+control-itra (\d+)", report)
-    res = {"citra_vehicles": citra, "sumo_vehicles": num(r"vehicles\s+control-itra \d+, SUMO (\d+)", report),
+    res = {"seed": seed, "citra_vehicles": citra, "sumo_vehicles": num(r"vehicles\s+control-itra \d+, SUMO (\d+)", report),
            "red_lights": num(r"red lights run\s+control-itra (\d+)", report),
            "reached_end": num(r"reached route end\s+control-itra (\d+)", report),
            "abandoned": num(r"citra cars abandoned\s+(\d+)", report),
@@ -467,11 +484,12 @@ def gate_values(indist_s, towns_s, tde_s, sumo_s=None):
     """Gate id -> (value, se, n)."""
     v = {}
     if sumo_s:
-        n = int(sumo_s["citra_vehicles"])
+        k = len(sumo_s.get("seeds", [1]))          # reports before the seeds were one run (seed 1)
+        n = int(round(sumo_s["citra_vehicles"] * k))
         f = sumo_s["route_end_fraction"]
-        # counts of one seeded run: Poisson standard errors (sqrt of the count)
-        v["sumo_collisions"] = (sumo_s["sumo_collisions"], math.sqrt(sumo_s["sumo_collisions"]), n)
-        v["sumo_red_lights"] = (sumo_s["red_lights"], math.sqrt(sumo_s["red_lights"]), n)
+        # counts per run, the mean of k seeded runs: Poisson standard errors (sqrt of the total count, over k)
+        v["sumo_collisions"] = (sumo_s["sumo_collisions"], math.sqrt(sumo_s["sumo_collisions"] * k) / k, n)
+        v["sumo_red_lights"] = (sumo_s["red_lights"], math.sqrt(sumo_s["red_lights"] * k) / k, n)
         v["sumo_route_end"] = (f, math.sqrt(f * (1 - f) / n) if n else float("nan"), n)
     if indist_s:
         r8, r4 = indist_s["model|-|8s"], indist_s["model|W/TS|4s"]
@@ -506,11 +524,14 @@ def judge(values):
 
 
 def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=("indist", "ood", "towns", "tde", "sumo"),
-             ego_policy=None):
+             ego_policy=None, update=False):
     """ego_policy ("ppo:PATH", "sac:PATH"; the TorchDriveEnv part only): that
     policy drives the ego of every TorchDriveEnv episode (ood.load_ego_policy)
     while `model_path` drives the traffic, on the same starts and seeds as
-    the model's own row: an RL agent's row beside Control-ITRA's."""
+    the model's own row: an RL agent's row beside Control-ITRA's.
+    update: `out` already holds this model's gate.json; run `parts` again and
+    keep the others from it (e.g. a changed SUMO part without the 8 minutes of
+    the rest)."""
     if ego_policy and set(parts) != {"tde"}:
         raise ValueError("an ego policy is evaluated on the TorchDriveEnv part alone: --parts tde")
     t_start = time.time()
@@ -524,6 +545,11 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
             "sha256": _sha256(model_path), "bytes": model_path.stat().st_size, "variant": model.variant,
             "library_version": lib.version()}
     del model
+    old = None
+    if update:
+        old = json.loads((out / "gate.json").read_text())
+        if old["model"]["sha256"] != meta["sha256"] or bool(old["quick"]) != bool(quick):
+            raise ValueError(f"{out / 'gate.json'} is another model's or another size's report: nothing to update")
     specs, lists, dataset = [], None, None
     ood_lists = None
     if "indist" in parts or "ood" in parts:
@@ -570,9 +596,14 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
     sumo_s = None
     if "sumo" in parts:
         t0 = time.time()
-        sumo_s = run_sumo(model_path, out)
+        sumo_s = run_sumo(model_path, out, seeds=SUMO_SEEDS[:2] if quick else SUMO_SEEDS)
         sumo_s["wall_s"] = round(time.time() - t0, 1)
         log(f"  sumo: {sumo_s}")
+    if old:
+        indist_s, ood_s, towns_s, tde_s, sumo_s = (new if new is not None else old.get(k) for k, new in
+                                                   [("indist", indist_s), ("ood_split", ood_s), ("towns", towns_s),
+                                                    ("tde", tde_s), ("sumo", sumo_s)])
+        dataset = dataset or old.get("dataset")
     gates = judge(gate_values(indist_s, towns_s, tde_s, sumo_s))
     ru_self, ru_kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = ru_self.ru_utime + ru_self.ru_stime + ru_kids.ru_utime + ru_kids.ru_stime
@@ -589,7 +620,13 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
                   "torchdrivesim": towns.TDS_VERSION, "torchdriveenv": ood.TDE_VERSION, "towns": list(towns.TOWNS),
                   },
     }
+    if old:
+        report["updated_parts"] = sorted(set(parts) | set(old.get("updated_parts", [])))
+        report["timing"] = dict(old["timing"], **{"update_wall_s": report["timing"]["wall_s"]})
     _write_json(out / "gate.json", report)
+    if old and not {"indist", "ood", "towns"} & set(parts):
+        (out / "gate.md").write_text(markdown(report))
+        return report                  # lists.json (segments and starts) is the earlier run's, unchanged
     lists_obj = {"indist_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (lists or {}).items()},
                  "ood_split_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (ood_lists or {}).items()},
                  "town_starts": {f"{r['town']}|{r['kind']}|{e['index']}": e["starts"] for r in results["towns"]
@@ -708,14 +745,18 @@ def markdown(report):
                       + f" | {_f(a.get('off_road_rate'))} / {_f(a.get('avg_waypoints'))} / {_f(a.get('collision_rate'))} |")
     su = report.get("sumo")
     if su:
-        md += ["", "SUMO co-simulation (`make test-sumo`: 3x3 signalised grid, 60 trips, up to 300 s, share 0.5, seed 1; "
-               "SUMO's own statistics with junction collisions on):", "",
-               "| control-itra cars | SUMO cars | reached route end | abandoned | red lights run | citra collision events "
+        seeds = su.get("seeds", [1])
+        md += ["", "SUMO co-simulation (`make test-sumo`: 3x3 signalised grid, 60 trips, up to 300 s, share 0.5, "
+               f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}; SUMO's own statistics with junction "
+               "collisions on; the gate takes the mean per run):", "",
+               "| seed | control-itra cars | SUMO cars | reached route end | abandoned | red lights run | citra collision events "
                "| SUMO collisions | SUMO emergency braking | SUMO teleports |",
-               "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-               f"| {su['citra_vehicles']:.0f} | {su['sumo_vehicles']:.0f} | {su['reached_end']:.0f} ({_f(su['route_end_fraction'], 2)}) "
-               f"| {su['abandoned']:.0f} | {su['red_lights']:.0f} | {su['citra_collision_events']:.0f} | {su['sumo_collisions']:.0f} "
-               f"| {su['sumo_emergency_braking']:.0f} | {su['sumo_teleports']:.0f} |"]
+               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in su.get("runs", []) + [dict(su, seed="mean" if len(seeds) > 1 else seeds[0])]:
+            md.append(f"| {r['seed']} | {r['citra_vehicles']:.1f} | {r['sumo_vehicles']:.1f} | {r['reached_end']:.1f} "
+                      f"({_f(r['route_end_fraction'], 2)}) | {r['abandoned']:.1f} | {r['red_lights']:.1f} "
+                      f"| {r['citra_collision_events']:.1f} | {r['sumo_collisions']:.1f} | {r['sumo_emergency_braking']:.1f} "
+                      f"| {r['sumo_teleports']:.1f} |")
     md += ["", "Command: `onnx/scripts/evaluate.py gate --model " + m["path"] + ("" if not report["quick"] else " --quick")
            + f" --jobs {report['processes']}`; definitions in onnx/citra_eval/gate.py."]
     return "\n".join(md) + "\n"

@@ -57,6 +57,8 @@ def main(argv=None):
                     help="scale of the models' latent noise in every scene (Scene.latent_scale; default 1, the prior)")
     ap.add_argument("--quick", action="store_true", help="gate: smoke sizes (a few episodes of every part)")
     ap.add_argument("--parts", default="indist,ood,towns,tde,sumo", help="gate: the parts to run (ood: the held-out split, reported only)")
+    ap.add_argument("--update", action="store_true",
+                    help="gate: --out already holds this model's report; run --parts again and keep the other parts from it")
     ap.add_argument("--data", type=Path, default=None, help="gate: dataset root (default $CITRA_DATA or onnx/datasets/v2)")
     ap.add_argument("--ego-policy", default=None,
                     help="gate --parts tde: ppo:PATH or sac:PATH, a stable-baselines3 policy (python/examples/train_ppo.py) "
@@ -77,7 +79,8 @@ def main(argv=None):
             ap.error("gate needs --model FILE")
         from citra_eval import gate
         rep = gate.run_gate(a.model, a.out, quick=a.quick, procs=a.jobs or 2, data_root=a.data,
-                            parts=[p for p in a.parts.split(",") if p], ego_policy=a.ego_policy)
+                            parts=[p for p in a.parts.split(",") if p], ego_policy=a.ego_policy,
+                            update=a.update)
         print("\n".join(gate.gate_lines(rep)))
         print(f"wall {rep['timing']['wall_s']:.0f} s, CPU {rep['timing']['cpu_s']:.0f} s; "
               f"wrote {a.out or gate.default_out(a.model)}/gate.json, gate.md")

@@ -40,6 +40,9 @@ def export_variant(variant, ckpt, out=None, training_data=None, weights="model")
     training = training_record(ck["state"], ck.get("recipe", {}), ck.get("data_hash", "unknown")) if "recipe" in ck else None
     if training is not None:
         training["weights"] = weights if weights == "model" else f"ema (decay {ck['recipe'].get('ema_decay')}, since step {ck['state'].get('ema_since')})"
+        if weights == "ema" and ck.get("averaged_from"):     # average_checkpoints.py: the mean of several runs' averages
+            training["weights"] = f"mean of {len(ck['averaged_from'])} checkpoints' ema (decay {ck['recipe'].get('ema_decay')})"
+            training["averaged_from"] = [{k: a[k] for k in ("checkpoint", "sha256_16", "step")} for a in ck["averaged_from"]]
     export_onnx(core, out, make_spec(core, variant, data, training=training))
     err = check_export(core, out)
     b = bench(out)

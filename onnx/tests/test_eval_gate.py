@@ -355,6 +355,20 @@ def test_gate_quick_writes_every_gate(tmp_path):
     assert len(lists["indist_segments"]["8s"]) == on_disk["dataset"]["segments_8s"] > 0
     md = (tmp_path / "gate.md").read_text()
     assert "QUICK" in md and md.count("| PASS |") + md.count("| FAIL |") == len(gate.GATES)
+    # the SUMO part: one run per seed (two in quick sizes), the gate on the mean per run
+    su = on_disk["sumo"]
+    assert su["seeds"] == [1, 2] and [r["seed"] for r in su["runs"]] == [1, 2]
+    g = {g["id"]: g for g in on_disk["gates"]}
+    assert g["sumo_collisions"]["value"] == sum(r["sumo_collisions"] for r in su["runs"]) / 2
+    assert g["sumo_route_end"]["n"] == sum(r["citra_vehicles"] for r in su["runs"])
+    assert (tmp_path / "sumo_report.txt").exists() and (tmp_path / "sumo_report_seed2.txt").exists()
+    # --update runs one part again and keeps the others
+    up = gate.run_gate(FIXTURE_MODEL, tmp_path, quick=True, procs=1, parts=("sumo",), update=True)
+    assert up["updated_parts"] == ["sumo"] and up["towns"] == on_disk["towns"]
+    assert [x["value"] for x in up["gates"] if not x["id"].startswith("sumo")] == \
+        [x["value"] for x in on_disk["gates"] if not x["id"].startswith("sumo")]
+    with pytest.raises(ValueError, match="another model"):
+        gate.run_gate(ROOT / "onnx/models/default.onnx", tmp_path, quick=True, procs=1, parts=("sumo",), update=True)
     # the same run again gives the same numbers (fixed seeds, common random numbers)
     rep2 = gate.run_gate(FIXTURE_MODEL, tmp_path / "again", quick=True, procs=1, parts=("towns",))
     assert [g["value"] for g in rep2["gates"] if g["id"].startswith("towns")] == \

@@ -104,6 +104,32 @@ def test_weight_average_follows_its_definition():
     assert all(torch.equal(again.state_dict()[k], avg.state_dict()[k]) for k in w0)
 
 
+def test_averaged_checkpoints_hold_the_mean_of_their_weight_averages(tmp_path):
+    """average_checkpoints.py: the uniform mean of each checkpoint's "ema",
+    the inputs listed; checkpoints of another model configuration refused."""
+    torch = pytest.importorskip("torch")
+    import dataclasses
+    from citra_train.model import Core, ModelConfig
+    sys.path.insert(0, str(ROOT / "onnx" / "scripts"))
+    from average_checkpoints import average
+    paths = []
+    for k, cfg in enumerate([ModelConfig(), ModelConfig(), dataclasses.replace(ModelConfig(), in_channels=10,
+                                                                                extra_channels=("lane_centres",))]):
+        torch.manual_seed(k)
+        core = Core(cfg)
+        paths.append(tmp_path / f"{k}.pt")
+        torch.save({"model_cfg": cfg.to_dict(), "model": core.state_dict(), "state": {"step": 100 * k},
+                    "recipe": {"ema_decay": 0.9}, "ema": {n: v + 1.0 for n, v in core.state_dict().items()}}, paths[-1])
+    out = average(paths[:2])
+    a, b = (torch.load(p, weights_only=False)["ema"] for p in paths[:2])
+    for n in a:
+        assert torch.allclose(out["ema"][n], (a[n] + b[n]) / 2), n
+    assert [x["step"] for x in out["averaged_from"]] == [0, 100]
+    assert torch.equal(out["model"]["conv1.weight"], torch.load(paths[0], weights_only=False)["model"]["conv1.weight"])
+    with pytest.raises(SystemExit, match="model configuration differs"):
+        average([paths[0], paths[2]])
+
+
 def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
     """train.py --quick end to end (dataset -> closed-loop training ->
     checkpoint -> resume -> export -> onnxruntime parity), then the library
@@ -128,6 +154,13 @@ def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
     assert info["max_abs_err_torch_vs_ort"] < 1e-4
     ema_spec = json.loads(__import__("onnx").load(str(tmp_path / "ema.onnx")).metadata_props[0].value)
     assert ema_spec["training"]["weights"].startswith("ema (decay 0.5, since step 6)")
+    # a mean of checkpoints' averages exports and says what it is
+    from average_checkpoints import average
+    torch.save(average([run / "ckpt.pt", run / "ckpt.pt"]), tmp_path / "soup.pt")
+    info = export_variant("control-itra", tmp_path / "soup.pt", tmp_path / "soup.onnx", weights="ema")
+    soup_spec = json.loads(__import__("onnx").load(str(tmp_path / "soup.onnx")).metadata_props[0].value)
+    assert soup_spec["training"]["weights"].startswith("mean of 2 checkpoints' ema")
+    assert [a["step"] for a in soup_spec["training"]["averaged_from"]] == [10, 10]
     from citra_eval import capi
     lib = capi.Citra()
     model = lib.load_model(run / "control_itra.onnx")
