@@ -46,7 +46,7 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
-               "turn_weight", "sigma_heading", "supplement_share")
+               "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max")
 
 
 def parse(argv=None):
@@ -115,6 +115,9 @@ def parse(argv=None):
     p.add_argument("--sigma-heading", type=float, default=None,
                    help="heading sigma (rad) of the imitation loss (default 0.1; smaller weighs heading errors more)")
     p.add_argument("--waypoint-jitter", type=float, default=None, help="lateral std (m) of training waypoints (0: off)")
+    p.add_argument("--ts-dt-max", type=int, default=None,
+                   help="Algorithm 3's longest time between sampled target speeds, in steps (default 40 = 4 s; "
+                        "the shortest stays 10 = 1 s)")
     p.add_argument("--ts-cruise", type=float, default=None,
                    help="share of target-speed segments given one cruise target (the ego's top speed over its track) "
                         "instead of Algorithm 3's sampled future speeds (0: off)")
@@ -155,6 +158,16 @@ def loss_config(recipe) -> LossConfig:
         if recipe.get(k) is not None:
             setattr(lc, k, recipe[k])
     return lc
+
+
+def condition_config(recipe, strategy) -> ConditionConfig:
+    """The training conditions of a recipe; unset settings keep ConditionConfig's defaults."""
+    cfg = ConditionConfig(strategy=strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0),
+                          p_ts_cruise=float(recipe.get("ts_cruise") or 0.0),
+                          ts_cruise_over=recipe.get("ts_cruise_over") or "track")
+    if recipe.get("ts_dt_max") is not None:
+        cfg.dt_max = int(recipe["ts_dt_max"])
+    return cfg
 
 
 class Trainer:
@@ -378,9 +391,7 @@ def main(argv=None):
         log(f"[data] sampling weights: standing egos x{sw}, egos driving toward a red light x{rw}, "
             f"toward a standing car x{qw}, turning x{tw}; fractions of the training segments {frac} "
             f"({time.time() - t_w:.1f} s)")
-    ccfg = ConditionConfig(strategy=cond_strategy, waypoint_jitter=float(recipe.get("waypoint_jitter") or 0.0),
-                           p_ts_cruise=float(recipe.get("ts_cruise") or 0.0),
-                           ts_cruise_over=recipe.get("ts_cruise_over") or "track")
+    ccfg = condition_config(recipe, cond_strategy)
     lcfg = loss_config(recipe)
     ema = None
     if float(recipe.get("ema_decay") or 0.0) > 0:

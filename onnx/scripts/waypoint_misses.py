@@ -52,7 +52,14 @@ def classify(traj: np.ndarray, gt: np.ndarray) -> dict:
         kind = "lateral"
     return {"kind": kind, "closest_m": float(d.min()), "along_m": along, "lateral_m": lateral,
             "path_m": path(traj), "recorded_path_m": path(gt), "end_speed": float(traj[-1, 3]),
-            "target_speed": float(gt[-1, 3])}
+            "target_speed": float(gt[-1, 3]), "start_speed": float(gt[0, 3]),
+            "profile": profile(gt)}
+
+
+def profile(gt: np.ndarray) -> str:
+    """The recording's speed change over the 4 s: accelerating, decelerating (by more than 1 m/s) or steady."""
+    dv = gt[-1, 3] - gt[0, 3]
+    return "accelerating" if dv > 1.0 else "decelerating" if dv < -1.0 else "steady"
 
 
 def main(argv=None):
@@ -97,6 +104,13 @@ def main(argv=None):
                           "median_end_speed": float(np.median([r["end_speed"] for r in sel])),
                           "median_target_speed": float(np.median([r["target_speed"] for r in sel]))}
     summary["by_kind"] = by_kind
+    # reach by the recording's speed profile: where the pace is lost
+    summary["by_profile"] = {p: {"rollouts": sum(r["profile"] == p for r in rows),
+                                 "reached": float(np.mean([r["kind"] == "reached" for r in rows if r["profile"] == p])),
+                                 "short": float(np.mean([r["kind"] == "short" for r in rows if r["profile"] == p])),
+                                 "median_path_ratio": float(np.median([r["path_m"] / max(r["recorded_path_m"], 1e-6)
+                                                                       for r in rows if r["profile"] == p]))}
+                             for p in ("accelerating", "steady", "decelerating") if any(r["profile"] == p for r in rows)}
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(summary, indent=1) + "\n")
     print(json.dumps(summary, indent=1))

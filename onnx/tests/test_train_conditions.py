@@ -283,3 +283,15 @@ def test_loss_settings_of_a_recipe_reach_the_loss():
     assert (lc.sigma_heading, lc.sigma_pos, lc.offroad_weight) == (0.05, 0.4, 1000.0)
     assert lc.p_prior == LossConfig().p_prior
     assert loss_config({}).sigma_heading == LossConfig().sigma_heading == 0.1
+
+
+def test_condition_settings_of_a_recipe_reach_the_conditions():
+    """--ts-dt-max (and the cruise settings) recorded in a recipe are what
+    the sampled conditions use; unset ones keep ConditionConfig's defaults."""
+    from citra_train.conditions import ConditionConfig
+    from citra_train.train import condition_config
+    c = condition_config({"ts_dt_max": 80, "ts_cruise": 0.7, "ts_cruise_over": "slowing"}, "sampled")
+    assert (c.dt_min, c.dt_max, c.p_ts_cruise, c.ts_cruise_over) == (10, 80, 0.7, "slowing")
+    d = condition_config({}, "sampled")
+    assert (d.dt_max, d.p_ts_cruise) == (ConditionConfig().dt_max, 0.0) == (40, 0.0)
+
