@@ -624,13 +624,14 @@ def run_gate(model_path, out=None, quick=False, procs=2, data_root=None, parts=(
         report["updated_parts"] = sorted(set(parts) | set(old.get("updated_parts", [])))
         report["timing"] = dict(old["timing"], **{"update_wall_s": report["timing"]["wall_s"]})
     _write_json(out / "gate.json", report)
-    if old and not {"indist", "ood", "towns"} & set(parts):
-        (out / "gate.md").write_text(markdown(report))
-        return report                  # lists.json (segments and starts) is the earlier run's, unchanged
     lists_obj = {"indist_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (lists or {}).items()},
                  "ood_split_segments": {f"{H // 10}s": [list(r) for r in v] for H, v in (ood_lists or {}).items()},
                  "town_starts": {f"{r['town']}|{r['kind']}|{e['index']}": e["starts"] for r in results["towns"]
                                  for e in r["episodes"]}}
+    if old and (out / "lists.json").exists():
+        # an update keeps the earlier run's lists of the parts it did not run again
+        kept = json.loads((out / "lists.json").read_text())
+        lists_obj = {k: v or kept.get(k, {}) for k, v in lists_obj.items()}
     _write_json(out / "lists.json", lists_obj)
     (out / "gate.md").write_text(markdown(report))
     return report

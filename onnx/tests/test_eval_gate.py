@@ -365,6 +365,7 @@ def test_gate_quick_writes_every_gate(tmp_path):
     # --update runs one part again and keeps the others
     up = gate.run_gate(FIXTURE_MODEL, tmp_path, quick=True, procs=1, parts=("sumo",), update=True)
     assert up["updated_parts"] == ["sumo"] and up["towns"] == on_disk["towns"]
+    assert json.loads((tmp_path / "lists.json").read_text()) == lists      # the other parts' lists kept
     assert [x["value"] for x in up["gates"] if not x["id"].startswith("sumo")] == \
         [x["value"] for x in on_disk["gates"] if not x["id"].startswith("sumo")]
     with pytest.raises(ValueError, match="another model"):
