@@ -100,8 +100,8 @@ def run_sumo(model_path, out: Path, seeds=SUMO_SEEDS) -> dict:
     every control-itra car of every run. Builds the example through make."""
     runs = [_run_sumo_once(model_path, out, seed) for seed in seeds]
     res = {k: sum(r[k] for r in runs) / len(runs) for k in runs[0] if k != "seed"}
-    res["route_end_fraction"] = (sum(r["reached_end"] for r in runs) / sum(r["citra_vehicles"] for r in runs)
-                                 if sum(r["citra_vehicles"] for r in runs) else float("nan"))
+    cars = sum(r["citra_vehicles"] for r in runs)
+    res["route_end_fraction"] = sum(r["reached_end"] for r in runs) / cars if cars else float("nan")
     res["seeds"] = list(seeds)
     res["runs"] = runs
     return res

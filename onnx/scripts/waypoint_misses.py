@@ -53,6 +53,7 @@ def classify(traj: np.ndarray, gt: np.ndarray) -> dict:
     return {"kind": kind, "closest_m": float(d.min()), "along_m": along, "lateral_m": lateral,
             "path_m": path(traj), "recorded_path_m": path(gt), "end_speed": float(traj[-1, 3]),
             "target_speed": float(gt[-1, 3]), "start_speed": float(gt[0, 3]),
+            "path_ratio": path(traj) / max(path(gt), 1e-6),
             "profile": profile(gt)}
 
 
@@ -91,16 +92,14 @@ def main(argv=None):
                "misses": {"n": len(misses),
                           "median_along_m": float(np.median([r["along_m"] for r in misses])) if misses else None,
                           "median_abs_lateral_m": float(np.median([abs(r["lateral_m"]) for r in misses])) if misses else None,
-                          "median_path_ratio": float(np.median([r["path_m"] / max(r["recorded_path_m"], 1e-6)
-                                                                for r in misses])) if misses else None},
-               "reached_median_path_ratio": float(np.median([r["path_m"] / max(r["recorded_path_m"], 1e-6)
-                                                             for r in rows if r["kind"] == "reached"]))}
+                          "median_path_ratio": float(np.median([r["path_ratio"] for r in misses])) if misses else None},
+               "reached_median_path_ratio": float(np.median([r["path_ratio"] for r in rows if r["kind"] == "reached"]))}
     by_kind = {}
     for k in kinds[1:]:
         sel = [r for r in rows if r["kind"] == k]
         if sel:
             by_kind[k] = {"n": len(sel), "median_closest_m": float(np.median([r["closest_m"] for r in sel])),
-                          "median_path_ratio": float(np.median([r["path_m"] / max(r["recorded_path_m"], 1e-6) for r in sel])),
+                          "median_path_ratio": float(np.median([r["path_ratio"] for r in sel])),
                           "median_end_speed": float(np.median([r["end_speed"] for r in sel])),
                           "median_target_speed": float(np.median([r["target_speed"] for r in sel]))}
     summary["by_kind"] = by_kind
@@ -108,8 +107,7 @@ def main(argv=None):
     summary["by_profile"] = {p: {"rollouts": sum(r["profile"] == p for r in rows),
                                  "reached": float(np.mean([r["kind"] == "reached" for r in rows if r["profile"] == p])),
                                  "short": float(np.mean([r["kind"] == "short" for r in rows if r["profile"] == p])),
-                                 "median_path_ratio": float(np.median([r["path_m"] / max(r["recorded_path_m"], 1e-6)
-                                                                       for r in rows if r["profile"] == p]))}
+                                 "median_path_ratio": float(np.median([r["path_ratio"] for r in rows if r["profile"] == p]))}
                              for p in ("accelerating", "steady", "decelerating") if any(r["profile"] == p for r in rows)}
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(summary, indent=1) + "\n")
