@@ -187,6 +187,9 @@ void report(const Args& o, const citra::sumo::CoSim& sim, const std::vector<doub
   std::printf("  stops dropped         %ld (came to too fast to brake for)\n", s.stops_dropped);
   std::printf("  SUMO teleports        %ld; SUMO-detected collisions %ld (pairs that begin to collide)\n", s.sumo_teleports,
               s.sumo_collisions_reported);
+  std::printf("  SUMO collisions with contact  %ld (junction %ld, lane %ld); the other %ld are gaps under SUMO's minGap\n",
+              s.sumo_collisions_junction + s.sumo_collisions_contact, s.sumo_collisions_junction, s.sumo_collisions_contact,
+              std::max(0L, s.sumo_collisions_reported - s.sumo_collisions_junction - s.sumo_collisions_contact));
   std::printf("  wall time per step    mean %.2f ms, p50 %.2f, p95 %.2f, max %.2f\n", 1e3 * mean(t_total),
               1e3 * percentile(t_total, 0.5), 1e3 * percentile(t_total, 0.95), 1e3 * percentile(t_total, 1.0));
   std::printf("    of which (means)    SUMO step %.2f ms, citra step %.2f ms, mirroring in %.2f ms, write-back %.2f ms\n",

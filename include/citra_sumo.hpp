@@ -184,6 +184,14 @@ struct Stats {
   double agent_steps = 0;
   long sumo_teleports = 0;           ///< Simulation::getStartingTeleportNumber, summed
   long sumo_collisions_reported = 0; ///< SUMO's collisions (Simulation::getCollisions): pairs that begin to collide
+  /// The physical ones among SUMO's collisions. SUMO registers a collision on a
+  /// lane when the follower comes within its own minGap of the leader (2.5 m by
+  /// default: its check on its own car-following model), so a driven car that
+  /// stops 2 m behind another is one in sumo_collisions_reported. contact counts
+  /// the lane pairs whose bumpers begin to touch (what SUMO counts with
+  /// `--collision.mingap-factor 0`), junction the collisions SUMO finds on a
+  /// junction (shapes overlap; `--collision.check-junctions`).
+  long sumo_collisions_junction = 0, sumo_collisions_contact = 0;
   double t_sumo = 0, t_mirror = 0, t_model = 0, t_write_back = 0;  ///< seconds, summed
 };
 

@@ -9,7 +9,7 @@ import shutil
 import time
 import traceback
 import zlib
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass, asdict, replace
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -155,7 +155,7 @@ def _copied_map_job(args):
 
 
 def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_work: bool = False, log=print,
-             stops: float = 0.0, maps_from: Path | None = None) -> dict:
+             stops: float = 0.0, maps_from: Path | None = None, train_frames: int | None = None) -> dict:
     """Build a dataset under root. With stops > 0 it is a supplement: that
     share of trips halts once in a lane, on the maps of the build at
     maps_from (required), for the locations that build has a map of."""
@@ -170,7 +170,9 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
     locs = quick_locations() if quick and not only else all_locations()
     if only:
         locs = [l for l in locs if l.name in set(only)]
-    plans = QUICK if quick else FULL
+    plans = dict(QUICK if quick else FULL)
+    if train_frames:   # longer training segments (v1-8s: 80 frames, 8 s), the rest of the plan as it is
+        plans["train"] = replace(plans["train"], seg_len=int(train_frames))
     ctx = get_context("fork")
     if maps_from is not None:
         locs = [l for l in locs if l.role == "train" and (Path(maps_from) / "maps" / f"{l.name}.net.xml").exists()]

@@ -38,6 +38,9 @@ def main(argv):
         b = b_rows.get(gid)
         if b is None:
             continue
+        if a.get("label") != b.get("label"):   # the gate's definition changed between the reports
+            print(f"{gid:40s} not compared: measured by different definitions")
+            continue
         z = signed_z(a, b)
         if b["value"] == a["value"]:
             equal += 1

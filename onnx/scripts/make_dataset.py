@@ -4,6 +4,8 @@
     python onnx/scripts/make_dataset.py            # full (~50k+ train segments)
     python onnx/scripts/make_dataset.py --quick    # ~1 minute, a few locations
     python onnx/scripts/make_dataset.py --stops 0.1 --maps-from onnx/datasets/v1-8s --out onnx/datasets/stops-v1   # supplement
+    python onnx/scripts/make_dataset.py --only carla_Town05 carla_Town11 carla_Town15 --train-frames 80 --out onnx/datasets/carla-8s
+    python onnx/scripts/combine_datasets.py onnx/datasets/v1-8s onnx/datasets/carla-8s --out onnx/datasets/v1-8s-carla
     python onnx/scripts/make_dataset.py --plots-only    # data-card plots of onnx/datasets/v2
     python onnx/scripts/make_dataset.py --real interaction --input INTERACTION/recorded_trackfiles/DR_USA_Roundabout_FT \
         --map INTERACTION/maps/DR_USA_Roundabout_FT.osm --location DR_USA_Roundabout_FT
@@ -32,6 +34,7 @@ def main():
                     help="build a supplement: this share of trips halts once in a lane (cars queue or pass); "
                          "one 360 s train run and one val run per location, on the maps of --maps-from")
     ap.add_argument("--maps-from", type=Path, help="the build whose maps (and training locations) a supplement uses")
+    ap.add_argument("--train-frames", type=int, help="frames per training segment (default 40; v1-8s and carla-8s: 80)")
     ap.add_argument("--plots", type=Path, nargs="?", const=HERE.parent / "data_plots",
                     help="after generating, write the data-card plots (default onnx/data_plots)")
     ap.add_argument("--plots-only", action="store_true", help="only (re)make the plots of an existing dataset")
@@ -63,7 +66,7 @@ def main():
         ap.error("--stops and --maps-from go together")
     m = generate(a.out, quick=a.quick, procs=a.procs, only=a.only, keep_work=a.keep_work,
                  log=lambda s: print(s, flush=True), stops=a.stops,
-                 maps_from=a.maps_from.resolve() if a.maps_from else None)
+                 maps_from=a.maps_from.resolve() if a.maps_from else None, train_frames=a.train_frames)
     print(f"done in {m['generation_seconds']} s: {m['totals']} segments; drops {m['drops']}")
     print(f"manifest: {a.out / 'manifest.json'}")
     failed = [r for r in m["runs"] if not r["ok"]]

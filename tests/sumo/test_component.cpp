@@ -77,10 +77,12 @@ void check_marks(const citra::sumo::CoSim& sim) {
   }
 }
 
-int run_grid(const std::string& dir, bool unsignalised) {
+int run_grid(const std::string& dir, bool unsignalised, double min_gap_factor = -1, citra::sumo::Stats* out = nullptr) {
   const std::string net = dir + (unsignalised ? "/spider.net.xml" : "/grid.net.xml");
   const std::string rou = dir + (unsignalised ? "/spider.rou.xml" : "/grid.rou.xml");
-  citra::sumo::start(base_args(net, rou));
+  auto args = base_args(net, rou);
+  if (min_gap_factor >= 0) args.insert(args.end(), {"--collision.mingap-factor", std::to_string(min_gap_factor)});
+  citra::sumo::start(args);
   citra::sumo::Options opt;
   opt.select.share = unsignalised ? 1.0 : 0.5;
   citra::sumo::CoSim sim(opt);
@@ -94,7 +96,9 @@ int run_grid(const std::string& dir, bool unsignalised) {
     if (step % 50 == 0) check_marks(sim);
   }
   const auto& s = sim.stats();
+  if (out) *out = s;
   print_stats(unsignalised ? "unsignalised" : "grid", s);
+  CHECK(s.sumo_collisions_junction <= s.sumo_collisions_reported);
   CHECK(s.citra_vehicles > 5);
   CHECK(max_driven > 0);
   CHECK(s.steps > 100 && s.model_steps == s.steps);
@@ -368,7 +372,24 @@ int main(int argc, char** argv) {
   const std::string c = argv[1], dir = argv[2];
   try {
     int rc = 2;
-    if (c == "grid") rc = run_grid(dir, false);
+    if (c == "grid") {
+      // The same run twice: with SUMO's default lane test (gap < minGap) and
+      // with --collision.mingap-factor 0 (bumpers meet). SUMO's collision
+      // "warn" changes nobody's motion, so the second run's collisions are the
+      // physical ones as SUMO sees them: the first run's split must hold them.
+      citra::sumo::Stats a, b;
+      rc = run_grid(dir, false, -1, &a) | run_grid(dir, false, 0.0, &b);
+      std::printf("grid: SUMO collisions %ld (junction %ld, lane contact %ld); with mingap-factor 0: %ld (junction %ld, lane contact %ld)\n",
+                  a.sumo_collisions_reported, a.sumo_collisions_junction, a.sumo_collisions_contact,
+                  b.sumo_collisions_reported, b.sumo_collisions_junction, b.sumo_collisions_contact);
+      CHECK(a.steps == b.steps && a.citra_red_lights == b.citra_red_lights);  // the same run
+      CHECK(a.sumo_collisions_reported > b.sumo_collisions_reported);        // the minGap test counts more
+      CHECK(b.sumo_collisions_reported == b.sumo_collisions_junction + b.sumo_collisions_contact);
+      // The same junction overlaps; at least SUMO's contacts (two lanes: the boxes, which SUMO's lane test misses).
+      CHECK(b.sumo_collisions_junction == a.sumo_collisions_junction);
+      CHECK(a.sumo_collisions_contact >= b.sumo_collisions_contact);
+      rc |= failures ? 1 : 0;
+    }
     else if (c == "unsignalised") rc = run_grid(dir, true);
     else if (c == "handback") rc = run_handback(dir);
     else if (c == "reroute") rc = run_reroute(dir);
