@@ -13,6 +13,7 @@
 //   usage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P [--order K])
 //                     [--model FILE.onnx] [--share 0.5] [--steps 1200] [--seed 1] [--spacing 8]
 //                     [--vclass C]... [--vtype T]... [--id-regex RE] [--minor-green green|yellow|red]
+//                     [--target-speed none|lane-limit]
 //                     [--step-length 0.1|S|keep] [--gui] [--screenshot STEP:FILE.png] [--png out.png] [--png-every K] [--max-citra N]
 //                     [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]
 #include <algorithm>
@@ -32,7 +33,8 @@ using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 struct Args {
-  std::string net, routes, sumocfg, png, model, sumo_log, id_regex, minor_green = "green", step_length = "0.1";
+  std::string net, routes, sumocfg, png, model, sumo_log, id_regex, minor_green = "green", step_length = "0.1",
+              target_speed = "none";
   std::vector<std::string> sumo_args, vclasses, vtypes;
   double share = 0.5;
   long steps = 1200;
@@ -50,7 +52,8 @@ struct Args {
   std::fprintf(stderr,
                "sumo_cosim: %s\nusage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P [--order K])\n"
                "  [--model FILE.onnx] [--share F] [--steps N] [--seed S] [--spacing M] [--vclass C]... [--vtype T]...\n"
-               "  [--id-regex RE] [--minor-green green|yellow|red] [--step-length S|keep] [--gui] [--screenshot STEP:FILE]\n"
+               "  [--id-regex RE] [--minor-green green|yellow|red] [--target-speed none|lane-limit] [--step-length S|keep]\n"
+               "  [--gui] [--screenshot STEP:FILE]\n"
                "  [--png P] [--png-every K]\n"
                "  [--max-citra N] [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]\n",
                msg);
@@ -79,6 +82,7 @@ Args parse(int argc, char** argv) {
     else if (a == "--vtype") o.vtypes.push_back(val());
     else if (a == "--id-regex") o.id_regex = val();
     else if (a == "--minor-green") o.minor_green = val();
+    else if (a == "--target-speed") o.target_speed = val();
     else if (a == "--step-length") o.step_length = val();
     else if (a == "--gui") o.gui = true;
     else if (a == "--screenshot") {
@@ -102,6 +106,7 @@ Args parse(int argc, char** argv) {
   if (!(o.spacing >= 2)) usage("--spacing must be >= 2 m");
   if (o.minor_green != "green" && o.minor_green != "yellow" && o.minor_green != "red")
     usage("--minor-green must be green, yellow or red");
+  if (o.target_speed != "none" && o.target_speed != "lane-limit") usage("--target-speed must be none or lane-limit");
   return o;
 }
 
@@ -162,8 +167,8 @@ void report(const Args& o, const citra::sumo::CoSim& sim, const std::vector<doub
   const citra::sumo::Stats& s = sim.stats();
   const double dt = sim.step_length();
   const double n = s.steps > 0 ? double(s.steps) : 1.0;
-  std::printf("co-simulation report (model '%s', share %.2f, seed %llu)\n", sim.model_variant().c_str(), o.share,
-              (unsigned long long)o.seed);
+  std::printf("co-simulation report (model '%s', share %.2f, seed %llu, target speed %s)\n", sim.model_variant().c_str(),
+              o.share, (unsigned long long)o.seed, o.target_speed.c_str());
   std::printf("  backend               %s; SUMO step %.3g s, %d model step(s) per SUMO step\n", citra::sumo::backend(),
               dt, sim.substeps());
   std::printf("  steps                 %ld (%.1f s simulated), %.0f vehicle-steps, at most %ld vehicles at once\n",
@@ -187,9 +192,6 @@ void report(const Args& o, const citra::sumo::CoSim& sim, const std::vector<doub
   std::printf("  stops dropped         %ld (came to too fast to brake for)\n", s.stops_dropped);
   std::printf("  SUMO teleports        %ld; SUMO-detected collisions %ld (pairs that begin to collide)\n", s.sumo_teleports,
               s.sumo_collisions_reported);
-  std::printf("  SUMO collisions with contact  %ld (junction %ld, lane %ld); the other %ld are gaps under SUMO's minGap\n",
-              s.sumo_collisions_junction + s.sumo_collisions_contact, s.sumo_collisions_junction, s.sumo_collisions_contact,
-              std::max(0L, s.sumo_collisions_reported - s.sumo_collisions_junction - s.sumo_collisions_contact));
   std::printf("  wall time per step    mean %.2f ms, p50 %.2f, p95 %.2f, max %.2f\n", 1e3 * mean(t_total),
               1e3 * percentile(t_total, 0.5), 1e3 * percentile(t_total, 0.95), 1e3 * percentile(t_total, 1.0));
   std::printf("    of which (means)    SUMO step %.2f ms, citra step %.2f ms, mirroring in %.2f ms, write-back %.2f ms\n",
@@ -222,6 +224,7 @@ int main(int argc, char** argv) {
     opt.minor_green = o.minor_green == "yellow" ? citra::sumo::MinorGreen::yellow
                       : o.minor_green == "red"  ? citra::sumo::MinorGreen::red
                                                 : citra::sumo::MinorGreen::green;
+    opt.target_speed = o.target_speed == "lane-limit" ? citra::sumo::TargetSpeed::lane_limit : citra::sumo::TargetSpeed::none;
     citra::sumo::CoSim sim(opt);
     std::vector<double> t_total;
     for (long step = 0; step < o.steps; step++) {

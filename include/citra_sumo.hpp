@@ -122,6 +122,18 @@ enum class MinorGreen {
   red,     ///< as red: the model stops before the junction
 };
 
+/// What a driven car is told of its speed (the model's target-speed control).
+enum class TargetSpeed {
+  /// None: the model picks its speed from what it sees, as SUMO's cars in its
+  /// training data did (default). On the grid this halves the red lights run
+  /// and the collisions of lane_limit (docs/sumo.md, "Target speeds").
+  none,
+  /// The lane's speed limit times the vehicle's speedFactor (at most its
+  /// maxSpeed), from each waypoint on. A target speed is one the model follows
+  /// over red lights and the car ahead more often than SUMO's drivers would.
+  lane_limit,
+};
+
 /// Why a car went back to SUMO.
 enum class HandBack {
   requested,    ///< CoSim::hand_back
@@ -153,6 +165,7 @@ struct Options {
   /// moveToXY's lane search radius, metres; no lane nearer: handed back.
   double match_radius = 15.0;
   MinorGreen minor_green = MinorGreen::green;
+  TargetSpeed target_speed = TargetSpeed::none;
   /// Re-take a car handed back at a stop once SUMO has done the stop.
   bool retake_after_stop = true;
   /// Set `citra.controlled` / `citra.handBack` and the colour in SUMO.
@@ -184,14 +197,6 @@ struct Stats {
   double agent_steps = 0;
   long sumo_teleports = 0;           ///< Simulation::getStartingTeleportNumber, summed
   long sumo_collisions_reported = 0; ///< SUMO's collisions (Simulation::getCollisions): pairs that begin to collide
-  /// The physical ones among SUMO's collisions. SUMO registers a collision on a
-  /// lane when the follower comes within its own minGap of the leader (2.5 m by
-  /// default: its check on its own car-following model), so a driven car that
-  /// stops 2 m behind another is one in sumo_collisions_reported. contact counts
-  /// the lane pairs whose bumpers begin to touch (what SUMO counts with
-  /// `--collision.mingap-factor 0`), junction the collisions SUMO finds on a
-  /// junction (shapes overlap; `--collision.check-junctions`).
-  long sumo_collisions_junction = 0, sumo_collisions_contact = 0;
   double t_sumo = 0, t_mirror = 0, t_model = 0, t_write_back = 0;  ///< seconds, summed
 };
 

@@ -157,13 +157,20 @@ SUMO_STEPS ?= 3000
 SUMO_MODEL ?=
 SUMO_SHARE ?= 0.5
 SUMO_SEED ?= 1
+# SUMO counts a lane collision when a follower comes within its minGap (2.5 m) of the
+# leader, its check on its own car-following model; 0 counts contacts only (onnx/EVAL.md,
+# "SUMO collisions: contacts"). SUMO_MINGAP_FACTOR=-1 gives SUMO's default rule.
+SUMO_MINGAP_FACTOR ?= 0
+# What the driven cars are told of their speed: none (default) or lane-limit (docs/sumo.md, "Target speeds").
+SUMO_TARGET_SPEED ?= none
 test-sumo: $(INTEG)/test_frames $(INTEG)/sumo_cosim $(BUILD)/sumo/grid.rou.xml
 	$(INTEG)/test_frames
 	$(SUMO_ENV) $(INTEG)/sumo_cosim --net $(BUILD)/sumo/grid.net.xml --routes $(BUILD)/sumo/grid.rou.xml \
-	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed $(SUMO_SEED) --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed $(SUMO_SEED) --target-speed $(SUMO_TARGET_SPEED) --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
 	  --sumo-log $(CURDIR)/$(BUILD)/sumo/sumo-warnings.log \
 	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo/stats.xml \
-	  --sumo-arg --collision.check-junctions --sumo-arg true > $(BUILD)/sumo/report.txt 2> $(BUILD)/sumo/stderr.txt \
+	  --sumo-arg --collision.check-junctions --sumo-arg true --sumo-arg --collision.mingap-factor --sumo-arg $(SUMO_MINGAP_FACTOR) \
+	  > $(BUILD)/sumo/report.txt 2> $(BUILD)/sumo/stderr.txt \
 	  || { cat $(BUILD)/sumo/report.txt; tail -20 $(BUILD)/sumo/stderr.txt; exit 1; }
 	@cat $(BUILD)/sumo/report.txt
 	@grep -o '<safety [^>]*>\|<teleports [^>]*>' $(BUILD)/sumo/stats.xml

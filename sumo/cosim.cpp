@@ -195,7 +195,6 @@ struct CoSim::Impl {
   std::vector<citra_agent_state> host_states;
   std::vector<citra_agent_report> reports;
   std::set<std::pair<std::string, std::string>> sumo_colliding;  // pairs SUMO reported last step
-  std::set<std::pair<std::string, std::string>> sumo_touching;   // of those, lane pairs in contact
   long driven_now = 0;
   Stats st;
   std::function<void(const std::string&, HandBack)> hand_back_cb;
@@ -657,7 +656,8 @@ struct CoSim::Impl {
       }
       if (cur != c.wp_shown) {
         c.wp_shown = cur;
-        scene.set_target_speed(r.id, std::max(0.0, std::min(c.max_speed, c.speed_factor * c.wps[cur].speed_limit)));
+        if (opt.target_speed == TargetSpeed::lane_limit)
+          scene.set_target_speed(r.id, std::max(0.0, std::min(c.max_speed, c.speed_factor * c.wps[cur].speed_limit)));
       }
       const citra::sumo::FrontPose f = citra::sumo::front_from_state(r.state, c.length);
       try {
@@ -669,77 +669,15 @@ struct CoSim::Impl {
     for (const auto& [id, why] : back) give_back(id, cars.at(id), why);
   }
 
-  // A car's box as SUMO places it: centre, unit heading, half length and width.
-  struct Box {
-    double cx, cy, ux, uy, hl, hw;
-  };
-  static Box sumo_box(const std::string& id) {
-    const auto f = S::Vehicle::getPosition(id);  // the front bumper's middle
-    const double a = S::Vehicle::getAngle(id) * M_PI / 180.0;  // navigational: 0 north, clockwise
-    const double ux = std::sin(a), uy = std::cos(a), len = S::Vehicle::getLength(id);
-    return {f.x - 0.5 * len * ux, f.y - 0.5 * len * uy, ux, uy, 0.5 * len, 0.5 * S::Vehicle::getWidth(id)};
-  }
-  // Separating axes: the boxes overlap unless one of their four edge normals separates them.
-  static bool boxes_overlap(const Box& p, const Box& q) {
-    const double dx = q.cx - p.cx, dy = q.cy - p.cy;
-    for (const Box* b : {&p, &q}) {
-      for (const auto& [ax, ay] : {std::pair{b->ux, b->uy}, std::pair{-b->uy, b->ux}}) {
-        auto extent = [&](const Box& r) {
-          return r.hl * std::abs(r.ux * ax + r.uy * ay) + r.hw * std::abs(-r.uy * ax + r.ux * ay);
-        };
-        if (std::abs(dx * ax + dy * ay) > extent(p) + extent(q) - kContactEps) return false;
-      }
-    }
-    return true;
-  }
-
-  // Whether a lane collision SUMO lists is a contact. SUMO's lane test is
-  // gap < the follower's minGap (Stats::sumo_collisions_contact). Both on one
-  // lane: the gap between the bumpers as SUMO measures it (lane positions, the
-  // victim's back to the collider's front; what --collision.mingap-factor 0
-  // tests). On two lanes (one changing lanes or entering a junction): whether
-  // the boxes overlap.
-  static bool in_contact(const libsumo::TraCICollision& c) {
-    if (c.type != "collision") return true;  // frontal or another kind SUMO names
-    try {
-      if (S::Vehicle::getLaneID(c.collider) == S::Vehicle::getLaneID(c.victim)) {
-        const double gap = S::Vehicle::getLanePosition(c.victim) - S::Vehicle::getLength(c.victim) -
-                           S::Vehicle::getLanePosition(c.collider);
-        return gap < -kContactEps;
-      }
-      return boxes_overlap(sumo_box(c.collider), sumo_box(c.victim));
-    } catch (const libsumo::TraCIException&) {
-      return true;  // a car already gone: counted as a contact (never hides one)
-    }
-  }
-  static constexpr double kContactEps = 1e-3;  // m, SUMO's NUMERICAL_EPS
-
-  // SUMO's collisions of the last step: pairs that begin to collide by SUMO's
-  // rule, and, of those, the junction overlaps and the lane pairs whose bumpers
-  // begin to touch (what `--collision.mingap-factor 0` would count).
-  void count_sumo_collisions() {
-    std::set<std::pair<std::string, std::string>> now, touching;
-    for (const auto& c : S::Simulation::getCollisions()) {  // SUMO lists a pair every step it lasts
-      const auto p = std::minmax(c.collider, c.victim);
-      if (!now.insert(p).second) continue;
-      const bool begins = !sumo_colliding.count(p);
-      if (begins) st.sumo_collisions_reported++;
-      if (c.type == "junction") {
-        if (begins) st.sumo_collisions_junction++;
-      } else if (in_contact(c)) {
-        touching.insert(p);
-        if (!sumo_touching.count(p)) st.sumo_collisions_contact++;
-      }
-    }
-    sumo_colliding.swap(now);
-    sumo_touching.swap(touching);
-  }
-
   void update() {
     auto t0 = Clock::now();
     st.sumo_teleports += S::Simulation::getStartingTeleportNumber();
     // SUMO's collisions, one per pair when it begins (SUMO lists it every step it lasts).
-    count_sumo_collisions();
+    std::set<std::pair<std::string, std::string>> now;
+    for (const auto& c : S::Simulation::getCollisions()) now.insert(std::minmax(c.collider, c.victim));
+    for (const auto& p : now)
+      if (!sumo_colliding.count(p)) st.sumo_collisions_reported++;
+    sumo_colliding.swap(now);
     sync();
     mirror_lights();
     st.t_mirror += since(t0);

@@ -77,7 +77,7 @@ GATES = [
     ("tde_single_off_road", "TorchDriveEnv Table 3, single agent, W: off-road", 0.20, "<="),
     ("tde_single_waypoints", "TorchDriveEnv Table 3, single agent, W: waypoints reached", 4.54, ">="),
     ("tde_multi_collision", "TorchDriveEnv Table 4, multi-agent, W: collision", 0.11, "<="),
-    ("sumo_collisions", "make test-sumo grid, share 0.5: collisions SUMO reports with contact (junction overlaps, lane bumpers touching)", 2, "<="),
+    ("sumo_collisions", "make test-sumo grid, share 0.5: collisions SUMO reports (contacts: --collision.mingap-factor 0)", 2, "<="),
     ("sumo_red_lights", "make test-sumo grid, share 0.5: red lights run by control-itra cars", 3, "<="),
     ("sumo_route_end", "make test-sumo grid, share 0.5: control-itra cars reaching their route's end (fraction)", 0.90, ">="),
 ]
@@ -129,11 +129,9 @@ def _run_sumo_once(model_path, out: Path, seed: int) -> dict:
            "reached_end": num(r"reached route end\s+control-itra (\d+)", report),
            "abandoned": num(r"citra cars abandoned\s+(\d+)", report),
            "citra_collision_events": num(r"collisions\s+control-itra (\d+)", report),
-           # SUMO's own count holds every lane gap under the follower's minGap (2.5 m: a car
-           # stopped 2 m behind another); the gate counts contacts (docs/sumo.md, "SUMO's collisions")
-           "sumo_collisions": num(r"SUMO collisions with contact\s+(\d+)", report),
-           "sumo_collisions_junction": num(r"SUMO collisions with contact\s+\d+ \(junction (\d+)", report),
-           "sumo_collisions_min_gap_rule": num(r'<safety collisions="(\d+)"', stats),
+           # contacts: make test-sumo runs SUMO with --collision.mingap-factor 0 (SUMO's default rule
+           # counts every lane gap under the follower's minGap, 2.5 m; onnx/EVAL.md)
+           "sumo_collisions": num(r'<safety collisions="(\d+)"', stats),
            "sumo_emergency_braking": num(r'emergencyBraking="(\d+)"', stats),
            "sumo_emergency_stops": num(r'emergencyStops="(\d+)"', stats),
            "sumo_teleports": num(r'<teleports total="(\d+)"', stats)}
@@ -753,15 +751,14 @@ def markdown(report):
         seeds = su.get("seeds", [1])
         md += ["", "SUMO co-simulation (`make test-sumo`: 3x3 signalised grid, 60 trips, up to 300 s, share 0.5, "
                f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}; SUMO's own statistics with junction "
-               "collisions on; the gate takes the mean per run):", "",
+               "collisions on, contacts only (--collision.mingap-factor 0); the gate takes the mean per run):", "",
                "| seed | control-itra cars | SUMO cars | reached route end | abandoned | red lights run | citra collision events "
-               "| SUMO collisions with contact (junction) | SUMO collisions, its minGap rule | SUMO emergency braking | SUMO teleports |",
-               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+               "| SUMO collisions | SUMO emergency braking | SUMO teleports |",
+               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in su.get("runs", []) + [dict(su, seed="mean" if len(seeds) > 1 else seeds[0])]:
             md.append(f"| {r['seed']} | {r['citra_vehicles']:.1f} | {r['sumo_vehicles']:.1f} | {r['reached_end']:.1f} "
                       f"({_f(r['route_end_fraction'], 2)}) | {r['abandoned']:.1f} | {r['red_lights']:.1f} "
-                      f"| {r['citra_collision_events']:.1f} | {r['sumo_collisions']:.1f} ({_f(r.get('sumo_collisions_junction'), 1)}) "
-                      f"| {_f(r.get('sumo_collisions_min_gap_rule', r['sumo_collisions']), 1)} | {r['sumo_emergency_braking']:.1f} "
+                      f"| {r['citra_collision_events']:.1f} | {r['sumo_collisions']:.1f} | {r['sumo_emergency_braking']:.1f} "
                       f"| {r['sumo_teleports']:.1f} |")
     md += ["", "Command: `onnx/scripts/evaluate.py gate --model " + m["path"] + ("" if not report["quick"] else " --quick")
            + f" --jobs {report['processes']}`; definitions in onnx/citra_eval/gate.py."]

@@ -77,28 +77,39 @@ void check_marks(const citra::sumo::CoSim& sim) {
   }
 }
 
-int run_grid(const std::string& dir, bool unsignalised, double min_gap_factor = -1, citra::sumo::Stats* out = nullptr) {
+// How many agents of the scene have a target speed now.
+long with_target_speed(const citra::sumo::CoSim& sim) {
+  std::vector<citra_agent_report> r;
+  sim.scene().agents(r);
+  return std::count_if(r.begin(), r.end(), [](const citra_agent_report& a) { return a.has_target_speed; });
+}
+
+int run_grid(const std::string& dir, bool unsignalised, citra::sumo::Stats* out = nullptr,
+             citra::sumo::TargetSpeed target_speed = citra::sumo::TargetSpeed::none) {
   const std::string net = dir + (unsignalised ? "/spider.net.xml" : "/grid.net.xml");
   const std::string rou = dir + (unsignalised ? "/spider.rou.xml" : "/grid.rou.xml");
-  auto args = base_args(net, rou);
-  if (min_gap_factor >= 0) args.insert(args.end(), {"--collision.mingap-factor", std::to_string(min_gap_factor)});
-  citra::sumo::start(args);
+  citra::sumo::start(base_args(net, rou));
   citra::sumo::Options opt;
   opt.select.share = unsignalised ? 1.0 : 0.5;
+  opt.target_speed = target_speed;
   citra::sumo::CoSim sim(opt);
   CHECK(sim.step_length() == 0.1 || std::abs(sim.step_length() - 0.1) < 1e-9);
   CHECK(sim.substeps() == 1);
   CHECK(sim.map().light_count() > 0 || unsignalised);
-  long max_driven = 0;
+  long max_driven = 0, max_targets = 0;
   for (int step = 0; step < 1200 && citra::sumo::min_expected_vehicles() > 0; step++) {
     sim.step();
     max_driven = std::max<long>(max_driven, long(sim.driven().size()));
+    max_targets = std::max(max_targets, with_target_speed(sim));
+    CHECK(max_targets <= max_driven);  // SUMO's cars never get one
     if (step % 50 == 0) check_marks(sim);
   }
   const auto& s = sim.stats();
   if (out) *out = s;
   print_stats(unsignalised ? "unsignalised" : "grid", s);
-  CHECK(s.sumo_collisions_junction <= s.sumo_collisions_reported);
+  // TargetSpeed::none (the default) tells no car a speed; lane_limit tells every driven one.
+  if (target_speed == citra::sumo::TargetSpeed::none) CHECK(max_targets == 0);
+  else CHECK(max_targets == max_driven);
   CHECK(s.citra_vehicles > 5);
   CHECK(max_driven > 0);
   CHECK(s.steps > 100 && s.model_steps == s.steps);
@@ -373,21 +384,10 @@ int main(int argc, char** argv) {
   try {
     int rc = 2;
     if (c == "grid") {
-      // The same run twice: with SUMO's default lane test (gap < minGap) and
-      // with --collision.mingap-factor 0 (bumpers meet). SUMO's collision
-      // "warn" changes nobody's motion, so the second run's collisions are the
-      // physical ones as SUMO sees them: the first run's split must hold them.
-      citra::sumo::Stats a, b;
-      rc = run_grid(dir, false, -1, &a) | run_grid(dir, false, 0.0, &b);
-      std::printf("grid: SUMO collisions %ld (junction %ld, lane contact %ld); with mingap-factor 0: %ld (junction %ld, lane contact %ld)\n",
-                  a.sumo_collisions_reported, a.sumo_collisions_junction, a.sumo_collisions_contact,
-                  b.sumo_collisions_reported, b.sumo_collisions_junction, b.sumo_collisions_contact);
-      CHECK(a.steps == b.steps && a.citra_red_lights == b.citra_red_lights);  // the same run
-      CHECK(a.sumo_collisions_reported > b.sumo_collisions_reported);        // the minGap test counts more
-      CHECK(b.sumo_collisions_reported == b.sumo_collisions_junction + b.sumo_collisions_contact);
-      // The same junction overlaps; at least SUMO's contacts (two lanes: the boxes, which SUMO's lane test misses).
-      CHECK(b.sumo_collisions_junction == a.sumo_collisions_junction);
-      CHECK(a.sumo_collisions_contact >= b.sumo_collisions_contact);
+      citra::sumo::Stats a, t;
+      rc = run_grid(dir, false, &a);
+      rc |= run_grid(dir, false, &t, citra::sumo::TargetSpeed::lane_limit);
+      std::printf("grid: red lights run %ld (target speeds: none) / %ld (lane limit)\n", a.citra_red_lights, t.citra_red_lights);
       rc |= failures ? 1 : 0;
     }
     else if (c == "unsignalised") rc = run_grid(dir, true);
