@@ -155,12 +155,15 @@ def _copied_map_job(args):
 
 
 def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_work: bool = False, log=print,
-             stops: float = 0.0, maps_from: Path | None = None, train_frames: int | None = None) -> dict:
+             stops: float = 0.0, maps_from: Path | None = None, train_frames: int | None = None,
+             more_runs: int = 0) -> dict:
     """Build a dataset under root. With stops > 0 it is a supplement: that
     share of trips halts once in a lane, on the maps of the build at
     maps_from (required), for the locations that build has a map of."""
-    if stops > 0 and maps_from is None:
-        raise ValueError("a supplement with stops needs maps_from (the build whose maps it uses)")
+    if (stops > 0 or more_runs > 0) and maps_from is None:
+        raise ValueError("a supplement needs maps_from (the build whose maps it uses)")
+    if stops > 0 and more_runs > 0:
+        raise ValueError("a supplement is either stops or more runs")
     t0 = time.time()
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -177,6 +180,9 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
     if maps_from is not None:
         locs = [l for l in locs if l.role == "train" and (Path(maps_from) / "maps" / f"{l.name}.net.xml").exists()]
         plans = dict(STOPS) if not quick else {"train": QUICK["train"], "val": QUICK["val"]}
+        if more_runs > 0:   # more of the build's own traffic: train runs after its last, nothing else
+            base = (QUICK if quick else FULL)["train"]
+            plans = {"train": replace(base, runs=int(more_runs), seg_len=int(train_frames or base.seg_len))}
         with ctx.Pool(procs) as pool:
             maps = dict(pool.imap(_copied_map_job, [(l, str(root), str(maps_from)) for l in locs]))
     else:
@@ -186,10 +192,12 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
         log(f"map {n}: {'ok' if r['ok'] else r['error']}")
     ok = [l for l in locs if maps[l.name]["ok"]]
     jobs = []
+    # a more-runs supplement continues the build's run numbers, so its seeds are new ones
+    first_run = (QUICK if quick else FULL)["train"].runs if more_runs > 0 else 0
     for l in ok:
         splits = ["train", "val"] if l.role == "train" else ["ood"]
-        for sp in splits:
-            for k in range(plans[sp].runs):
+        for sp in [x for x in splits if x in plans]:
+            for k in range(first_run, first_run + plans[sp].runs):
                 jobs.append((l, sp, k, plans[sp], maps[l.name], str(root), keep_work, stops))
     # biggest nets first (load balancing)
     jobs.sort(key=lambda j: (-j[4]["lane_km"], j[0].name, j[1], j[2]))
@@ -214,7 +222,8 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
             drops.setdefault(r["split"], {}).setdefault(k, 0)
             drops[r["split"]][k] += v
     manifest = {
-        "dataset": f"citra-sim-{DATASET_VERSION}" if maps_from is None else f"citra-sim-stops-on-{Path(maps_from).name}",
+        "dataset": f"citra-sim-{DATASET_VERSION}" if maps_from is None else
+                   f"citra-sim-{'more' if more_runs > 0 else 'stops'}-on-{Path(maps_from).name}",
         "quick": quick, "dt": 0.1,
         "conventions": {"frame": "SUMO net frame (raw .net.xml shape coordinates, netOffset not applied), metres",
                         "position": "bounding-box centre", "heading": "radians CCW from +x",
@@ -222,7 +231,8 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
                         "lights": {"id": "{tlLogicId}:{linkIndex}", "0": "off", "1": "red", "2": "yellow", "3": "green"},
                         "lr": "box centre to rear axle; SUMO gives none: 0.39 L car, 0.36 van, 0.30 truck, 0.25 bus, 0.35 motorcycle"},
         "plans": {k: asdict(v) for k, v in plans.items()},
-        **({"supplement": {"stop_share": stops, "maps_from": Path(maps_from).name,
+        **({"supplement": {"stop_share": stops, **({"more_runs": more_runs, "first_run": first_run} if more_runs else {}),
+                           "maps_from": Path(maps_from).name,
                            "maps_from_hash": manifest_content_hash(Path(maps_from))}} if maps_from is not None else {}),
         "versions": _versions(),
         "locations": {l.name: {"category": l.category, "role": l.role, "source": l.source, "dataset": l.dataset,

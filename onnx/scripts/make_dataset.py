@@ -6,6 +6,8 @@
     python onnx/scripts/make_dataset.py --stops 0.1 --maps-from onnx/datasets/v1-8s --out onnx/datasets/stops-v1   # supplement
     python onnx/scripts/make_dataset.py --only carla_Town05 carla_Town11 carla_Town15 --train-frames 80 --out onnx/datasets/carla-8s
     python onnx/scripts/combine_datasets.py onnx/datasets/v1-8s onnx/datasets/carla-8s --out onnx/datasets/v1-8s-carla
+    python onnx/scripts/make_dataset.py --more-runs 6 --train-frames 80 --maps-from onnx/datasets/v1-8s --out onnx/datasets/more-v1
+    python onnx/scripts/combine_datasets.py onnx/datasets/v1-8s onnx/datasets/more-v1 --out onnx/datasets/v1-8s-x3
     python onnx/scripts/make_dataset.py --plots-only    # data-card plots of onnx/datasets/v2
     python onnx/scripts/make_dataset.py --real interaction --input INTERACTION/recorded_trackfiles/DR_USA_Roundabout_FT \
         --map INTERACTION/maps/DR_USA_Roundabout_FT.osm --location DR_USA_Roundabout_FT
@@ -34,6 +36,9 @@ def main():
                     help="build a supplement: this share of trips halts once in a lane (cars queue or pass); "
                          "one 360 s train run and one val run per location, on the maps of --maps-from")
     ap.add_argument("--maps-from", type=Path, help="the build whose maps (and training locations) a supplement uses")
+    ap.add_argument("--more-runs", type=int, default=0, metavar="N",
+                    help="build a supplement: N more training runs per location of --maps-from (new seeds, "
+                         "its maps, train split only; combine_datasets.py joins it to the build)")
     ap.add_argument("--train-frames", type=int, help="frames per training segment (default 40; v1-8s and carla-8s: 80)")
     ap.add_argument("--plots", type=Path, nargs="?", const=HERE.parent / "data_plots",
                     help="after generating, write the data-card plots (default onnx/data_plots)")
@@ -62,11 +67,12 @@ def main():
         print(make_all(a.out, a.plots or HERE.parent / "data_plots"))
         return
     from citra_data.pipeline import generate
-    if (a.stops > 0) != (a.maps_from is not None):
-        ap.error("--stops and --maps-from go together")
+    if (a.stops > 0 or a.more_runs > 0) != (a.maps_from is not None):
+        ap.error("--maps-from goes with --stops or --more-runs")
     m = generate(a.out, quick=a.quick, procs=a.procs, only=a.only, keep_work=a.keep_work,
                  log=lambda s: print(s, flush=True), stops=a.stops,
-                 maps_from=a.maps_from.resolve() if a.maps_from else None, train_frames=a.train_frames)
+                 maps_from=a.maps_from.resolve() if a.maps_from else None, train_frames=a.train_frames,
+                 more_runs=a.more_runs)
     print(f"done in {m['generation_seconds']} s: {m['totals']} segments; drops {m['drops']}")
     print(f"manifest: {a.out / 'manifest.json'}")
     failed = [r for r in m["runs"] if not r["ok"]]

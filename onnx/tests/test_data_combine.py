@@ -54,13 +54,22 @@ def test_combined_root_holds_both_training_sets_and_the_base_validation(tmp_path
     assert manifest_content_hash(out) not in (manifest_content_hash(base), manifest_content_hash(add))
 
 
-def test_a_location_in_both_builds_is_refused(tmp_path):
+def test_more_runs_of_a_location_join_it_and_a_shard_in_both_is_refused(tmp_path):
     base = Path(DEFAULT_ROOT)
     if not (base / "manifest.json").exists():
         pytest.fail(f"{base}/manifest.json missing: build the quick dataset (CITRA_DATA=build/dataset-quick)")
     name = sorted(p.name for p in (base / "train").iterdir())[0]
-    add = _added_build(base, tmp_path, name)
+    add = _added_build(base, tmp_path, name)           # the same location, the same shard names
     r = subprocess.run([sys.executable, str(ROOT / "onnx/scripts/combine_datasets.py"), str(base), str(add),
                         "--out", str(tmp_path / "combined")], capture_output=True, text=True)
-    assert r.returncode != 0 and "locations in both builds" in r.stderr
+    assert r.returncode != 0 and "in both builds" in r.stderr
     assert not (tmp_path / "combined").exists()
+    # renamed as later runs (what make_dataset.py --more-runs writes): they join the location
+    for f in sorted((add / "train" / name).iterdir()):
+        f.rename(f.with_name("run9" + f.name[-5:]))
+    m = combine(base, add, tmp_path / "combined")
+    mb = json.loads((base / "manifest.json").read_text())
+    assert m["segments"]["train"][name] == 2 * mb["segments"]["train"][name]
+    assert set(m["locations"]) == set(mb["locations"])
+    n_base = len(list((base / "train" / name).iterdir()))
+    assert len(list((tmp_path / "combined" / "train" / name).iterdir())) == 2 * n_base
