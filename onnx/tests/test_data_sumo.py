@@ -125,3 +125,28 @@ def test_stops_supplement_uses_the_builds_maps_and_its_training_locations(quick,
     assert sum(r["stopping_vehicles"] for r in m["runs"]) > 0
     with pytest.raises(ValueError):
         generate(tmp_path / "bad", quick=True, only=LOCS, stops=0.3, log=lambda s: None)
+
+
+def test_more_runs_supplement_continues_the_builds_runs_with_new_seeds(quick, tmp_path):
+    """make_dataset.py --more-runs: train runs after the build's own (new seeds,
+    its maps, its plan but the frames asked for), which combine_datasets.py joins."""
+    import json
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from combine_datasets import combine
+    root, _ = quick
+    more = tmp_path / "more"
+    m = generate(more, quick=True, procs=2, only=LOCS, log=lambda s: None, more_runs=2, maps_from=root,
+                 train_frames=60)
+    base = json.loads((root / "manifest.json").read_text())
+    first = base["plans"]["train"]["runs"]
+    assert m["supplement"]["more_runs"] == 2 and m["supplement"]["first_run"] == first
+    assert set(m["segments"]) == {"train"} and set(m["segments"]["train"]) == {"gen_grid_4x4_1lane_tls", "sumo_cross"}
+    assert m["plans"]["train"]["seg_len"] == 60
+    assert sorted({r["run"] for r in m["runs"]}) == [first, first + 1]
+    seeds = {(r["location"], r["seed"]) for r in base["runs"] if r["split"] == "train"}
+    assert not seeds & {(r["location"], r["seed"]) for r in m["runs"]}
+    c = combine(root, more, tmp_path / "combined")
+    for n in m["segments"]["train"]:
+        assert c["segments"]["train"][n] == base["segments"]["train"][n] + m["segments"]["train"][n]
+    with pytest.raises(ValueError):
+        generate(tmp_path / "bad", quick=True, only=LOCS, more_runs=2, log=lambda s: None)
