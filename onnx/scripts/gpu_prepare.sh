@@ -34,13 +34,13 @@ strip --strip-debug "$root/.gpu/libcitra.so"
 step=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" "$run/history.json" 2>/dev/null || echo 0)
 subset() {  # subset SRC DST MB: manifest, maps, 4 val shards and train shards up to MB
   cp "$1/manifest.json" "$2/"
-  cp -r "$1/maps" "$2/maps"
+  cp -rL "$1/maps" "$2/maps"   # -L: a combined data set (combine_datasets.py) holds links
   python3 - "$1" "$2" "$3" "$step" <<'PY'
 import os, random, shutil, sys
 src, dst, budget, step = sys.argv[1], sys.argv[2], float(sys.argv[3]) * 2**20, int(sys.argv[4])
 used = sum(os.path.getsize(os.path.join(dp, f)) for dp, _, fs in os.walk(dst) for f in fs)
-val = sorted(os.path.join(dp, f) for dp, _, fs in os.walk(os.path.join(src, "val")) for f in fs)[:4]
-train = sorted(os.path.join(dp, f) for dp, _, fs in os.walk(os.path.join(src, "train")) for f in fs)
+val = sorted(os.path.join(dp, f) for dp, _, fs in os.walk(os.path.join(src, "val"), followlinks=True) for f in fs)[:4]
+train = sorted(os.path.join(dp, f) for dp, _, fs in os.walk(os.path.join(src, "train"), followlinks=True) for f in fs)
 random.Random(step).shuffle(train)
 picked = 0
 for f in val + train:
