@@ -173,7 +173,8 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
     locs = quick_locations() if quick and not only else all_locations()
     if only:
         locs = [l for l in locs if l.name in set(only)]
-    plans = dict(QUICK if quick else FULL)
+    own = QUICK if quick else FULL    # this build's plans (a more-runs supplement continues them)
+    plans = dict(own)
     if train_frames:   # longer training segments (v1-8s: 80 frames, 8 s), the rest of the plan as it is
         plans["train"] = replace(plans["train"], seg_len=int(train_frames))
     ctx = get_context("fork")
@@ -181,8 +182,7 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
         locs = [l for l in locs if l.role == "train" and (Path(maps_from) / "maps" / f"{l.name}.net.xml").exists()]
         plans = dict(STOPS) if not quick else {"train": QUICK["train"], "val": QUICK["val"]}
         if more_runs > 0:   # more of the build's own traffic: train runs after its last, nothing else
-            base = (QUICK if quick else FULL)["train"]
-            plans = {"train": replace(base, runs=int(more_runs), seg_len=int(train_frames or base.seg_len))}
+            plans = {"train": replace(own["train"], runs=int(more_runs), seg_len=int(train_frames or own["train"].seg_len))}
         with ctx.Pool(procs) as pool:
             maps = dict(pool.imap(_copied_map_job, [(l, str(root), str(maps_from)) for l in locs]))
     else:
@@ -193,7 +193,7 @@ def generate(root: Path, quick: bool = False, procs: int = 2, only=None, keep_wo
     ok = [l for l in locs if maps[l.name]["ok"]]
     jobs = []
     # a more-runs supplement continues the build's run numbers, so its seeds are new ones
-    first_run = (QUICK if quick else FULL)["train"].runs if more_runs > 0 else 0
+    first_run = own["train"].runs if more_runs > 0 else 0
     for l in ok:
         splits = ["train", "val"] if l.role == "train" else ["ood"]
         for sp in [x for x in splits if x in plans]:

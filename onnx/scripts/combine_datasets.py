@@ -38,7 +38,8 @@ def combine(base: Path, added: Path, out: Path) -> dict:
     base, added, out = base.resolve(), added.resolve(), out.resolve()
     mb = json.loads((base / "manifest.json").read_text())
     ma = json.loads((added / "manifest.json").read_text())
-    for loc in (p.name for p in (added / "train").iterdir() if p.is_dir()):
+    new_locs = sorted(p.name for p in (added / "train").iterdir() if p.is_dir())
+    for loc in new_locs:
         if loc not in ma["locations"]:
             raise SystemExit(f"{added}: train/{loc} is not in its manifest")
         clash = [f.name for f in (added / "train" / loc).iterdir() if (base / "train" / loc / f.name).exists()]
@@ -58,7 +59,6 @@ def combine(base: Path, added: Path, out: Path) -> dict:
             (out / "train" / d.name).mkdir(exist_ok=True)
             for f in sorted(d.iterdir()):
                 (out / "train" / d.name / f.name).symlink_to(f)
-    new_locs = sorted(p.name for p in (added / "train").iterdir() if p.is_dir())
     m = dict(mb)
     m["dataset"] = f"{mb['dataset']}+{added.name}"
     m["locations"] = {**{n: ma["locations"][n] for n in new_locs}, **mb["locations"]}
