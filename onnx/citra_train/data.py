@@ -188,16 +188,57 @@ class SegmentPool:
                 return True
         return False
 
+    def stops_unexplained(self, j, T=80, v_min=2.0, v_rest=0.3, red_reach=8.0, car_reach=12.0, lateral=1.8) -> bool:
+        """Whether segment j's ego drives (> v_min m/s) and then comes to rest
+        (< v_rest) within its first T frames with neither a red stop line
+        (`red_reach` m) nor a car heading its way (`car_reach` m) ahead in its
+        lane at the frame it stops: it yields (at a junction, to a crossing
+        car, before a lane change). ~0.5% of the segments; the shipped model
+        drives on through two thirds of them (the stopping diagnosis in the
+        model card), where it stops for red and for a queue."""
+        k, i = self.index[j]
+        sh = self.shards[k]
+        a = sh.a
+        t0 = int(a["seg_start"][i])
+        ego = int(a["seg_ego"][i])
+        st, fr = sh.track(ego)
+        lo, hi = np.searchsorted(fr, [t0, t0 + min(T, int(a["seg_len"][i]))])
+        st, fr = st[lo:hi], fr[lo:hi]
+        fast = np.nonzero(st[:, 3] > v_min)[0]
+        if len(fast) == 0:
+            return False
+        rest = np.nonzero(st[fast[0]:, 3] < v_rest)[0]
+        if len(rest) == 0:
+            return False
+        r = fast[0] + rest[0]
+        x, y, h, f = st[r, 0], st[r, 1], st[r, 2], int(fr[r])
+        lp = a["light_pos"]
+        if len(lp):
+            red = a["light_states"][f] == 1
+            if np.any(ahead_in_lane(x, y, h, lp[:, 0], lp[:, 1], lp[:, 2], red_reach, lateral, np.pi / 4) & red):
+                return False
+        for ag in a["seg_agents"][a["seg_agent_offsets"][i]:a["seg_agent_offsets"][i + 1]]:
+            if int(ag) == ego:
+                continue
+            ost, ofr = sh.track(int(ag))
+            at = np.searchsorted(ofr, f)
+            if at < len(ofr) and ofr[at] == f and ahead_in_lane(x, y, h, ost[at, 0], ost[at, 1], ost[at, 2],
+                                                                 car_reach, lateral, np.pi / 3):
+                return False
+        return True
+
     def set_sampling_weights(self, standing: float = 1.0, red_approach: float = 1.0,
-                             v_standing: float = 0.5, queue_approach: float = 1.0, turn: float = 1.0) -> dict:
+                             v_standing: float = 0.5, queue_approach: float = 1.0, turn: float = 1.0,
+                             unexplained_stop: float = 1.0) -> dict:
         """Relative sampling weights (1: uniform) of segments whose ego
         never exceeds v_standing m/s (a quarter of the training segments:
         at w < 1 more of each batch drives), of segments whose ego drives
         toward a red light (`approaches_red`; w > 1 shows more braking for
         red) and of segments whose ego drives toward a standing car
-        (`approaches_queue`), and of segments whose ego turns (`ego_turns`;
-        w > 1 shows more of where it leaves the road). Returns the fraction of
-        each kind."""
+        (`approaches_queue`), of segments whose ego turns (`ego_turns`;
+        w > 1 shows more of where it leaves the road), and of segments whose
+        ego stops with no red light or car ahead (`stops_unexplained`: it
+        yields). Returns the fraction of each kind."""
         n = len(self.index)
         p = np.ones(n)
         out = {}
@@ -217,6 +258,10 @@ class SegmentPool:
             is_turn = np.array([self.ego_turns(j) for j in range(n)])
             p[is_turn] *= turn
             out["turn"] = float(is_turn.mean())
+        if unexplained_stop != 1.0:
+            is_yield = np.array([self.stops_unexplained(j) for j in range(n)])
+            p[is_yield] *= unexplained_stop
+            out["unexplained_stop"] = float(is_yield.mean())
         self._p = self._mixed(p)
         return out
 

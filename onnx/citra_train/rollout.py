@@ -54,6 +54,13 @@ class LossConfig:
     # auxiliary wrong-side loss (same deviation): the next box's corners
     # sampled on the model's oncoming_lanes or oncoming_lanes_net plane; 0: off
     oncoming_weight: float = 0.0
+    # auxiliary overshoot loss (same deviation): where the recorded ego comes
+    # to rest within the segment, the predicted box centre's progress past
+    # that rest point (along the rest heading, beyond REST_MARGIN_M), squared;
+    # 0: off. The model stops late (nose over red stop lines, 1-2.5 m short of
+    # a queue's gap in SUMO) and the position likelihood, summed over every
+    # step's error, hardly notices a metre there.
+    rest_weight: float = 0.0
 
 
 def perturb_start(s0: np.ndarray, rng, cfg: LossConfig) -> np.ndarray:
@@ -193,6 +200,33 @@ def redlight_penalty(red, front_px):
     return redlight_from_means(box_means(integral_image(red[:, None]), front_px, NEAR_RADII)[:, 0])
 
 
+REST_SPEED = 0.3       # m/s: the recorded ego is at rest below this speed
+REST_MIN_FRAMES = 5    # ... for at least this many frames at the segment's end
+REST_MARGIN_M = 0.3    # progress past the rest point that costs nothing
+
+
+def rest_points(gt):
+    """Where each recorded ego [B, T, 4] comes to rest for good: (point [B, 2],
+    unit heading [B, 2], has_rest [B] bool). has_rest: the ego's last
+    REST_MIN_FRAMES frames (at least) are below REST_SPEED; the point is the
+    first frame of that final rest (frame 0 for an ego that stands throughout)."""
+    slow = gt[..., 3] < REST_SPEED                                   # [B, T]
+    T = gt.shape[1]
+    moving_after = np.where(~slow, np.arange(T)[None], -1).max(1)    # last frame above REST_SPEED (-1: none)
+    first_rest = moving_after + 1
+    has = (T - first_rest) >= REST_MIN_FRAMES
+    idx = np.minimum(first_rest, T - 1)
+    at = gt[np.arange(len(gt)), idx]
+    return at[:, :2], np.stack([np.cos(at[:, 2]), np.sin(at[:, 2])], 1), has
+
+
+def overshoot_penalty(s, rest_xy, rest_dir, has_rest):
+    """Mean over the batch of relu(progress of s [B, 4] past the rest point -
+    REST_MARGIN_M)^2, zero for egos whose recording does not come to rest."""
+    over = ((s[:, :2] - rest_xy) * rest_dir).sum(1) - REST_MARGIN_M
+    return (torch.relu(over) ** 2 * has_rest).mean()
+
+
 def kl_std_normal(mu, logstd):
     return 0.5 * (mu ** 2 + torch.exp(2 * logstd) - 1.0) - logstd
 
@@ -236,6 +270,9 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
         aux_channels.append(names.index(seen[0]))
     if post and (lc.offroad_weight > 0 or interact or lc.oncoming_weight > 0):
         dims = torch.as_tensor(batch.ego_dims(), dtype=torch.float32, device=dev)   # [B, 2] length, width
+    if post and lc.rest_weight > 0:
+        rest_xy, rest_dir, has_rest = (torch.as_tensor(a, dtype=torch.float32, device=dev) for a in rest_points(gt_np))
+    rest_pen = []
     collide = np.zeros(B, dtype=bool)
     offroad = np.zeros(B, dtype=bool)
     grad_ctx = torch.enable_grad() if post else torch.no_grad()
@@ -296,6 +333,8 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
                         coll_pen.append(collision_from_means(means[:, 1, 4:4 + n_box, :2]))
                     if lc.redlight_weight > 0:
                         red_pen.append(redlight_from_means(means[:, 2, 4 + n_box:, :2]))
+            if post and lc.rest_weight > 0:
+                rest_pen.append(overshoot_penalty(s, rest_xy, rest_dir, has_rest))
             if post:
                 d = s - gt[:, t + 1]
                 nll_pos.append(0.5 * (d[:, 0] ** 2 + d[:, 1] ** 2) / lc.sigma_pos ** 2)
@@ -320,6 +359,7 @@ def rollout(core, batch: SceneBatch, conds: list[EgoConditions], mode: str = "po
             "collision": torch.stack(coll_pen).mean() if coll_pen else torch.zeros((), device=dev),
             "redlight": torch.stack(red_pen).mean() if red_pen else torch.zeros((), device=dev),
             "oncoming": torch.stack(onc_pen).mean() if onc_pen else torch.zeros((), device=dev),
+            "overshoot": torch.stack(rest_pen).mean() if rest_pen else torch.zeros((), device=dev),
         })
     return out
 

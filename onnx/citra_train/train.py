@@ -46,7 +46,8 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "posterior_inputs", "lookahead", "sigma_pos", "bf16", "perturb_lateral", "offroad_weight", "waypoint_jitter",
                "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
-               "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max")
+               "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max", "rest_weight",
+               "unexplained_stop_weight")
 
 
 def parse(argv=None):
@@ -89,6 +90,9 @@ def parse(argv=None):
     p.add_argument("--oncoming-weight", type=float, default=None,
                    help="weight of the auxiliary wrong-side loss (the next box's corners on the model's oncoming-lanes plane; "
                         "needs --oncoming-lanes 1 or 2; 0: off)")
+    p.add_argument("--rest-weight", type=float, default=None,
+                   help="weight of the auxiliary overshoot loss (the predicted centre's progress past where the recorded "
+                        "ego comes to rest, squared; 0: off)")
     p.add_argument("--standing-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego stands still throughout (1: uniform)")
     p.add_argument("--junctions-from-lanes", type=int, choices=[0, 1], default=None,
@@ -106,6 +110,9 @@ def parse(argv=None):
                    help="relative sampling weight of segments whose ego drives toward a red light (1: uniform)")
     p.add_argument("--queue-approach-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego drives toward a standing car ahead (1: uniform)")
+    p.add_argument("--unexplained-stop-weight", type=float, default=None,
+                   help="relative sampling weight of segments whose ego comes to rest with no red light or car ahead "
+                        "(it yields; 1: uniform)")
     p.add_argument("--turn-weight", type=float, default=None,
                    help="relative sampling weight of segments whose ego turns by more than 0.5 rad (1: uniform)")
     p.add_argument("--supplement", default=None,
@@ -154,7 +161,7 @@ def loss_config(recipe) -> LossConfig:
     lc = LossConfig()
     for k in ("detach_every", "p_perturb", "free_bits", "p_prior", "posterior_inputs", "lookahead", "sigma_pos",
               "perturb_lateral", "offroad_weight", "collision_weight", "redlight_weight", "oncoming_weight",
-              "sigma_heading"):
+              "sigma_heading", "rest_weight"):
         if recipe.get(k) is not None:
             setattr(lc, k, recipe[k])
     return lc
@@ -198,7 +205,7 @@ class Trainer:
         nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
         loss = (nll + beta * r["kl_fb"] + self.lcfg.offroad_weight * r["offroad"]
                 + self.lcfg.collision_weight * r["collision"] + self.lcfg.redlight_weight * r["redlight"]
-                + self.lcfg.oncoming_weight * r["oncoming"])
+                + self.lcfg.oncoming_weight * r["oncoming"] + self.lcfg.rest_weight * r["overshoot"])
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
@@ -209,7 +216,8 @@ class Trainer:
         rec = {k: float(v.detach()) for k, v in (("loss", loss), ("nll_pos", r["nll_pos"]), ("nll_heading", r["nll_heading"]),
                                                   ("nll_speed", r["nll_speed"]), ("kl", r["kl"]), ("gnorm", gn),
                                                   ("offroad", r["offroad"]), ("collision", r["collision"]),
-                                                  ("redlight", r["redlight"]), ("oncoming", r["oncoming"]))}
+                                                  ("redlight", r["redlight"]), ("oncoming", r["oncoming"]),
+                                                  ("overshoot", r["overshoot"]))}
         rec["ade_post"] = float(displacement(r["pred"], r["gt"])[:, 1:].mean())
         rec["segments"] = len(segs)
         return rec
@@ -385,11 +393,12 @@ def main(argv=None):
     rw = float(recipe.get("red_approach_weight") or 1.0)
     qw = float(recipe.get("queue_approach_weight") or 1.0)
     tw = float(recipe.get("turn_weight") or 1.0)
-    if sw != 1.0 or rw != 1.0 or qw != 1.0 or tw != 1.0:
+    uw = float(recipe.get("unexplained_stop_weight") or 1.0)
+    if sw != 1.0 or rw != 1.0 or qw != 1.0 or tw != 1.0 or uw != 1.0:
         t_w = time.time()
-        frac = train.set_sampling_weights(standing=sw, red_approach=rw, queue_approach=qw, turn=tw)
+        frac = train.set_sampling_weights(standing=sw, red_approach=rw, queue_approach=qw, turn=tw, unexplained_stop=uw)
         log(f"[data] sampling weights: standing egos x{sw}, egos driving toward a red light x{rw}, "
-            f"toward a standing car x{qw}, turning x{tw}; fractions of the training segments {frac} "
+            f"toward a standing car x{qw}, turning x{tw}, stopping unexplained x{uw}; fractions of the training segments {frac} "
             f"({time.time() - t_w:.1f} s)")
     ccfg = condition_config(recipe, cond_strategy)
     lcfg = loss_config(recipe)
@@ -471,7 +480,7 @@ def main(argv=None):
                       "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
             state["history"].append(h)
             log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
-                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} onc {h.get('oncoming', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
+                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} onc {h.get('oncoming', 0.0):.4f} over {h.get('overshoot', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
                 f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
             agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
         if state["step"] % args.val_every == 0:

@@ -225,6 +225,30 @@ def test_oncoming_penalty_pushes_out_of_a_lane_running_against_the_box():
     assert float(pen) > 0 and float(over.grad[0, :, 0].sum()) < 0  # descending the gradient moves right (back)
 
 
+def test_overshoot_penalty_is_felt_only_past_where_the_recording_comes_to_rest():
+    from citra_train.rollout import REST_MARGIN_M, overshoot_penalty, rest_points
+    T = 20
+    gt = np.zeros((3, T, 4))
+    gt[0, :, 0] = np.minimum(np.arange(T), 10) * 0.5          # drives east at 5 m/s, rests at x = 5 from frame 10
+    gt[0, :, 3] = np.where(np.arange(T) < 10, 5.0, 0.0)
+    gt[1, :, 0], gt[1, :, 3] = np.arange(T) * 0.5, 5.0          # never rests
+    gt[2, :, 1], gt[2, :, 2] = 7.0, np.pi / 2                   # stands throughout, heading north
+    xy, d, has = rest_points(gt)
+    assert has.tolist() == [True, False, True]
+    np.testing.assert_allclose(xy[0], [5.0, 0.0])
+    np.testing.assert_allclose(xy[2], [0.0, 7.0])
+    np.testing.assert_allclose(d[2], [0.0, 1.0], atol=1e-12)
+    xy, d, has = (torch.as_tensor(a, dtype=torch.float32) for a in (xy, d, has))
+    short = torch.tensor([[4.0, 0.0, 0.0, 1.0], [90.0, 0.0, 0.0, 5.0], [0.0, 7.0 + REST_MARGIN_M / 2, 0.0, 0.0]])
+    assert float(overshoot_penalty(short, xy, d, has)) == 0.0    # short of rest, never resting, within the margin
+    past = torch.tensor([[6.3, 0.4, 0.0, 1.0], [90.0, 0.0, 0.0, 5.0], [0.0, 7.0, 0.0, 0.0]], requires_grad=True)
+    pen = overshoot_penalty(past, xy, d, has)
+    pen.backward()
+    assert float(pen.detach()) == pytest.approx((1.3 - REST_MARGIN_M) ** 2 / 3, rel=1e-5)
+    assert float(past.grad[0, 0]) > 0 and float(past.grad[0, 1]) == 0.0   # descending it moves back, not sideways
+    assert float(past.grad[1].abs().sum()) == 0.0
+
+
 @pytest.mark.parametrize("plane", ["oncoming_lanes", "oncoming_lanes_net"])
 def test_wrong_side_loss_needs_and_trains_the_oncoming_lanes_plane(pool, plane):
     from citra_train.conditions import ConditionConfig, make_conditions
@@ -366,6 +390,36 @@ def _turns(seg, min_turn=0.5):
 
 def test_turn_weight_shows_more_turning_egos(train_pool):
     _check_oversampled(train_pool, train_pool.ego_turns, _turns, "turn", n_plain=40)
+
+
+def _stops_unexplained(seg, T=80):
+    """Independent re-check on a built segment: its ego moves faster than 2
+    m/s, later slows below 0.3 m/s, and at that frame no red stop line lies
+    within 8 m ahead of it and no agent heading its way (within 60 deg) within
+    12 m ahead, both within 1.8 m of its heading line."""
+    ego, ok = seg.states[seg.ego_index, :T], seg.mask[seg.ego_index, :T]
+    fast = [t for t in range(len(ego)) if ok[t] and ego[t, 3] > 2.0]
+    rest = [t for t in range(fast[0], len(ego)) if ok[t] and ego[t, 3] < 0.3] if fast else []
+    if not rest:
+        return False
+    x, y, h, _ = ego[rest[0]]
+
+    def ahead(px, py, ph, reach, same_way):
+        fwd = (px - x) * np.cos(h) + (py - y) * np.sin(h)
+        lat = -(px - x) * np.sin(h) + (py - y) * np.cos(h)
+        return 1.0 < fwd < reach and abs(lat) < 1.8 and np.cos(ph - h) > np.cos(same_way)
+
+    for (px, py, ph), state in zip(seg.light_pos, seg.light_states[rest[0]]):
+        if state == 1 and ahead(px, py, ph, 8.0, np.pi / 4):
+            return False
+    for n in range(seg.states.shape[0]):
+        if n != seg.ego_index and seg.mask[n, rest[0]] and ahead(*seg.states[n, rest[0], :3], 12.0, np.pi / 3):
+            return False
+    return True
+
+
+def test_unexplained_stop_weight_shows_more_yielding_egos(train_pool):
+    _check_oversampled(train_pool, train_pool.stops_unexplained, _stops_unexplained, "unexplained_stop", n_plain=40)
 
 
 def test_a_supplement_gives_its_share_of_every_draw_and_renders(pool):
