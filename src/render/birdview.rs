@@ -4,7 +4,7 @@ use crate::geometry::{Aabb, OrientedBox, Vec2};
 use crate::map::{LightState, Map};
 use crate::render::coverage::Plane;
 use crate::render::spec::{Channel, RasterSpec};
-use crate::render::tiles::{PixelGrid, TileCache, TileStyle, DIRECTION_ZERO};
+use crate::render::tiles::{Against, PixelGrid, TileCache, TileStyle, DIRECTION_ZERO};
 
 /// Stop lines are drawn as bars this thick (metres) across the lane.
 pub const STOP_LINE_THICKNESS_M: f64 = 1.0;
@@ -181,45 +181,50 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
 }
 
 thread_local! {
-    /// oncoming_lanes' two resampled direction components, kept per thread
-    /// so that a view allocates nothing.
+    /// Where oncoming_lanes resamples the two direction components first
+    /// when it cannot in one pass (no AVX2, a grid no birdview makes), kept
+    /// per thread so that a view allocates nothing.
     static DIRECTION: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// The oncoming_lanes plane: the lane-direction field (x and y components
 /// times coverage, the two layers of one tile style) resampled under every
-/// pixel, then against the ego's heading: max(0, -(direction . forward)).
+/// pixel, then against the ego's heading: max(0, -(direction . forward)),
+/// clamped to 1; on AVX2 in one pass ([`crate::render::tiles::sample_view_against`]).
 /// `net`: of the net direction (Channel::OncomingLanesNet).
 fn oncoming_lanes(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, style: TileStyle, net: bool, plane: &mut [f32]) {
-    let n = plane.len();
-    DIRECTION.with(|xy| {
-        let mut xy = xy.borrow_mut();
-        xy.resize(2 * n, 0.0); // every value is written by the resampling
-        sample_static(spec, frame, input.map, input.tiles, style.lane_direction(net), &mut xy, [Some(0), Some(n)]);
-        // A sample s in [0, 1] is (DIRECTION_ZERO + 127 c) / 255 for the component c.
-        let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
-        let (fx, fy) = (frame.forward.x as f32 * scale, frame.forward.y as f32 * scale);
-        let offset = zero * (frame.forward.x + frame.forward.y) as f32;
-        let (x, y) = xy.split_at(n);
-        for k in 0..n {
-            let along = x[k] * fx + y[k] * fy - offset;
-            plane[k] = (-along).clamp(0.0, 1.0);
-        }
-    });
+    // A sample s in [0, 1] is (DIRECTION_ZERO + 127 c) / 255 for the component c.
+    let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
+    let against = Against {
+        fx: frame.forward.x as f32 * scale,
+        fy: frame.forward.y as f32 * scale,
+        offset: zero * (frame.forward.x + frame.forward.y) as f32,
+    };
+    let style = style.lane_direction(net);
+    let Some(grid) = view_grid(spec, frame, style) else {
+        // An ego no map reaches: the direction is 0 everywhere.
+        plane.fill(against.apply(style.empty_value(), style.empty_value()));
+        return;
+    };
+    DIRECTION.with(|xy| crate::render::tiles::sample_view_against(input.map, input.tiles, style, &grid, plane, &mut xy.borrow_mut(), against));
+}
+
+/// The grid of pixel centres of a view in `style`'s texels (None for an ego
+/// at a position no map reaches, beyond 2^40 texels).
+fn view_grid(spec: &RasterSpec, frame: &EgoFrame, style: TileStyle) -> Option<PixelGrid> {
+    let mpp = spec.meters_per_pixel;
+    // World position of pixel (0, 0)'s centre, and the steps along a row and down a column.
+    let l0 = (frame.ego_col - 0.5) * mpp;
+    let f0 = (frame.ego_row - 0.5) * mpp;
+    let start = frame.center + frame.forward * f0 + frame.left * l0;
+    PixelGrid::new(style, start, frame.left * -mpp, frame.forward * -mpp, spec.width as usize, spec.height as usize)
 }
 
 /// Resamples the map tiles of `style` under every pixel centre: their low
 /// layer into plane `planes[0]`, their high layer into `planes[1]`.
 fn sample_static(spec: &RasterSpec, frame: &EgoFrame, map: &Map, tiles: &TileCache, style: TileStyle, out: &mut [f32], planes: [Option<usize>; 2]) {
-    let mpp = spec.meters_per_pixel;
-    let (w, h) = (spec.width as usize, spec.height as usize);
-    // World position of pixel (0, 0)'s centre, and the steps along a row and down a column.
-    let l0 = (frame.ego_col - 0.5) * mpp;
-    let f0 = (frame.ego_row - 0.5) * mpp;
-    let start = frame.center + frame.forward * f0 + frame.left * l0;
-    match PixelGrid::new(style, start, frame.left * -mpp, frame.forward * -mpp, w, h) {
+    match view_grid(spec, frame, style) {
         Some(grid) => crate::render::tiles::sample_view(map, tiles, style, &grid, out, planes[0], planes[1]),
-        // An ego at a position no map reaches (beyond 2^40 texels): nothing of a map in view.
         None => crate::render::tiles::empty_planes(out, planes, spec.plane_len(), style),
     }
 }

@@ -71,17 +71,17 @@ unsafe fn clear_avx2(data: &mut [f32]) {
 /// Eight pixels of both static layers from one tile of `stride` x `stride`
 /// texels: pixel j's texel coordinates within the tile are lane j of `lu`,
 /// `lv` in 16.16 fixed point, each in [0, stride - 1) (the caller checks the
-/// view's corners, so all pixels between are too). Writes the drivable layer
-/// to `lo_out` and the boundary layer to `hi_out` when given, exactly as
-/// `tiles::texel_pair`'s scalar code does.
+/// view's corners, so all pixels between are too). Returns the low layer
+/// (drivable area) and the high layer (boundaries), exactly as
+/// `tiles::texel_pair`'s scalar code computes them.
 ///
 /// # Safety
 /// The CPU must have AVX2; `texels` must hold stride x stride texels; the
-/// coordinates must be as said; each output must point at 8 writable floats.
+/// coordinates must be as said.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, lu: __m256i, lv: __m256i, lo_out: Option<*mut f32>, hi_out: Option<*mut f32>) {
+pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, lu: __m256i, lv: __m256i) -> (__m256, __m256) {
     let iu = _mm256_srli_epi32::<16>(lu);
     let iv = _mm256_srli_epi32::<16>(lv);
     let idx = _mm256_add_epi32(_mm256_mullo_epi32(iv, stride), iu);
@@ -100,7 +100,7 @@ pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, lu: __m256i, lv:
     // Uniform footprint: the four texels are equal (both rows, both halves).
     let hi16 = _mm256_srli_epi32::<16>(g0);
     let uniform = _mm256_and_si256(_mm256_cmpeq_epi32(g0, g1), _mm256_cmpeq_epi32(_mm256_and_si256(g0, _mm256_set1_epi32(0xFFFF)), hi16));
-    let (lo, hi) = if _mm256_movemask_epi8(uniform) == -1 {
+    if _mm256_movemask_epi8(uniform) == -1 {
         // Every pixel's footprint is uniform (most of a view): no blending.
         (uni_lo, uni_hi)
     } else {
@@ -129,16 +129,23 @@ pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, lu: __m256i, lv:
         }
         let mask = _mm256_castsi256_ps(uniform);
         (_mm256_blendv_ps(blend!(q0l, q1l, q2l, q3l), uni_lo, mask), _mm256_blendv_ps(blend!(q0h, q1h, q2h, q3h), uni_hi, mask))
-    };
-    // SAFETY: the caller's promise of 8 writable floats each.
-    unsafe {
-        if let Some(p) = lo_out {
-            _mm256_storeu_ps(p, lo);
-        }
-        if let Some(p) = hi_out {
-            _mm256_storeu_ps(p, hi);
-        }
     }
+}
+
+/// [`crate::render::tiles::Against::apply`] on eight pixels' two layers:
+/// the same float operations in the same order.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn against8(lo: __m256, hi: __m256, fx: __m256, fy: __m256, offset: __m256) -> __m256 {
+    let along = _mm256_sub_ps(_mm256_add_ps(_mm256_mul_ps(lo, fx), _mm256_mul_ps(hi, fy)), offset);
+    let negated = _mm256_xor_ps(along, _mm256_set1_ps(-0.0));
+    // f32::clamp(0, 1): `x < 0 -> 0` is max(0, x) with 0 first (so -0.0 and NaN
+    // stay), `x > 1 -> 1` is min(1, x) with 1 first.
+    _mm256_min_ps(_mm256_set1_ps(1.0), _mm256_max_ps(_mm256_setzero_ps(), negated))
 }
 
 /// The rows `r0..r1`, columns `c0..c1` of a convex fill into `data` (rows

@@ -568,6 +568,33 @@ pub fn sample_view(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelG
     sample_view_with(map, cache, style, grid, out, lo_at, hi_at, true);
 }
 
+/// What a view reads: nothing of the map, tiles pixel by pixel (a grid too
+/// wide for the style's apron), or one tile's texels in the tile's own
+/// coordinates.
+enum ViewTiles {
+    Nothing,
+    Across,
+    One(Arc<Tile>, PixelGrid),
+}
+
+fn view_tiles(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelGrid) -> ViewTiles {
+    let ext = grid.extent();
+    // The texels the view can read, in metres, against the map's extent.
+    let to_m = |f: i64, extra: i64| ((f >> 16) + extra) as f64 * style.texel;
+    let reads = Aabb { min: Vec2::new(to_m(ext.u_lo, 0), to_m(ext.v_lo, 0)), max: Vec2::new(to_m(ext.u_hi, 2), to_m(ext.v_hi, 2)) };
+    if grid.len == 0 || grid.rows == 0 || !reads.intersects(&map.bounds) {
+        return ViewTiles::Nothing;
+    }
+    let Some((i, j, local)) = one_tile(style, grid, ext) else {
+        return ViewTiles::Across;
+    };
+    let tile = cache.get(map, style, i, j);
+    if tile.texels.is_empty() {
+        return ViewTiles::Nothing;
+    }
+    ViewTiles::One(tile, local)
+}
+
 /// [`sample_view`], on AVX2 only when `allow_simd` (tests compare both).
 #[allow(clippy::too_many_arguments)]
 fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelGrid, out: &mut [f32], lo_at: Option<usize>, hi_at: Option<usize>, allow_simd: bool) {
@@ -575,40 +602,74 @@ fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &Pixel
     for at in [lo_at, hi_at].into_iter().flatten() {
         assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_view output range");
     }
-    let zero = |out: &mut [f32]| empty_planes(out, [lo_at, hi_at], n, style);
-    let ext = grid.extent();
-    // The texels the view can read, in metres, against the map's extent.
-    let to_m = |f: i64, extra: i64| ((f >> 16) + extra) as f64 * style.texel;
-    let reads = Aabb { min: Vec2::new(to_m(ext.u_lo, 0), to_m(ext.v_lo, 0)), max: Vec2::new(to_m(ext.u_hi, 2), to_m(ext.v_hi, 2)) };
-    if n == 0 || !reads.intersects(&map.bounds) {
-        zero(out);
-        return;
-    }
-    let Some((i, j, local)) = one_tile(style, grid, ext) else {
-        sample_across_tiles(map, cache, style, grid, out, lo_at, hi_at);
-        return;
+    let (tile, local) = match view_tiles(map, cache, style, grid) {
+        ViewTiles::Nothing => return empty_planes(out, [lo_at, hi_at], n, style),
+        ViewTiles::Across => return sample_across_tiles(map, cache, style, grid, out, lo_at, hi_at),
+        ViewTiles::One(tile, local) => (tile, local),
     };
-    let tile = cache.get(map, style, i, j);
-    if tile.texels.is_empty() {
-        zero(out);
-        return;
-    }
     let stride = style.stored();
     #[cfg(target_arch = "x86_64")]
     if allow_simd && crate::render::simd::avx2() && grid.len >= 8 {
         // SAFETY: AVX2 is there; every pixel's footprint lies in the tile
-        // (checked above at the grid's corners); the output ranges were checked.
+        // (one_tile checked the grid's corners); the output ranges were checked.
         unsafe {
             match (lo_at, hi_at) {
-                (Some(lo), Some(hi)) => sample_tile_avx2::<true, true>(&tile.texels, stride, &local, out, lo, hi),
-                (Some(lo), None) => sample_tile_avx2::<true, false>(&tile.texels, stride, &local, out, lo, 0),
-                (None, Some(hi)) => sample_tile_avx2::<false, true>(&tile.texels, stride, &local, out, 0, hi),
+                (Some(lo), Some(hi)) => sample_tile_avx2::<true, true, false>(&tile.texels, stride, &local, out, lo, hi, None),
+                (Some(lo), None) => sample_tile_avx2::<true, false, false>(&tile.texels, stride, &local, out, lo, 0, None),
+                (None, Some(hi)) => sample_tile_avx2::<false, true, false>(&tile.texels, stride, &local, out, 0, hi, None),
                 (None, None) => {}
             }
         }
         return;
     }
     sample_tile_scalar(&tile.texels, stride, &local, out, lo_at, hi_at, 0, grid.len);
+}
+
+/// One plane read from both layers of a tile style as a linear form of
+/// them, clamped: clamp(-(lo fx + hi fy - offset), 0, 1) (the
+/// oncoming_lanes plane: the lane direction against the ego's heading).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Against {
+    pub fx: f32,
+    pub fy: f32,
+    pub offset: f32,
+}
+
+impl Against {
+    #[inline]
+    pub fn apply(&self, lo: f32, hi: f32) -> f32 {
+        let along = lo * self.fx + hi * self.fy - self.offset;
+        (-along).clamp(0.0, 1.0)
+    }
+}
+
+/// [`sample_view`] of both layers of `style`, turned pixel by pixel into
+/// one plane by `against`: `plane[r len + k]` = `against.apply(lo, hi)`.
+/// A view in one tile on AVX2 (every birdview there) does it in one pass,
+/// the layers never stored; anything else resamples both layers into
+/// `scratch` first. The values are the same either way, bit for bit.
+pub fn sample_view_against(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelGrid, plane: &mut [f32], scratch: &mut Vec<f32>, against: Against) {
+    sample_view_against_with(map, cache, style, grid, plane, scratch, against, true);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn sample_view_against_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &PixelGrid, plane: &mut [f32], scratch: &mut Vec<f32>, against: Against, allow_simd: bool) {
+    let n = grid.len.checked_mul(grid.rows).expect("sample_view size");
+    assert_eq!(plane.len(), n, "sample_view_against output size");
+    #[cfg(target_arch = "x86_64")]
+    if allow_simd && crate::render::simd::avx2() && grid.len >= 8 {
+        if let ViewTiles::One(tile, local) = view_tiles(map, cache, style, grid) {
+            // SAFETY: as in sample_view_with; the plane holds the n pixels (asserted).
+            unsafe { sample_tile_avx2::<false, false, true>(&tile.texels, style.stored(), &local, plane, 0, 0, Some(against)) };
+            return;
+        }
+    }
+    scratch.resize(2 * n, 0.0); // every value is written by the resampling
+    sample_view_with(map, cache, style, grid, scratch, Some(0), Some(n), allow_simd);
+    let (lo, hi) = scratch.split_at(n);
+    for k in 0..n {
+        plane[k] = against.apply(lo[k], hi[k]);
+    }
 }
 
 /// The tile whose core holds the grid's first texel, and the grid in that
@@ -683,45 +744,68 @@ fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &Pixel
 /// Every row of a tile-local grid through the AVX2 kernel, eight pixels at
 /// a time, the coordinates advancing as vectors; a row's last block ends at
 /// the row's end (moved back over pixels done already: they get the same
-/// values again). `LO`/`HI`: whether the low / high plane is wanted.
+/// values again). `LO`/`HI`: whether the low / high plane is wanted;
+/// `AGAINST`: instead, `against` of the two layers into the plane at `lo`.
 ///
 /// # Safety
 /// AVX2 must be there; `g.len >= 8`; every pixel's footprint lies within
 /// the `stride` x `stride` texels; the planes at `lo`, `hi` (those wanted)
-/// hold `g.len * g.rows` floats within `out`.
+/// hold `g.len * g.rows` floats within `out`; `against` is given when
+/// `AGAINST`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sample_tile_avx2<const LO: bool, const HI: bool>(t: &[u16], stride: usize, g: &PixelGrid, out: &mut [f32], lo: usize, hi: usize) {
+#[allow(clippy::too_many_arguments)]
+unsafe fn sample_tile_avx2<const LO: bool, const HI: bool, const AGAINST: bool>(
+    t: &[u16],
+    stride: usize,
+    g: &PixelGrid,
+    out: &mut [f32],
+    lo: usize,
+    hi: usize,
+    against: Option<Against>,
+) {
     use crate::render::simd;
     use std::arch::x86_64::*;
     let len = g.len;
-    debug_assert!(len >= 8 && t.len() == stride * stride);
+    debug_assert!(len >= 8 && t.len() == stride * stride && AGAINST == against.is_some());
     // Tile-local coordinates are below stride * 65536 < 2^31 (the apron of
     // a 1024-pixel raster is ~2,900 texels): 32-bit lanes hold them.
     // SAFETY (here and below): AVX2 is there (the caller's promise).
     let (lane_du, lane_dv) = unsafe { (simd::lanes(g.du as i32), simd::lanes(g.dv as i32)) };
     let (step_u8, step_v8) = (_mm256_set1_epi32((8 * g.du) as i32), _mm256_set1_epi32((8 * g.dv) as i32));
     let stride_v = _mm256_set1_epi32(stride as i32);
+    let k = against.unwrap_or(Against { fx: 0.0, fy: 0.0, offset: 0.0 });
+    let (fx, fy, offset) = (_mm256_set1_ps(k.fx), _mm256_set1_ps(k.fy), _mm256_set1_ps(k.offset));
     let base = out.as_mut_ptr();
+    // One block's values to its pixels (at pixel index `at` of each plane).
+    // SAFETY of every call: the block's pixels lie in the row, so in the planes.
+    let put = |at: usize, (l, h): (__m256, __m256)| unsafe {
+        if AGAINST {
+            _mm256_storeu_ps(base.wrapping_add(lo + at), simd::against8(l, h, fx, fy, offset));
+        } else {
+            if LO {
+                _mm256_storeu_ps(base.wrapping_add(lo + at), l);
+            }
+            if HI {
+                _mm256_storeu_ps(base.wrapping_add(hi + at), h);
+            }
+        }
+    };
     let tail = (len - 8) as i64; // where a row's last block starts
     for r in 0..g.rows {
         let (u_r, v_r) = (g.u0 + r as i64 * g.du_row, g.v0 + r as i64 * g.dv_row);
         let mut lu = _mm256_add_epi32(_mm256_set1_epi32(u_r as i32), lane_du);
         let mut lv = _mm256_add_epi32(_mm256_set1_epi32(v_r as i32), lane_dv);
-        let (mut lo_p, mut hi_p) = (base.wrapping_add(lo + r * len), base.wrapping_add(hi + r * len));
         // SAFETY of every block: its pixels lie in the row and in the tile.
-        for _ in 0..len / 8 {
-            unsafe { simd::bilinear8(t, stride_v, lu, lv, LO.then_some(lo_p), HI.then_some(hi_p)) };
+        for b in 0..len / 8 {
+            put(r * len + 8 * b, unsafe { simd::bilinear8(t, stride_v, lu, lv) });
             lu = _mm256_add_epi32(lu, step_u8);
             lv = _mm256_add_epi32(lv, step_v8);
-            lo_p = lo_p.wrapping_add(8);
-            hi_p = hi_p.wrapping_add(8);
         }
         if !len.is_multiple_of(8) {
             let lu = _mm256_add_epi32(_mm256_set1_epi32((u_r + tail * g.du) as i32), lane_du);
             let lv = _mm256_add_epi32(_mm256_set1_epi32((v_r + tail * g.dv) as i32), lane_dv);
-            let at = r * len + len - 8;
-            unsafe { simd::bilinear8(t, stride_v, lu, lv, LO.then_some(base.wrapping_add(lo + at)), HI.then_some(base.wrapping_add(hi + at))) };
+            put(r * len + len - 8, unsafe { simd::bilinear8(t, stride_v, lu, lv) });
         }
     }
 }
@@ -817,6 +901,49 @@ mod tests {
         sample_view(&map, &cache, style, &grid, &mut out, Some(0), Some(4096));
         let mixed = out.iter().filter(|v| **v > 0.0 && **v < 1.0).count();
         assert!(mixed > 200 && out[..4096].iter().any(|v| *v == 1.0) && out[4096..].iter().any(|v| *v > 0.5), "{mixed}");
+    }
+
+    /// The oncoming_lanes plane in one pass (AVX2) is the two direction
+    /// layers resampled, then turned against a heading (the scalar path),
+    /// bit for bit: straight and curved lanes crossing and overlapping, both
+    /// direction styles, headings all round, birdview grids and others.
+    #[test]
+    fn against_in_one_pass_equals_the_layers_then_against() {
+        use crate::map::Lane;
+        let mut parts = MapParts::default();
+        let mut rng = Lcg(23);
+        parts.drivable.push(vec![Vec2::new(-40.0, -40.0), Vec2::new(160.0, -40.0), Vec2::new(160.0, 160.0), Vec2::new(-40.0, 160.0)]);
+        for k in 0..16 {
+            let (c, a) = (Vec2::new(rng.next() * 120.0, rng.next() * 120.0), rng.next() * 6.3);
+            let bend = (rng.next() - 0.5) * 0.8;
+            let centre: Vec<Vec2> = (0..12).map(|s| c + Vec2::from_angle(a + bend * s as f64 / 11.0) * (s as f64 * 8.0 - 44.0)).collect();
+            parts.lanes.push(Lane { id: format!("l{k}"), centre, width: 3.0 + rng.next() * 2.0, speed_limit: None, successors: vec![], left: None, right: None });
+        }
+        let map = Map::new(parts, "lanes", &LoadOptions::default()).unwrap();
+        let cache = TileCache::default();
+        let base = TileStyle { texel: 0.3, line_width: 0.6, layers: TileLayers::Map, apron: 600 };
+        let (mut checked, mut nonzero) = (0, 0);
+        for case in 0..200 {
+            let style = base.lane_direction(case % 2 == 1);
+            let centre = Vec2::new(rng.next() * 140.0 - 10.0, rng.next() * 140.0 - 10.0);
+            let a = rng.next() * std::f64::consts::TAU;
+            let mpp = if case % 3 == 0 { 0.6 } else { 0.05 + rng.next() * 1.2 };
+            let (len, rows) = [(64, 64), (13, 5), (8, 3), (100, 7)][case % 4];
+            let (step, step_row) = (Vec2::from_angle(a) * mpp, Vec2::from_angle(a).perp() * mpp);
+            let start = centre - step * (len as f64 / 2.0) - step_row * (rows as f64 / 2.0);
+            let grid = PixelGrid::new(style, start, step, step_row, len, rows).unwrap();
+            let h = rng.next() * std::f64::consts::TAU;
+            let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
+            let against = Against { fx: h.cos() as f32 * scale, fy: h.sin() as f32 * scale, offset: zero * (h.cos() + h.sin()) as f32 };
+            let n = len * rows;
+            let (mut fast, mut slow, mut scratch) = (vec![-1.0f32; n], vec![-1.0f32; n], Vec::new());
+            sample_view_against_with(&map, &cache, style, &grid, &mut fast, &mut scratch, against, true);
+            sample_view_against_with(&map, &cache, style, &grid, &mut slow, &mut scratch, against, false);
+            assert!(fast.iter().zip(&slow).all(|(x, y)| x.to_bits() == y.to_bits()), "case {case} ({len}x{rows}, {mpp} m)");
+            nonzero += fast.iter().filter(|v| **v > 0.0).count();
+            checked += 1;
+        }
+        assert!(checked == 200 && nonzero > 20_000, "{nonzero} pixels against their heading");
     }
 
     /// The apron `for_birdview` gives holds its raster's view at any
