@@ -47,7 +47,7 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
                "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max", "rest_weight",
-               "unexplained_stop_weight")
+               "unexplained_stop_weight", "yield_lines")
 
 
 def parse(argv=None):
@@ -101,6 +101,9 @@ def parse(argv=None):
     p.add_argument("--lane-centres", type=int, choices=[0, 1], default=None,
                    help="add the lane_centres birdview plane (every lane's centre line, junction connectors included); "
                         "a checkpoint trained without it, resumed with it, gets conv1 widened by a zero-weight input plane")
+    p.add_argument("--yield-lines", type=int, choices=[0, 1], default=None,
+                   help="add the yield_lines birdview plane (give-way lines where a lane enters a junction without the "
+                        "right of way: SUMO nets' minor links); widens a checkpoint trained without it as --lane-centres does")
     p.add_argument("--oncoming-lanes", type=int, choices=[0, 1, 2], default=None,
                    help="add the oncoming_lanes birdview plane (the area of every lane running against the ego; 1: "
                         "where lanes overlap the last drawn shows, 2: their net direction, oncoming_lanes_net); "
@@ -325,7 +328,7 @@ def main(argv=None):
         recipe = {k: (v if v is not None else DEFAULTS.get(k)) for k, v in given.items()}
     recipe["bf16"] = int(recipe.get("bf16") or 0)
     # the extra planes, in the order they were added to the line (a run adds planes, never drops them)
-    want_extra = tuple(name for name in ("lane_centres", "oncoming_lanes") if recipe.get(name))
+    want_extra = tuple(name for name in ("lane_centres", "oncoming_lanes", "yield_lines") if recipe.get(name))
     want_extra = tuple(ONCOMING_PLANES[int(recipe["oncoming_lanes"])] if name == "oncoming_lanes" else name for name in want_extra)
     if resumed and "oncoming_lanes" in mcfg.extra_channels and "oncoming_lanes_net" in want_extra:
         # the net plane replaces the last-drawn one in place: same input of conv1, same weights

@@ -109,7 +109,7 @@ ENV_ID = "citra/WaypointSuite-v0"
 TRAFFIC_DRIVERS = ("model", "rules")   # who drives the other cars
 
 # What the birdview planes show (every channel the runtime draws: the
-# standard raster's nine, then lane_centres, oncoming_lanes and oncoming_lanes_net; a model's raster lists its own
+# standard raster's nine, then lane_centres, oncoming_lanes, oncoming_lanes_net and yield_lines; a model's raster lists its own
 # in model.info.raster.channels, in plane order).
 CHANNELS = {
     "drivable_area": "1 where the road is drivable",
@@ -124,6 +124,8 @@ CHANNELS = {
     "lane_centres": "every lane's centre line, junction connectors included (not in the standard raster)",
     "oncoming_lanes": "the area of every lane running against the ego, by how much (not in the standard raster)",
     "oncoming_lanes_net": "oncoming_lanes of the lanes' net direction where they overlap (not in the standard raster)",
+    "yield_lines": "give-way lines where a lane enters a junction without the right of way, by the share of its links "
+                   "that yield (SUMO nets only; not in the standard raster)",
 }
 
 SNAPSHOT_KEEP_BEYOND = 100.0   # m: TorchDriveEnv keeps snapshot agents this far from the ego

@@ -69,7 +69,8 @@ def test_standard_raster_is_what_render_only_scenes_and_the_default_model_use(c,
     assert c["standard_raster"] == {"width": r.width, "height": r.height, "meters_per_pixel": r.meters_per_pixel,
                                     "ego_col": r.ego_col, "ego_row": r.ego_row, "channels": list(r.channels)}
     # "channels" lists every plane the renderer draws, the standard ones first
-    assert c["channels"][:len(r.channels)] == list(r.channels) and c["channels"][len(r.channels):] == ["lane_centres", "oncoming_lanes", "oncoming_lanes_net"]
+    assert c["channels"][:len(r.channels)] == list(r.channels) and c["channels"][len(r.channels):] == ["lane_centres", "oncoming_lanes", "oncoming_lanes_net",
+                                                                                                  "yield_lines"]
     # the shipped model sees the standard raster and, beyond it, the lanes running against the ego
     assert citra.Model.default().info.raster == dataclasses.replace(r, channels=r.channels + ("oncoming_lanes",))
     with citra.Scene(junction) as sc:

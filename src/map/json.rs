@@ -216,6 +216,7 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         light_ids: file.lights,
         stop_lines,
         programs,
+        yield_lines: Vec::new(),
     })
 }
 

@@ -153,6 +153,7 @@ impl Map {
             stop_lines: self.stop_lines.clone(),
             programs,
             lanes: self.lanes.clone(),
+            yield_lines: self.yield_lines.clone(),
         };
         // Already in the right-handed frame: no mirror again.
         Map::new(parts, source, &LoadOptions::default())

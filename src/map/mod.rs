@@ -74,6 +74,21 @@ pub struct StopLine {
     pub light: usize,
 }
 
+/// A give-way line: where a lane enters a junction without the right of way
+/// and no light governs it (SUMO connection states m, =, s, w: it yields to
+/// the junction's priority roads, to the right, or stops). Drawn in the
+/// birdview's yield_lines plane at `share`, the share of the lane's links
+/// on that yield (1: whichever way a car goes on from the lane).
+#[derive(Debug, Clone, PartialEq)]
+pub struct YieldLine {
+    pub a: Vec2,
+    pub b: Vec2,
+    /// Unit travel direction through the line.
+    pub direction: Vec2,
+    /// In (0, 1].
+    pub share: f32,
+}
+
 /// One phase of a light program: how long, and every light's state in it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LightPhase {
@@ -123,6 +138,8 @@ pub struct MapParts {
     pub programs: Vec<LightProgram>,
     /// Lanes to drive along (may be empty: geometry from a host has none).
     pub lanes: Vec<Lane>,
+    /// Give-way lines (SUMO nets; empty for the other formats).
+    pub yield_lines: Vec<YieldLine>,
 }
 
 /// Options every loader takes.
@@ -157,6 +174,7 @@ pub struct Map {
     pub programs: Vec<LightProgram>,
     /// Lanes; successor and neighbour indices point into this list.
     pub lanes: Vec<Lane>,
+    pub yield_lines: Vec<YieldLine>,
     pub bounds: Aabb,
     lane_graph: LaneGraph,
     /// Per light, the indices of its stop lines.
@@ -168,6 +186,7 @@ pub struct Map {
     drivable_boxes: Vec<Aabb>,
     boundary_index: GridIndex,
     stop_line_index: GridIndex,
+    yield_line_index: GridIndex,
     /// Lane centre lines cut into pieces of at most CENTRE_CHUNK segments
     /// (lane, first point, last point; a piece shares its last point with
     /// the next), and their index: a tile draws the pieces near it, so no
@@ -306,6 +325,14 @@ impl Map {
                 return Err(err(format!("stop line {i} refers to light {} of {}", s.light, parts.light_ids.len())));
             }
         }
+        for (i, y) in parts.yield_lines.iter().enumerate() {
+            if !(y.a.is_finite() && y.b.is_finite() && y.direction.is_finite()) {
+                return Err(err(format!("yield line {i} has a non-finite coordinate")));
+            }
+            if !(y.share > 0.0 && y.share <= 1.0) {
+                return Err(err(format!("yield line {i} has share {}, not in (0, 1]", y.share)));
+            }
+        }
         let mut seen = std::collections::HashSet::new();
         for id in &parts.light_ids {
             if !seen.insert(id.as_str()) {
@@ -352,6 +379,10 @@ impl Map {
             bounds.include(s.a);
             bounds.include(s.b);
         }
+        for y in &parts.yield_lines {
+            bounds.include(y.a);
+            bounds.include(y.b);
+        }
         for p in parts.lanes.iter().flat_map(|l| l.centre.iter()) {
             bounds.include(*p);
         }
@@ -364,6 +395,7 @@ impl Map {
         let drivable_boxes = parts.drivable.iter().map(|p| Aabb::of_points(p).expanded(BOX_SLACK)).collect();
         let boundary_index = GridIndex::build(INDEX_CELL, parts.boundaries.iter().map(|b| Aabb::of_points(&b.points)));
         let stop_line_index = GridIndex::build(INDEX_CELL, parts.stop_lines.iter().map(|s| Aabb::of_points(&[s.a, s.b])));
+        let yield_line_index = GridIndex::build(INDEX_CELL, parts.yield_lines.iter().map(|y| Aabb::of_points(&[y.a, y.b])));
         let mut centre_chunks = Vec::new();
         for (l, lane) in parts.lanes.iter().enumerate() {
             let last = lane.centre.len().saturating_sub(1);
@@ -390,6 +422,7 @@ impl Map {
             stop_lines: parts.stop_lines,
             programs: parts.programs,
             lanes: parts.lanes,
+            yield_lines: parts.yield_lines,
             bounds,
             lane_graph,
             light_stop_lines,
@@ -398,6 +431,7 @@ impl Map {
             drivable_boxes,
             boundary_index,
             stop_line_index,
+            yield_line_index,
             centre_chunks,
             centre_index,
         })
@@ -555,6 +589,11 @@ impl Map {
     pub fn stop_lines_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a StopLine> + 'a {
         self.stop_line_index.query(area).map(move |i| &self.stop_lines[i])
     }
+
+    /// Give-way lines that may touch `area`.
+    pub fn yield_lines_near<'a>(&'a self, area: &Aabb) -> impl Iterator<Item = &'a YieldLine> + 'a {
+        self.yield_line_index.query(area).map(move |i| &self.yield_lines[i])
+    }
 }
 
 fn mirror_y(parts: &mut MapParts) {
@@ -565,6 +604,11 @@ fn mirror_y(parts: &mut MapParts) {
         m(&mut s.a);
         m(&mut s.b);
         m(&mut s.direction);
+    }
+    for y in &mut parts.yield_lines {
+        m(&mut y.a);
+        m(&mut y.b);
+        m(&mut y.direction);
     }
     // A mirror turns left of travel into right (loaders judge sides in the
     // source's frame).

@@ -36,6 +36,12 @@
 //!   perpendicular to its last segment, one lane width long, centred on its
 //!   last point, direction along the last segment. Connections from
 //!   left-out lanes (bike lanes, crossings) make no light.
+//! - Give-way lines: a normal lane whose `<connection>`s without `tl` include
+//!   some with `state` m (minor), = (right before left), s (stop) or w
+//!   (all-way stop) gets a yield line where a light's stop line would be,
+//!   valued by the share of its links that yield (a lane whose straight link
+//!   is major and left turn minor: 0.5). Links from internal lanes (waiting
+//!   points inside a junction) are not counted.
 //! - Programs: the first `<tlLogic>` of each id (the first programID in the
 //!   file). Its lights are `"{id}:{i}"` for every index i that is a light,
 //!   in index order; state characters r, s -> Red; y, u -> Yellow; G, g ->
@@ -49,7 +55,7 @@ use std::path::Path;
 
 use super::load_util::{format_error, parse_f64, parse_shape, parse_xml, read_map_file, required_attr};
 use super::sumo_lanes::{EdgeLane, SumoLanes};
-use super::{BoundaryKind, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine};
+use super::{BoundaryKind, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine, YieldLine};
 use crate::error::Result;
 use crate::geometry::Vec2;
 
@@ -79,10 +85,13 @@ pub fn parse_str(text: &str, source: &str, opts: &LoadOptions) -> Result<Map> {
         net.junction(el)?;
     }
     let mut lights = Lights::default();
+    let mut yields = Yields::default();
     for el in children().filter(|c| c.has_tag_name("connection")) {
         net.connection(el, &mut lights)?;
         net.link(el);
+        yields.count(el);
     }
+    net.yield_lines(&yields);
     let mut seen_programs = HashSet::new();
     for el in children().filter(|c| c.has_tag_name("tlLogic")) {
         let id = required_attr(el, "id", source, "a <tlLogic>")?;
@@ -155,6 +164,34 @@ struct Lights {
     ids: Vec<String>,
     index: HashMap<String, usize>,
     stops: HashSet<(String, usize)>,
+}
+
+/// Per normal lane with links no light governs (first appearance first):
+/// how many of them yield, of how many.
+#[derive(Default)]
+struct Yields {
+    lanes: Vec<(String, u32, u32)>,
+    index: HashMap<String, usize>,
+}
+
+impl Yields {
+    /// Counts a `<connection>` from a normal lane without `tl`: its `state`
+    /// m (minor), = (equal: right before left), s (stop) or w (all-way stop)
+    /// yields; M (major) and the rest do not.
+    fn count(&mut self, el: roxmltree::Node) {
+        let (Some(from), Some(lane), Some(state)) = (el.attribute("from"), el.attribute("fromLane"), el.attribute("state")) else { return };
+        if from.starts_with(':') || el.attribute("tl").is_some() {
+            return;
+        }
+        let id = format!("{from}_{}", lane.trim());
+        let k = *self.index.entry(id.clone()).or_insert_with(|| {
+            self.lanes.push((id, 0, 0));
+            self.lanes.len() - 1
+        });
+        let entry = &mut self.lanes[k];
+        entry.1 += u32::from(matches!(state.trim(), "m" | "=" | "s" | "w"));
+        entry.2 += 1;
+    }
 }
 
 /// One parsed lane: its id, index within the edge, centre line (consecutive
@@ -329,6 +366,20 @@ impl Net<'_> {
             self.parts.stop_lines.push(stop);
         }
         Ok(())
+    }
+
+    /// A give-way line across the end of every kept lane some of whose links
+    /// yield (placed like a light's stop line), valued by their share.
+    fn yield_lines(&mut self, yields: &Yields) {
+        for (id, yielding, links) in &yields.lanes {
+            let Some(lane) = self.lanes.get(id) else { continue };
+            if *yielding == 0 || !lane.kept {
+                continue;
+            }
+            let across = lane.direction.perp() * (lane.width / 2.0);
+            let share = *yielding as f32 / *links as f32;
+            self.parts.yield_lines.push(YieldLine { a: lane.end - across, b: lane.end + across, direction: lane.direction, share });
+        }
     }
 
     fn program(&mut self, el: roxmltree::Node, id: &str, lights: &Lights) -> Result<()> {
@@ -612,5 +663,50 @@ mod tests {
         assert!(parse_str(&uncontrolled, "ok", &opts).unwrap().light_ids.is_empty());
         let bad_link = format!("{one_lane}<connection from='e' fromLane='0' tl='t' linkIndex='-2'/></net>");
         assert!(bad(&bad_link).contains("linkIndex '-2'"));
+    }
+
+    #[test]
+    fn minor_links_make_yield_lines_at_their_lanes_end_valued_by_their_share() {
+        // A minor road (m) with two lanes: lane 0 turns (minor) or goes
+        // straight (major), lane 1 only turns (minor); a major road (M); a
+        // right-before-left approach (=); a light-controlled lane (tl) and a
+        // link from an internal lane (waiting inside the junction): no line.
+        let net = "<net>\
+            <edge id='minor'><lane id='minor_0' shape='0,-20 0,-5' width='3'/><lane id='minor_1' shape='3,-20 3,-5' width='3'/></edge>\
+            <edge id='major'><lane id='major_0' shape='-20,0 -5,0'/></edge>\
+            <edge id='equal'><lane id='equal_0' shape='20,0 5,0'/></edge>\
+            <edge id='lit'><lane id='lit_0' shape='0,20 0,5'/></edge>\
+            <edge id=':J_0' function='internal'><lane id=':J_0_0' shape='0,-5 0,0'/></edge>\
+            <connection from='minor' to='out' fromLane='0' toLane='0' state='M'/>\
+            <connection from='minor' to='out2' fromLane='0' toLane='0' state='m'/>\
+            <connection from='minor' to='out2' fromLane='1' toLane='0' state='m'/>\
+            <connection from='major' to='out' fromLane='0' toLane='0' state='M'/>\
+            <connection from='equal' to='out' fromLane='0' toLane='0' state='='/>\
+            <connection from='lit' to='out' fromLane='0' toLane='0' tl='t' linkIndex='0' state='o'/>\
+            <connection from=':J_0' to='out' fromLane='0' toLane='0' state='m'/>\
+            </net>";
+        let map = parse_str(net, "yields", &LoadOptions::default()).unwrap();
+        let line = |x: f64, y: f64| map.yield_lines.iter().find(|l| ((l.a + l.b) * 0.5 - Vec2::new(x, y)).norm() < 1e-9);
+        assert_eq!(map.yield_lines.len(), 3, "{:?}", map.yield_lines);
+        let half = line(0.0, -5.0).expect("minor_0's end");
+        assert_eq!(half.share, 0.5);
+        assert!((half.direction - Vec2::new(0.0, 1.0)).norm() < 1e-12 && ((half.b - half.a).norm() - 3.0).abs() < 1e-12);
+        assert_eq!(line(3.0, -5.0).expect("minor_1's end").share, 1.0);
+        assert_eq!(line(5.0, 0.0).expect("equal_0's end").share, 1.0);
+        assert!(line(-5.0, 0.0).is_none() && line(0.0, 5.0).is_none());
+        // They render: the plane shows the line in front of an ego on the minor road.
+        use crate::render::{render_birdview, tiles::TileCache, BirdviewInput, Channel, RasterSpec};
+        let names: Vec<String> = vec!["yield_lines".into()];
+        let spec = RasterSpec::new(64, 64, 0.6, 32.0, 44.0, &names).unwrap();
+        let mut out = vec![0.0f32; spec.len()];
+        let ego = crate::geometry::OrientedBox { center: Vec2::new(3.0, -12.0), heading: std::f64::consts::FRAC_PI_2, length: 4.5, width: 2.0 };
+        let tiles = TileCache::default();
+        let input = BirdviewInput { map: &map, tiles: &tiles, ego, others: &[], waypoint: None, waypoint_radius: 2.0, light_states: &[] };
+        render_birdview(&spec, &input, &mut out);
+        // 7 m ahead (row 44 - 11.7): minor_1's line (1.0) under the ego, minor_0's (0.5) 3 m (5 columns) to its left.
+        assert!(out[32 * 64 + 32] > 0.9, "{}", out[32 * 64 + 32]);
+        assert!((out[32 * 64 + 27] - 0.5).abs() < 0.05, "{}", out[32 * 64 + 27]);
+        assert!(out.iter().filter(|v| **v > 0.0).count() < 400, "only the lines are drawn");
+        assert_eq!(spec.channels, vec![Channel::YieldLines]);
     }
 }

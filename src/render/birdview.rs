@@ -165,6 +165,16 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
             plane!(k).fill_convex(&frame.quad([s.a - across, s.b - across, s.b + across, s.a + across]), 1.0);
         }
     }
+    if let Some(k) = index_of(Channel::YieldLines) {
+        for y in input.map.yield_lines_near(&view) {
+            let reach = 0.5 * ((y.b - y.a).norm() + STOP_LINE_THICKNESS_M) * frame.inv_mpp + 1.0;
+            if !frame.touches_image((y.a + y.b) * 0.5, reach, w, h) {
+                continue;
+            }
+            let across = (y.b - y.a).normalized().perp() * (STOP_LINE_THICKNESS_M * 0.5);
+            plane!(k).fill_convex(&frame.quad([y.a - across, y.b - across, y.b + across, y.a + across]), y.share);
+        }
+    }
     let style = TileStyle::for_birdview(spec);
     if static_planes.iter().any(|p| p.is_some()) {
         sample_static(spec, &frame, input.map, input.tiles, style, out, static_planes);

@@ -46,6 +46,13 @@ pub enum Channel {
     /// shown against it because an opposite one was drawn over it, and
     /// opposite lanes that overlap cancel. Not in the standard raster.
     OncomingLanesNet,
+    /// Give-way lines (the map's [`crate::map::YieldLine`]s: where a lane
+    /// enters a junction without the right of way and no light governs
+    /// it), as thick as stop lines, valued by the share of the lane's
+    /// links that yield. Nothing else in a birdview tells a priority road
+    /// from a minor one. Only SUMO nets give them; other maps draw an
+    /// empty plane. Not in the standard raster.
+    YieldLines,
 }
 
 impl Channel {
@@ -64,8 +71,8 @@ impl Channel {
     ];
 
     /// Every channel the renderer draws: the standard ones, then the others.
-    pub const KNOWN: [Channel; 12] = {
-        let mut all = [Channel::LaneCentres; 12];
+    pub const KNOWN: [Channel; 13] = {
+        let mut all = [Channel::LaneCentres; 13];
         let mut i = 0;
         while i < Channel::STANDARD.len() {
             all[i] = Channel::STANDARD[i];
@@ -73,6 +80,7 @@ impl Channel {
         }
         all[i + 1] = Channel::OncomingLanes;
         all[i + 2] = Channel::OncomingLanesNet;
+        all[i + 3] = Channel::YieldLines;
         all
     };
 
@@ -91,6 +99,7 @@ impl Channel {
             Channel::LaneCentres => "lane_centres",
             Channel::OncomingLanes => "oncoming_lanes",
             Channel::OncomingLanesNet => "oncoming_lanes_net",
+            Channel::YieldLines => "yield_lines",
         }
     }
 
@@ -197,12 +206,12 @@ mod tests {
         for c in Channel::KNOWN {
             let standard = match c {
                 Channel::DrivableArea | Channel::LaneBoundaries | Channel::OtherAgents | Channel::AgentFronts | Channel::Ego | Channel::Waypoint | Channel::LightRed | Channel::LightYellow | Channel::LightGreen => true,
-                Channel::LaneCentres | Channel::OncomingLanes | Channel::OncomingLanesNet => false,
+                Channel::LaneCentres | Channel::OncomingLanes | Channel::OncomingLanesNet | Channel::YieldLines => false,
             };
             assert_eq!(Channel::STANDARD.contains(&c), standard, "{c:?}");
         }
         assert_eq!(Channel::KNOWN[..Channel::STANDARD.len()], Channel::STANDARD);
-        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 3);
+        assert_eq!(Channel::KNOWN.len(), Channel::STANDARD.len() + 4);
     }
 
     #[test]
