@@ -202,6 +202,33 @@ def test_a_run_resumed_with_lane_centres_widens_trains_and_exports_the_plane(tmp
         main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0", "--lane-centres", "0"])
 
 
+def test_yield_lines_widen_a_run_after_its_planes_and_the_library_runs_the_export(tmp_path):
+    """--yield-lines 1 on a checkpoint that sees the oncoming_lanes plane:
+    conv1 is widened by a zero-weight plane after it (the model computes what
+    it did), the export lists yield_lines last, the library renders it and
+    steps a car with it; the plane cannot be dropped again."""
+    torch = pytest.importorskip("torch")
+    from citra_train.train import main
+    run = tmp_path / "run"
+    main(["--quick", "--run-dir", str(run), "--steps", "4", "--eval-segments", "0", "--no-export", "--oncoming-lanes", "1"])
+    s = main(["--quick", "--run-dir", str(run), "--steps", "6", "--eval-segments", "0", "--yield-lines", "1"])
+    assert s["steps"] == 6 and s["onnx_max_abs_err"] < 1e-4
+    ck = torch.load(run / "ckpt.pt", weights_only=False)
+    assert ck["model_cfg"]["extra_channels"] == ["oncoming_lanes", "yield_lines"]
+    assert ck["model"]["conv1.weight"].shape[1] == 11
+    spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
+    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + ["oncoming_lanes", "yield_lines"]
+    from citra_eval import capi
+    lib = capi.Citra()
+    sc = capi.Scene(lib.load_model(run / "control_itra.onnx"), lib.load_map(ROOT / "tests/fixtures/maps/tiny.net.xml"), seed=1)
+    aid = sc.add_agent((4.5, 2.0, 1.4), (0.0, 0.0, 0.0, 3.0), 0)
+    for _ in range(5):
+        sc.step()
+    assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
+    with pytest.raises(SystemExit, match="add planes, not drop them"):
+        main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--yield-lines", "0"])
+
+
 def test_a_run_on_the_oncoming_lanes_plane_resumed_on_the_net_one_swaps_it_in_place(tmp_path):
     """--oncoming-lanes 2 on a checkpoint trained with --oncoming-lanes 1:
     conv1 keeps its width and its weights for the plane, which is now
