@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::load_util::{format_error, read_map_file};
-use super::{BoundaryKind, Lane, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine};
+use super::{BoundaryKind, Lane, LaneBoundary, LightPhase, LightProgram, LightState, LoadOptions, Map, MapParts, StopLine, YieldLine};
 use crate::error::Result;
 use crate::geometry::Vec2;
 
@@ -38,6 +38,24 @@ struct File {
     /// Left out when empty, so that a map without lanes is written as before.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     lanes: Vec<JsonLane>,
+    /// Left out when empty, as lanes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    yield_lines: Vec<Yield>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Yield {
+    a: Point,
+    b: Point,
+    direction: Point,
+    /// The share of the lane's links that yield, in (0, 1]; 1 when left out.
+    #[serde(default = "one")]
+    share: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 #[derive(Serialize, Deserialize)]
@@ -162,6 +180,7 @@ pub fn to_string(map: &Map) -> String {
                 }
             })
             .collect(),
+        yield_lines: map.yield_lines.iter().map(|y| Yield { a: pt(&y.a), b: pt(&y.b), direction: pt(&y.direction), share: y.share }).collect(),
     };
     // Serialising plain structs of numbers and strings cannot fail.
     serde_json::to_string(&file).unwrap_or_default()
@@ -203,6 +222,15 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         let direction = if (direction.norm() - 1.0).abs() <= 4.0 * f64::EPSILON { direction } else { direction.normalized() };
         stop_lines.push(StopLine { a: v(s.a), b: v(s.b), direction, light });
     }
+    let mut yield_lines = Vec::with_capacity(file.yield_lines.len());
+    for (i, y) in file.yield_lines.iter().enumerate() {
+        let direction = v(y.direction);
+        if !(direction.is_finite() && direction.norm() > 0.0) {
+            return Err(format_error(source, format!("yield line {i}: direction must be finite and non-zero, not {:?}", y.direction)));
+        }
+        let direction = if (direction.norm() - 1.0).abs() <= 4.0 * f64::EPSILON { direction } else { direction.normalized() };
+        yield_lines.push(YieldLine { a: v(y.a), b: v(y.b), direction, share: y.share });
+    }
     let programs = file.programs.iter().map(|p| p.to_program(&light)).collect::<Result<Vec<_>>>()?;
     let lanes = lanes_to_parts(&file.lanes, source)?;
     Ok(MapParts {
@@ -216,7 +244,7 @@ fn to_parts(file: File, source: &str) -> Result<MapParts> {
         light_ids: file.lights,
         stop_lines,
         programs,
-        yield_lines: Vec::new(),
+        yield_lines,
     })
 }
 
@@ -293,6 +321,7 @@ mod tests {
             assert!(close(&x.a, &y.a) && close(&x.b, &y.b) && close(&x.direction, &y.direction) && x.light == y.light);
         }
         assert_eq!(a.programs, b.programs);
+        assert_eq!(a.yield_lines, b.yield_lines);
     }
 
     #[test]
@@ -302,7 +331,16 @@ mod tests {
             super::super::sumo::load_file(&fixture("tiny.net.xml"), &opts).unwrap(),
             super::super::lanelet2::load_file(&fixture("tiny.osm"), &LoadOptions { left_handed: true, ..opts }).unwrap(),
             load_file(&fixture("tiny.json"), &opts).unwrap(),
+            // a minor road into a major one: a yield line (tiny.net.xml's minor links are inside its junction)
+            super::super::sumo::parse_str(
+                "<net><edge id='m'><lane id='m_0' shape='0,-20 0,-5'/></edge><edge id='M'><lane id='M_0' shape='-20,0 -5,0'/></edge>\
+                 <connection from='m' to='o' fromLane='0' toLane='0' state='m'/><connection from='M' to='o' fromLane='0' toLane='0' state='M'/></net>",
+                "minor.net.xml",
+                &opts,
+            )
+            .unwrap(),
         ];
+        assert_eq!(maps[3].yield_lines.len(), 1);
         for map in &maps {
             let text = to_string(map);
             let back = parse_str(&text, "saved.json", &opts).unwrap_or_else(|e| panic!("{}", e.message));
