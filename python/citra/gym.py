@@ -125,7 +125,7 @@ CHANNELS = {
     "oncoming_lanes": "the area of every lane running against the ego, by how much (not in the standard raster)",
     "oncoming_lanes_net": "oncoming_lanes of the lanes' net direction where they overlap (not in the standard raster)",
     "yield_lines": "give-way lines where a lane enters a junction without the right of way, by the share of its links "
-                   "that yield (SUMO nets only; not in the standard raster)",
+                   "that yield (not in the standard raster)",
 }
 
 SNAPSHOT_KEEP_BEYOND = 100.0   # m: TorchDriveEnv keeps snapshot agents this far from the ego

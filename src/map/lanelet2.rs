@@ -38,6 +38,10 @@
 //!   line, of the lanelet (among those listing the element as a
 //!   `regulatory_element` member) whose end is nearest; without such a
 //!   lanelet, the left normal of the line. Lanelet2 has no light programs.
+//! - Give-way lines: relations `type=regulatory_element`,
+//!   `subtype=right_of_way` give a yield line (share 1) across the end of
+//!   each drivable lanelet of role `yield` (its aligned bounds' last points;
+//!   a `ref_line` is not read), direction as for stop lines.
 //! - Elements with `action="delete"` (JOSM) are skipped; a duplicate id keeps
 //!   the first element, as lanelet2's reader does.
 
@@ -47,7 +51,7 @@ use std::path::Path;
 use super::load_util::{format_error, parse_f64, parse_xml, read_map_file, required_attr};
 use super::lanelet2_lanes::{self, LaneletShape};
 use super::projection::{Origin, UtmProjector};
-use super::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
+use super::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine, YieldLine};
 use crate::error::Result;
 use crate::geometry::{distance_to_segment, Vec2};
 
@@ -222,6 +226,17 @@ impl Osm {
                     }
                     let direction = stop_direction(a, b, &users, opts.left_handed);
                     parts.stop_lines.push(StopLine { a, b, direction, light });
+                }
+            } else if rel.tag("type") == Some("regulatory_element") && rel.tag("subtype") == Some("right_of_way") {
+                // A give-way line across the end of every drivable `yield` lanelet.
+                for m in rel.members.iter().filter(|m| m.role == "yield" && m.kind == MemberKind::Relation) {
+                    let Some(ll) = lanelets.iter().find(|l| l.id == m.id && l.drivable) else { continue };
+                    let (Some(&a), Some(&b)) = (ll.left.last(), ll.right.last()) else { continue };
+                    if (b - a).norm() == 0.0 {
+                        continue;
+                    }
+                    let direction = stop_direction(a, b, &[ll], opts.left_handed);
+                    parts.yield_lines.push(YieldLine { a, b, direction, share: 1.0 });
                 }
             }
         }
@@ -639,6 +654,43 @@ mod tests {
         assert_eq!(count(&map, BoundaryKind::Dashed), 1);
         assert_eq!(count(&map, BoundaryKind::RoadEdge), 2);
         assert_eq!(count(&map, BoundaryKind::Virtual), 2);
+    }
+
+    #[test]
+    fn right_of_way_gives_yield_lines_at_the_end_of_yield_lanelets() {
+        let node = |id: i64, x: f64, y: f64| format!("<node id='{id}'><tag k='local_x' v='{x}'/><tag k='local_y' v='{y}'/></node>");
+        let way = |id: i64, a: i64, b: i64| format!("<way id='{id}'><nd ref='{a}'/><nd ref='{b}'/></way>");
+        let lanelet = |id: i64, l: i64, r: i64| {
+            format!("<relation id='{id}'><member type='way' ref='{l}' role='left'/><member type='way' ref='{r}' role='right'/><tag k='type' v='lanelet'/></relation>")
+        };
+        // A minor lanelet northward (x 0..3, y -20..-5) yielding to a major one eastward (y 0..3).
+        let text = [
+            "<osm>".to_string(),
+            node(1, 0.0, -20.0),
+            node(2, 0.0, -5.0),
+            node(3, 3.0, -20.0),
+            node(4, 3.0, -5.0),
+            node(5, -20.0, 3.0),
+            node(6, 20.0, 3.0),
+            node(7, -20.0, 0.0),
+            node(8, 20.0, 0.0),
+            way(1, 1, 2),
+            way(2, 3, 4),
+            way(3, 5, 6),
+            way(4, 7, 8),
+            lanelet(10, 1, 2),
+            lanelet(11, 3, 4),
+            "<relation id='20'><member type='relation' ref='10' role='yield'/><member type='relation' ref='11' role='right_of_way'/>\
+             <tag k='type' v='regulatory_element'/><tag k='subtype' v='right_of_way'/></relation>"
+                .to_string(),
+            "</osm>".to_string(),
+        ]
+        .concat();
+        let map = parse_str(&text, "yield.osm", &LoadOptions::default()).unwrap();
+        assert_eq!(map.yield_lines.len(), 1, "{:?}", map.yield_lines);
+        let y = &map.yield_lines[0];
+        assert!(((y.a + y.b) * 0.5 - Vec2::new(1.5, -5.0)).norm() < 1e-9 && y.share == 1.0);
+        assert!((y.direction - Vec2::new(0.0, 1.0)).norm() < 1e-9, "{:?}", y.direction);
     }
 
     #[test]

@@ -76,7 +76,8 @@ pub struct StopLine {
 
 /// A give-way line: where a lane enters a junction without the right of way
 /// and no light governs it (SUMO connection states m, =, s, w: it yields to
-/// the junction's priority roads, to the right, or stops). Drawn in the
+/// the junction's priority roads, to the right, or stops; a Lanelet2
+/// right_of_way element's yield lanelets). Drawn in the
 /// birdview's yield_lines plane at `share`, the share of the lane's links
 /// on that yield (1: whichever way a car goes on from the lane).
 #[derive(Debug, Clone, PartialEq)]
@@ -138,7 +139,8 @@ pub struct MapParts {
     pub programs: Vec<LightProgram>,
     /// Lanes to drive along (may be empty: geometry from a host has none).
     pub lanes: Vec<Lane>,
-    /// Give-way lines (SUMO nets; empty for the other formats).
+    /// Give-way lines (SUMO nets' minor links, Lanelet2's right_of_way
+    /// elements, JSON maps' yield_lines).
     pub yield_lines: Vec<YieldLine>,
 }
 

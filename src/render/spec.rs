@@ -50,7 +50,7 @@ pub enum Channel {
     /// enters a junction without the right of way and no light governs
     /// it), as thick as stop lines, valued by the share of the lane's
     /// links that yield. Nothing else in a birdview tells a priority road
-    /// from a minor one. Only SUMO nets give them; other maps draw an
+    /// from a minor one. Maps without them (torchdrivesim's) draw an
     /// empty plane. Not in the standard raster.
     YieldLines,
 }
