@@ -38,6 +38,7 @@ pub fn junction_parts() -> MapParts {
         stop_lines: vec![StopLine { a: Vec2::new(-8.0, -7.0), b: Vec2::new(-8.0, 0.0), direction: Vec2::new(1.0, 0.0), light: 0 }],
         programs: vec![],
         lanes: vec![],
+        yield_lines: vec![],
     }
 }
 
