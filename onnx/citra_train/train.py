@@ -47,7 +47,7 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
                "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max", "rest_weight",
-               "unexplained_stop_weight", "yield_lines")
+               "unexplained_stop_weight", "yield_lines", "yield_lines_init")
 
 
 def parse(argv=None):
@@ -104,6 +104,9 @@ def parse(argv=None):
     p.add_argument("--yield-lines", type=int, choices=[0, 1], default=None,
                    help="add the yield_lines birdview plane (give-way lines where a lane enters a junction without the "
                         "right of way: SUMO nets' minor links); widens a checkpoint trained without it as --lane-centres does")
+    p.add_argument("--yield-lines-init", type=float, default=None,
+                   help="when --yield-lines widens conv1: start the plane's weights at light_red's times this "
+                        "(0, the default: zero weights)")
     p.add_argument("--oncoming-lanes", type=int, choices=[0, 1, 2], default=None,
                    help="add the oncoming_lanes birdview plane (the area of every lane running against the ego; 1: "
                         "where lanes overlap the last drawn shows, 2: their net direction, oncoming_lanes_net); "
@@ -254,10 +257,13 @@ class WeightAverage:
         return self.avg
 
 
-def widen_input(core, opt, mcfg, names, device, ck):
+def widen_input(core, opt, mcfg, names, device, ck, init=None):
     """A copy of `core` whose conv1 takes the planes `names` after its own,
     with zero weights on them (so it computes what `core` does, up to float
-    rounding: a warm start for a new birdview plane), and a copy of its Adam
+    rounding: a warm start for a new birdview plane) or, for a plane named
+    in `init` ({name: (source plane name, scale)}), the source plane's
+    weights times scale (the model reads the new plane as it reads the
+    source: a give-way line as half a red light), and a copy of its Adam
     with conv1.weight's state widened: first moments 0, second moments the
     mean of the existing planes' (zeros there would give the new weights
     several times the learning rate for hundreds of steps, as Adam's bias
@@ -270,8 +276,18 @@ def widen_input(core, opt, mcfg, names, device, ck):
                                   in_channels=mcfg.in_channels + len(names))
     n = len(names)
     zeros = lambda w: torch.zeros(w.shape[0], n, *w.shape[2:], dtype=w.dtype, device=w.device)
+    names_before = mcfg.channels(CHANNELS)
+
+    def widened(w):
+        extra = zeros(w)
+        for j, name in enumerate(names):
+            if name in (init or {}):
+                source, scale = init[name]
+                extra[:, j] = w[:, names_before.index(source)] * scale
+        return torch.cat([w, extra], 1)
+
     sd = core.state_dict()
-    sd["conv1.weight"] = torch.cat([sd["conv1.weight"], zeros(sd["conv1.weight"])], 1)
+    sd["conv1.weight"] = widened(sd["conv1.weight"])
     new_core, new_opt = build_core(new_cfg, device)
     new_core.load_state_dict(sd)
     osd = copy.deepcopy(opt.state_dict())
@@ -284,7 +300,7 @@ def widen_input(core, opt, mcfg, names, device, ck):
             slot_state[key] = torch.cat([t, fill], 1)
     new_opt.load_state_dict(osd)
     if ck.get("ema") is not None:
-        ck["ema"] = dict(ck["ema"], **{"conv1.weight": torch.cat([ck["ema"]["conv1.weight"], zeros(ck["ema"]["conv1.weight"])], 1)})
+        ck["ema"] = dict(ck["ema"], **{"conv1.weight": widened(ck["ema"]["conv1.weight"])})
     return new_core, new_opt, new_cfg
 
 
@@ -351,8 +367,12 @@ def main(argv=None):
         core.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         if widen:
-            core, opt, mcfg = widen_input(core, opt, mcfg, widen, device, ck)
-            log(f"[model] conv1 widened by the planes {list(widen)} (zero weights: the model computes what it did)")
+            scale = float(recipe.get("yield_lines_init") or 0.0)
+            init = {"yield_lines": ("light_red", scale)} if scale else None
+            core, opt, mcfg = widen_input(core, opt, mcfg, widen, device, ck, init=init)
+            how = (f"yield_lines from light_red's weights x{scale}, the rest zero" if init
+                   else "zero weights: the model computes what it did")
+            log(f"[model] conv1 widened by the planes {list(widen)} ({how})")
         state = ck["state"]
         state.setdefault("phases", [])
         rng = np.random.default_rng()

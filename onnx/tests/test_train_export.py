@@ -227,6 +227,17 @@ def test_yield_lines_widen_a_run_after_its_planes_and_the_library_runs_the_expor
     assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
     with pytest.raises(SystemExit, match="add planes, not drop them"):
         main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--yield-lines", "0"])
+    # --yield-lines-init S starts the plane at light_red's weights times S (model and weight average alike)
+    warm = tmp_path / "warm"
+    main(["--quick", "--run-dir", str(warm), "--steps", "4", "--eval-segments", "0", "--no-export", "--ema-decay", "0.9"])
+    main(["--quick", "--run-dir", str(warm), "--steps", "6", "--eval-segments", "0", "--no-export", "--yield-lines", "1",
+          "--yield-lines-init", "0.5", "--pause-at", "4"])
+    ck = torch.load(warm / "ckpt.pt", weights_only=False)
+    red = CONTRACT["standard_raster"]["channels"].index("light_red")
+    for weights in (ck["model"], ck["ema"]):
+        w = weights["conv1.weight"]
+        assert w.shape[1] == 10 and float(w[:, red].abs().sum()) > 0
+        assert torch.equal(w[:, 9], w[:, red] * 0.5)
 
 
 def test_a_run_on_the_oncoming_lanes_plane_resumed_on_the_net_one_swaps_it_in_place(tmp_path):
