@@ -193,7 +193,7 @@ class SegmentPool:
         (< v_rest) within its first T frames with neither a red stop line
         (`red_reach` m) nor a car heading its way (`car_reach` m) ahead in its
         lane at the frame it stops: it yields (at a junction, to a crossing
-        car, before a lane change). ~0.5% of the segments; the shipped model
+        car, before a lane change). 2.1% of the training segments; the shipped model
         drives on through two thirds of them (the stopping diagnosis in the
         model card), where it stops for red and for a queue."""
         k, i = self.index[j]
