@@ -189,17 +189,23 @@ def test_a_run_resumed_with_lane_centres_widens_trains_and_exports_the_plane(tmp
     ck = torch.load(run / "ckpt.pt", weights_only=False)
     assert ck["model_cfg"]["extra_channels"] == ["lane_centres"] and ck["model"]["conv1.weight"].shape[1] == 10
     assert float(ck["model"]["conv1.weight"][:, 9].abs().sum()) > 0     # the plane's weights learned
-    spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
-    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + ["lane_centres"]
+    _the_export_lists_and_the_library_steps(run / "control_itra.onnx", ["lane_centres"])
+    with pytest.raises(SystemExit, match="add planes, not drop them"):
+        main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0", "--lane-centres", "0"])
+
+
+def _the_export_lists_and_the_library_steps(onnx_path, extra_planes):
+    """The export's raster lists the standard planes then `extra_planes`, and
+    the library renders them and steps a car with the model on a SUMO net."""
+    spec = json.loads(__import__("onnx").load(str(onnx_path)).metadata_props[0].value)
+    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + extra_planes
     from citra_eval import capi
     lib = capi.Citra()
-    sc = capi.Scene(lib.load_model(run / "control_itra.onnx"), lib.load_map(ROOT / "tests/fixtures/maps/tiny.net.xml"), seed=1)
+    sc = capi.Scene(lib.load_model(onnx_path), lib.load_map(ROOT / "tests/fixtures/maps/tiny.net.xml"), seed=1)
     aid = sc.add_agent((4.5, 2.0, 1.4), (0.0, 0.0, 0.0, 3.0), 0)
     for _ in range(5):
         sc.step()
     assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
-    with pytest.raises(SystemExit, match="add planes, not drop them"):
-        main(["--quick", "--run-dir", str(run), "--steps", "10", "--eval-segments", "0", "--lane-centres", "0"])
 
 
 def test_yield_lines_widen_a_run_after_its_planes_and_the_library_runs_the_export(tmp_path):
@@ -216,15 +222,7 @@ def test_yield_lines_widen_a_run_after_its_planes_and_the_library_runs_the_expor
     ck = torch.load(run / "ckpt.pt", weights_only=False)
     assert ck["model_cfg"]["extra_channels"] == ["oncoming_lanes", "yield_lines"]
     assert ck["model"]["conv1.weight"].shape[1] == 11
-    spec = json.loads(__import__("onnx").load(str(run / "control_itra.onnx")).metadata_props[0].value)
-    assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + ["oncoming_lanes", "yield_lines"]
-    from citra_eval import capi
-    lib = capi.Citra()
-    sc = capi.Scene(lib.load_model(run / "control_itra.onnx"), lib.load_map(ROOT / "tests/fixtures/maps/tiny.net.xml"), seed=1)
-    aid = sc.add_agent((4.5, 2.0, 1.4), (0.0, 0.0, 0.0, 3.0), 0)
-    for _ in range(5):
-        sc.step()
-    assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
+    _the_export_lists_and_the_library_steps(run / "control_itra.onnx", ["oncoming_lanes", "yield_lines"])
     with pytest.raises(SystemExit, match="add planes, not drop them"):
         main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--yield-lines", "0"])
     # --yield-lines-init S starts the plane at light_red's weights times S (model and weight average alike)
