@@ -67,6 +67,17 @@ impl EgoFrame {
     }
 }
 
+/// A stop or give-way line from `a` to `b`, STOP_LINE_THICKNESS_M thick, as
+/// pixel corners; None when it cannot touch the `w` x `h` image.
+fn line_quad(frame: &EgoFrame, a: Vec2, b: Vec2, w: usize, h: usize) -> Option<[(f64, f64); 4]> {
+    let reach = 0.5 * ((b - a).norm() + STOP_LINE_THICKNESS_M) * frame.inv_mpp + 1.0;
+    if !frame.touches_image((a + b) * 0.5, reach, w, h) {
+        return None;
+    }
+    let across = (b - a).normalized().perp() * (STOP_LINE_THICKNESS_M * 0.5);
+    Some(frame.quad([a - across, b - across, b + across, a + across]))
+}
+
 /// The front part of a box given its corners (front-right, front-left,
 /// rear-left, rear-right).
 fn front_part(c: &[Vec2; 4]) -> [Vec2; 4] {
@@ -156,23 +167,16 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         for s in input.map.stop_lines_near(&view) {
             let state = input.light_states.get(s.light).copied().unwrap_or_default();
             let Some(k) = lights.iter().find(|(want, _)| *want == state).and_then(|(_, k)| *k) else { continue };
-            let reach = 0.5 * ((s.b - s.a).norm() + STOP_LINE_THICKNESS_M) * frame.inv_mpp + 1.0;
-            if !frame.touches_image((s.a + s.b) * 0.5, reach, w, h) {
-                continue;
+            if let Some(quad) = line_quad(&frame, s.a, s.b, w, h) {
+                plane!(k).fill_convex(&quad, 1.0);
             }
-            let along = (s.b - s.a).normalized();
-            let across = along.perp() * (STOP_LINE_THICKNESS_M * 0.5);
-            plane!(k).fill_convex(&frame.quad([s.a - across, s.b - across, s.b + across, s.a + across]), 1.0);
         }
     }
     if let Some(k) = index_of(Channel::YieldLines) {
         for y in input.map.yield_lines_near(&view) {
-            let reach = 0.5 * ((y.b - y.a).norm() + STOP_LINE_THICKNESS_M) * frame.inv_mpp + 1.0;
-            if !frame.touches_image((y.a + y.b) * 0.5, reach, w, h) {
-                continue;
+            if let Some(quad) = line_quad(&frame, y.a, y.b, w, h) {
+                plane!(k).fill_convex(&quad, y.share);
             }
-            let across = (y.b - y.a).normalized().perp() * (STOP_LINE_THICKNESS_M * 0.5);
-            plane!(k).fill_convex(&frame.quad([y.a - across, y.b - across, y.b + across, y.a + across]), y.share);
         }
     }
     let style = TileStyle::for_birdview(spec);
