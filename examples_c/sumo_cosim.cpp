@@ -13,7 +13,7 @@
 //   usage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P [--order K])
 //                     [--model FILE.onnx] [--share 0.5] [--steps 1200] [--seed 1] [--spacing 8]
 //                     [--vclass C]... [--vtype T]... [--id-regex RE] [--minor-green green|yellow|red]
-//                     [--target-speed none|lane-limit]
+//                     [--target-speed none|lane-limit] [--latent-scale 1]
 //                     [--step-length 0.1|S|keep] [--gui] [--screenshot STEP:FILE.png] [--png out.png] [--png-every K] [--max-citra N]
 //                     [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]
 #include <algorithm>
@@ -35,6 +35,7 @@ double seconds_since(Clock::time_point t0) { return std::chrono::duration<double
 struct Args {
   std::string net, routes, sumocfg, png, model, sumo_log, id_regex, minor_green = "green", step_length = "0.1",
               target_speed = "none";
+  double latent_scale = 1.0;
   std::vector<std::string> sumo_args, vclasses, vtypes;
   double share = 0.5;
   long steps = 1200;
@@ -53,6 +54,7 @@ struct Args {
                "sumo_cosim: %s\nusage: sumo_cosim (--sumocfg C.sumocfg | --net N.net.xml[.gz] --routes R.rou.xml | --port P [--order K])\n"
                "  [--model FILE.onnx] [--share F] [--steps N] [--seed S] [--spacing M] [--vclass C]... [--vtype T]...\n"
                "  [--id-regex RE] [--minor-green green|yellow|red] [--target-speed none|lane-limit] [--step-length S|keep]\n"
+               "  [--latent-scale S]\n"
                "  [--gui] [--screenshot STEP:FILE]\n"
                "  [--png P] [--png-every K]\n"
                "  [--max-citra N] [--sumo-log FILE] [--sumo-arg ARG]... [--verbose]\n",
@@ -83,6 +85,7 @@ Args parse(int argc, char** argv) {
     else if (a == "--id-regex") o.id_regex = val();
     else if (a == "--minor-green") o.minor_green = val();
     else if (a == "--target-speed") o.target_speed = val();
+    else if (a == "--latent-scale") o.latent_scale = std::atof(val().c_str());
     else if (a == "--step-length") o.step_length = val();
     else if (a == "--gui") o.gui = true;
     else if (a == "--screenshot") {
@@ -107,6 +110,7 @@ Args parse(int argc, char** argv) {
   if (o.minor_green != "green" && o.minor_green != "yellow" && o.minor_green != "red")
     usage("--minor-green must be green, yellow or red");
   if (o.target_speed != "none" && o.target_speed != "lane-limit") usage("--target-speed must be none or lane-limit");
+  if (!(o.latent_scale >= 0 && o.latent_scale <= 4)) usage("--latent-scale must be in [0, 4]");
   return o;
 }
 
@@ -167,8 +171,8 @@ void report(const Args& o, const citra::sumo::CoSim& sim, const std::vector<doub
   const citra::sumo::Stats& s = sim.stats();
   const double dt = sim.step_length();
   const double n = s.steps > 0 ? double(s.steps) : 1.0;
-  std::printf("co-simulation report (model '%s', share %.2f, seed %llu, target speed %s)\n", sim.model_variant().c_str(),
-              o.share, (unsigned long long)o.seed, o.target_speed.c_str());
+  std::printf("co-simulation report (model '%s', share %.2f, seed %llu, target speed %s, latent scale %g)\n",
+              sim.model_variant().c_str(), o.share, (unsigned long long)o.seed, o.target_speed.c_str(), o.latent_scale);
   std::printf("  backend               %s; SUMO step %.3g s, %d model step(s) per SUMO step\n", citra::sumo::backend(),
               dt, sim.substeps());
   std::printf("  steps                 %ld (%.1f s simulated), %.0f vehicle-steps, at most %ld vehicles at once\n",
@@ -225,6 +229,7 @@ int main(int argc, char** argv) {
                       : o.minor_green == "red"  ? citra::sumo::MinorGreen::red
                                                 : citra::sumo::MinorGreen::green;
     opt.target_speed = o.target_speed == "lane-limit" ? citra::sumo::TargetSpeed::lane_limit : citra::sumo::TargetSpeed::none;
+    opt.latent_scale = o.latent_scale;
     citra::sumo::CoSim sim(opt);
     std::vector<double> t_total;
     for (long step = 0; step < o.steps; step++) {

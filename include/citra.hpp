@@ -287,6 +287,16 @@ class Scene : public detail::Handle<citra_scene, citra_scene_free> {
   void clear_target_speed(uint64_t id) {
     check(citra_scene_clear_target_speed(get(), id), "citra_scene_clear_target_speed");
   }
+  /// Scale of the latent noise every model-driven agent draws (citra_scene_set_latent_scale: 1, the prior as
+  /// trained; 0, its mean).
+  void set_latent_scale(double scale) {
+    check(citra_scene_set_latent_scale(get(), scale), "citra_scene_set_latent_scale");
+  }
+  double latent_scale() const {
+    double s = 1.0;
+    check(citra_scene_get_latent_scale(get(), &s), "citra_scene_get_latent_scale");
+    return s;
+  }
   void set_light(const std::string& light_id, citra_light_state s) {
     check(citra_scene_set_light_state(get(), light_id.c_str(), static_cast<uint32_t>(s)),
           "citra_scene_set_light_state");

@@ -166,6 +166,9 @@ struct Options {
   double match_radius = 15.0;
   MinorGreen minor_green = MinorGreen::green;
   TargetSpeed target_speed = TargetSpeed::none;
+  /// Scale of the model's latent noise (citra_scene_set_latent_scale): 1, the model as trained; 0, the
+  /// prior's mean for every car (no variety between cars). Must lie in [0, 4].
+  double latent_scale = 1.0;
   /// Re-take a car handed back at a stop once SUMO has done the stop.
   bool retake_after_stop = true;
   /// Set `citra.controlled` / `citra.handBack` and the colour in SUMO.

@@ -163,10 +163,12 @@ SUMO_SEED ?= 1
 SUMO_MINGAP_FACTOR ?= 0
 # What the driven cars are told of their speed: none (default) or lane-limit (docs/sumo.md, "Target speeds").
 SUMO_TARGET_SPEED ?= none
+# Scale of the model's latent noise (1: as trained; the gate passes evaluate.py --latent-scale).
+SUMO_LATENT_SCALE ?= 1
 test-sumo: $(INTEG)/test_frames $(INTEG)/sumo_cosim $(BUILD)/sumo/grid.rou.xml
 	$(INTEG)/test_frames
 	$(SUMO_ENV) $(INTEG)/sumo_cosim --net $(BUILD)/sumo/grid.net.xml --routes $(BUILD)/sumo/grid.rou.xml \
-	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed $(SUMO_SEED) --target-speed $(SUMO_TARGET_SPEED) --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
+	  --share $(SUMO_SHARE) --steps $(SUMO_STEPS) --seed $(SUMO_SEED) --target-speed $(SUMO_TARGET_SPEED) --latent-scale $(SUMO_LATENT_SCALE) --png $(BUILD)/sumo/cosim.png $(if $(SUMO_MODEL),--model $(SUMO_MODEL)) \
 	  --sumo-log $(CURDIR)/$(BUILD)/sumo/sumo-warnings.log \
 	  --sumo-arg --statistic-output --sumo-arg $(CURDIR)/$(BUILD)/sumo/stats.xml \
 	  --sumo-arg --collision.check-junctions --sumo-arg true --sumo-arg --collision.mingap-factor --sumo-arg $(SUMO_MINGAP_FACTOR) \

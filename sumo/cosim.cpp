@@ -204,6 +204,7 @@ struct CoSim::Impl {
         model(opt.model.empty() ? citra::Model::load_default() : citra::Model::load_file(opt.model)),
         map(citra::Map::load_sumo(net_path(opt))),
         scene(model, map, opt.seed) {
+    scene.set_latent_scale(opt.latent_scale);  // rejects a scale outside [0, 4] with the library's message
     variant = model.variant();
     citra_step_rules rules = citra::sized<citra_step_rules>();
     citra::check(citra_scene_get_step_rules(scene.get(), &rules), "citra_scene_get_step_rules");

@@ -110,7 +110,9 @@ def run_sumo(model_path, out: Path, seeds=SUMO_SEEDS) -> dict:
 def _run_sumo_once(model_path, out: Path, seed: int) -> dict:
     import re
     import subprocess
-    r = subprocess.run(["make", "-s", "test-sumo", f"SUMO_MODEL={Path(model_path).resolve()}", f"SUMO_SEED={seed}"],
+    # capi.latent_scale(): evaluate.py --latent-scale reaches the co-simulation's cars as well
+    r = subprocess.run(["make", "-s", "test-sumo", f"SUMO_MODEL={Path(model_path).resolve()}", f"SUMO_SEED={seed}",
+                        f"SUMO_LATENT_SCALE={capi.latent_scale()!r}"],
                        cwd=REPO, capture_output=True, text=True)
     if r.returncode != 0:
         raise RuntimeError(f"make test-sumo failed ({r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")

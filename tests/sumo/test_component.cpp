@@ -7,7 +7,7 @@
 //   test_component handback DIR      hand-back on request: SUMO drives the car to its arrival
 //   test_component reroute DIR       a driven car's target changed by TraCI; a stop added
 //   test_component select DIR        vType / vClass / id regex / citra.control param / predicate
-//   test_component steplength DIR    0.15 s refused with a clear error, 0.2 s sub-stepped
+//   test_component steplength DIR    0.15 s refused with a clear error, 0.2 s sub-stepped (latent scale 0.5)
 //   test_component sumocfg DIR       a .sumocfg alone, naming a gzipped net
 //   test_component traci DIR PORT    (libtraci build) attach to a sumo server on loopback
 //
@@ -330,7 +330,18 @@ int run_steplength(const std::string& dir) {
   citra::sumo::start(base_args(dir + "/grid.net.xml", dir + "/grid.rou.xml", "0.2"));
   citra::sumo::Options opt;
   opt.select.share = 0.5;
+  opt.latent_scale = 9.0;  // outside [0, 4]: the library's own message, before any car is taken
+  bool scale_refused = false;
+  try {
+    citra::sumo::CoSim bad(opt);
+  } catch (const std::runtime_error& e) {
+    scale_refused = std::string(e.what()).find("latent scale 9 is outside") != std::string::npos;
+    std::printf("steplength: latent scale 9 refused: %s\n", e.what());
+  }
+  CHECK(scale_refused);
+  opt.latent_scale = 0.5;
   citra::sumo::CoSim sim(opt);
+  CHECK(sim.scene().latent_scale() == 0.5);
   CHECK(sim.substeps() == 2);
   for (int i = 0; i < 600; i++) sim.step();
   print_stats("steplength 0.2", sim.stats());
