@@ -6,7 +6,10 @@ recorded speed there), split by what the recording did over those 4 s:
 accelerated (final speed > first + 1 m/s), slowed (< first - 1 m/s) or held.
 For each model and group: waypoint and target-speed reach, and the mean of
 (rollout's mean speed - recording's mean speed), so a model that reaches less
-because it drives slower shows it.
+because it drives slower shows it. Each target-speed miss is split by its
+side: still above a lower target at every step ("too fast": it slowed, not
+enough) or below a higher one ("too slow"), with how far from the target it
+ended (the median over misses).
 
     build/pyenv/bin/python onnx/scripts/reach_diagnosis.py --models A.onnx B.onnx --segments 300 --out FILE.json
 """
@@ -34,6 +37,7 @@ def main():
     ap.add_argument("--models", nargs="+", required=True)
     ap.add_argument("--data", default="onnx/datasets/v1-8s")
     ap.add_argument("--segments", type=int, default=300)
+    ap.add_argument("--samples", type=int, default=1, help="rollouts per segment (the gate's seeds 0, 1, ...)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     lib = capi.Citra()
@@ -55,26 +59,37 @@ def main():
         if np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum() <= indist.MOVING_PATH_M:
             continue                      # the gate's moving egos only
         used += 1
+        target = float(gt[-1, 3])
         for p, model in models.items():
-            tr, _, _ = indist.rollout(model, m, prep, T, indist.sample_seed(ref, 0), gt[-1, :2], float(gt[-1, 3]))
-            d = np.linalg.norm(tr[1:, :2] - gt[-1, :2], axis=1)
-            rows[p].append({"group": group_of(gt), "w": bool((d <= WAYPOINT_RADIUS).any()),
-                            "ts": bool(speed_reached(tr[1:, 3], float(gt[-1, 3]))),
-                            "dv": float(tr[1:, 3].mean() - gt[1:, 3].mean())})
+            for k in range(args.samples):
+                tr, _, _ = indist.rollout(model, m, prep, T, indist.sample_seed(ref, k), gt[-1, :2], target)
+                d = np.linalg.norm(tr[1:, :2] - gt[-1, :2], axis=1)
+                v = tr[1:, 3]
+                rows[p].append({"group": group_of(gt), "w": bool((d <= WAYPOINT_RADIUS).any()),
+                                "ts": bool(speed_reached(v, target)),
+                                "ts_side": "too fast" if v.min() > target else "too slow",
+                                "ts_end_gap": float(abs(v[-1] - target)),
+                                "dv": float(v.mean() - gt[1:, 3].mean())})
     out["segments"] = used
     for p, rs in rows.items():
         res = {}
         for g in ["accelerated", "held", "slowed", "all"]:
             sel = [r for r in rs if g == "all" or r["group"] == g]
             if sel:
+                miss = [r for r in sel if not r["ts"]]
                 res[g] = {"n": len(sel), "waypoint_reach": float(np.mean([r["w"] for r in sel])),
                           "target_speed_reach": float(np.mean([r["ts"] for r in sel])),
-                          "mean_speed_minus_recorded": float(np.mean([r["dv"] for r in sel]))}
+                          "mean_speed_minus_recorded": float(np.mean([r["dv"] for r in sel])),
+                          "ts_misses_too_fast": sum(r["ts_side"] == "too fast" for r in miss),
+                          "ts_misses_too_slow": sum(r["ts_side"] == "too slow" for r in miss),
+                          "ts_miss_end_gap_median": float(np.median([r["ts_end_gap"] for r in miss])) if miss else None}
         out["models"][p] = res
         print(p)
         for g, v in res.items():
             print(f"  {g:12s} n {v['n']:4d}  W {v['waypoint_reach']:.3f}  TS {v['target_speed_reach']:.3f}  "
-                  f"mean speed - recorded {v['mean_speed_minus_recorded']:+.2f} m/s")
+                  f"mean speed - recorded {v['mean_speed_minus_recorded']:+.2f} m/s  TS misses: "
+                  f"{v['ts_misses_too_fast']} too fast, {v['ts_misses_too_slow']} too slow, ended "
+                  f"{v['ts_miss_end_gap_median'] or 0:.2f} m/s from the target (median)")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))
 
