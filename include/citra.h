@@ -702,9 +702,81 @@ typedef struct {
 } citra_stop_line;
 
 /**
+ * A lane to drive along: routes (citra_map_route_poses), lane queries and
+ * the birdview planes that read lanes (lane_centres, oncoming_lanes: the
+ * default model reads lane directions, and sees none on a map without lanes).
+ */
+typedef struct {
+  /**
+   * Unique id (NUL-terminated, borrowed for the call), or NULL for the
+   * lane's index as a string ("0", "1", ...).
+   */
+  const char *id;
+  /**
+   * The centre line in the travel direction, `len` points (2 or more
+   * distinct), borrowed for the call.
+   */
+  const citra_point *points;
+  /**
+   * Number of points.
+   */
+  size_t len;
+  /**
+   * Width, metres (finite, > 0).
+   */
+  double width;
+  /**
+   * Speed limit, m/s (finite, > 0), or 0 for none.
+   */
+  double speed_limit;
+  /**
+   * Lanes one may drive into from this lane's end: indices into
+   * citra_map_geometry's `lanes`, `successor_count` of them, borrowed.
+   */
+  const size_t *successors;
+  /**
+   * Number of successors.
+   */
+  size_t successor_count;
+  /**
+   * The neighbour with the same direction on the left of travel: an
+   * index into `lanes`, or -1 for none.
+   */
+  int64_t left;
+  /**
+   * The same on the right, or -1.
+   */
+  int64_t right;
+} citra_lane;
+
+/**
+ * A give-way line: where a lane enters a junction without the right of way
+ * and no light governs it (the yield_lines birdview plane).
+ */
+typedef struct {
+  /**
+   * One end.
+   */
+  citra_point a;
+  /**
+   * The other end.
+   */
+  citra_point b;
+  /**
+   * Travel direction through the line (any length but zero).
+   */
+  citra_point direction;
+  /**
+   * Share of the lane's links that yield, in (0, 1]: 1 for a minor road,
+   * 0.5 for a lane whose straight link has priority and whose turn does not.
+   */
+  double share;
+} citra_yield_line;
+
+/**
  * Map geometry handed over by a host (a game engine, say). Arrays are
  * borrowed for the call only; NULL is fine where the count is 0. This
- * struct may grow in later versions (lanes, say): set
+ * struct may grow in later versions: set
  * `size = sizeof(citra_map_geometry)` and zero what you do not use
  * (`citra_map_geometry g = {sizeof g}`); parts past an older host's
  * `size` are empty.
@@ -746,6 +818,23 @@ typedef struct {
    * Number of stop lines.
    */
   size_t stop_line_count;
+  /**
+   * Lanes (added after the first layout: a host compiled before them
+   * declares a smaller `size` and gives none).
+   */
+  const citra_lane *lanes;
+  /**
+   * Number of lanes.
+   */
+  size_t lane_count;
+  /**
+   * Give-way lines.
+   */
+  const citra_yield_line *yield_lines;
+  /**
+   * Number of give-way lines.
+   */
+  size_t yield_line_count;
 } citra_map_geometry;
 
 /**

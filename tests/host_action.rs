@@ -174,7 +174,7 @@ fn c_api_sets_and_reads_actions_with_every_check() {
         assert_eq!(citra_model_get_info(model, &mut info), citra_status::Ok);
         let pts = [citra_point { x: -100.0, y: -10.0 }, citra_point { x: 100.0, y: -10.0 }, citra_point { x: 100.0, y: 10.0 }, citra_point { x: -100.0, y: 10.0 }];
         let polys = [citra_polygon { points: pts.as_ptr(), len: 4 }];
-        let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
+        let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0, ..Default::default() };
         let mut map = null_mut();
         assert_eq!(citra_map_from_geometry(&g, null(), &mut map), citra_status::Ok);
         let cfg = citra_scene_config { seed: 1, ..common::sized() };

@@ -424,7 +424,7 @@ fn c_lane_queries() {
 fn c_queries_on_a_map_without_lanes() {
     let pts = [citra_point { x: 0.0, y: 0.0 }, citra_point { x: 10.0, y: 0.0 }, citra_point { x: 10.0, y: 10.0 }];
     let polys = [citra_polygon { points: pts.as_ptr(), len: 3 }];
-    let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0 };
+    let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: null(), stop_line_count: 0, ..Default::default() };
     let mut map = null_mut();
     assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::Ok);
     let mut n = 7usize;
@@ -445,6 +445,108 @@ fn c_queries_on_a_map_without_lanes() {
     let bad = citra_box { x: 5.0, y: 2.0, heading: 0.0, length: 0.0, width: 1.0 };
     assert_eq!(unsafe { citra_map_box_on_road(map, &bad, &mut on) }, citra_status::InvalidArgument);
     assert_eq!(unsafe { citra_map_free(map) }, citra_status::Ok);
+}
+
+/// Host geometry with lanes and a give-way line is the map JSON gives:
+/// lanes.json (and one yield line) handed over through
+/// citra_map_from_geometry saves to the same JSON text, so routes, lane
+/// queries and the planes that read lanes (lane_centres, oncoming_lanes,
+/// yield_lines) see the same map whichever way it came.
+#[test]
+fn c_geometry_with_lanes_is_the_map_json_gives() {
+    let text = std::fs::read_to_string(fixture("lanes.json")).unwrap().replacen(
+        "\"lanes\":",
+        "\"yield_lines\": [{\"a\": [60, 0], \"b\": [60, 3.5], \"direction\": [2, 0], \"share\": 0.5}],\n  \"lanes\":",
+        1,
+    );
+    let from_json = json::parse_str(&text, "lanes.json + a yield line", &LoadOptions::default()).unwrap();
+    let p = |x: f64, y: f64| citra_point { x, y };
+    let area = [p(0.0, 0.0), p(100.0, 0.0), p(100.0, 7.0), p(0.0, 7.0)];
+    let dashes = [p(0.0, 3.5), p(100.0, 3.5)];
+    let east = CString::new("east").unwrap();
+    let stop = |y0: f64, y1: f64| citra_stop_line { a: p(48.0, y0), b: p(48.0, y1), direction: p(1.0, 0.0), light_id: east.as_ptr() };
+    let centres = [[p(0.0, 1.75), p(50.0, 1.75)].to_vec(), [p(50.0, 1.75), p(100.0, 1.75)].to_vec(),
+                   [p(0.0, 5.25), p(25.0, 5.25), p(50.0, 5.25)].to_vec(), [p(50.0, 5.25), p(100.0, 5.25)].to_vec()];
+    let ids = ["right_a", "right_b", "left_a", "left_b"].map(|s| CString::new(s).unwrap());
+    let (to_right_b, to_left_b) = ([1usize], [3usize]);
+    let lane = |k: usize, limit: f64, succ: &[usize], left: i64, right: i64| citra_lane {
+        id: ids[k].as_ptr(), points: centres[k].as_ptr(), len: centres[k].len(), width: 3.5, speed_limit: limit,
+        successors: if succ.is_empty() { null() } else { succ.as_ptr() }, successor_count: succ.len(), left, right,
+    };
+    let lanes = [lane(0, 13.9, &to_right_b, 2, -1), lane(1, 0.0, &[], 3, -1), lane(2, 0.0, &to_left_b, -1, 0), lane(3, 0.0, &[], -1, 1)];
+    let yields = [citra_yield_line { a: p(60.0, 0.0), b: p(60.0, 3.5), direction: p(2.0, 0.0), share: 0.5 }];
+    let polys = [citra_polygon { points: area.as_ptr(), len: 4 }];
+    let lines = [citra_polyline { points: dashes.as_ptr(), len: 2, kind: citra_boundary_kind::Dashed as u32 }];
+    let stops = [stop(0.0, 3.5), stop(3.5, 7.0)];
+    let g = citra_map_geometry {
+        polygons: polys.as_ptr(), polygon_count: 1, boundaries: lines.as_ptr(), boundary_count: 1,
+        stop_lines: stops.as_ptr(), stop_line_count: 2, lanes: lanes.as_ptr(), lane_count: 4,
+        yield_lines: yields.as_ptr(), yield_line_count: 1, ..Default::default()
+    };
+    let mut map = null_mut();
+    assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut map) }, citra_status::Ok, "{}", last_error());
+    let out = std::env::temp_dir().join(format!("citra_geometry_lanes_{}.json", std::process::id()));
+    let path = CString::new(out.to_string_lossy().into_owned()).unwrap();
+    assert_eq!(unsafe { citra_map_save_json(map, path.as_ptr()) }, citra_status::Ok, "{}", last_error());
+    let saved = std::fs::read_to_string(&out).unwrap();
+    std::fs::remove_file(&out).ok();
+    assert_eq!(saved, json::to_string(&from_json));
+    let mut n = 0usize;
+    assert_eq!(unsafe { citra_map_lane_count(map, &mut n) }, citra_status::Ok);
+    assert_eq!(n, 4);
+    // An older host's struct (no lanes fields) still loads: no lanes.
+    let old = citra_map_geometry { size: std::mem::offset_of!(citra_map_geometry, lanes), ..g };
+    let mut old_map = null_mut();
+    assert_eq!(unsafe { citra_map_from_geometry(&old, null(), &mut old_map) }, citra_status::Ok, "{}", last_error());
+    assert_eq!(unsafe { citra_map_lane_count(old_map, &mut n) }, citra_status::Ok);
+    assert_eq!(n, 0);
+    unsafe {
+        citra_map_free(map);
+        citra_map_free(old_map);
+    }
+
+    // Errors name the lane or line: the map's own checks (Map::new) give
+    // CITRA_STATUS_MAP_FORMAT, those of the C structs INVALID_ARGUMENT.
+    let refused_as = |status: citra_status, g: &citra_map_geometry, needle: &str| {
+        let mut m = null_mut();
+        assert_eq!(unsafe { citra_map_from_geometry(g, null(), &mut m) }, status, "{needle}");
+        assert!(m.is_null());
+        assert!(last_error().contains(needle), "{} lacks {needle}", last_error());
+    };
+    let refused = |g: &citra_map_geometry, needle: &str| refused_as(citra_status::InvalidArgument, g, needle);
+    let malformed = |g: &citra_map_geometry, needle: &str| refused_as(citra_status::MapFormat, g, needle);
+    let with = |k: usize, l: citra_lane| {
+        let mut v = lanes;
+        v[k] = l;
+        v
+    };
+    let bad = with(1, citra_lane { successors: [7usize].as_ptr(), successor_count: 1, ..lanes[1] });
+    malformed(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, "lane 1 ('right_b') refers to lane 7 of 4");
+    let bad = with(2, citra_lane { left: -2, ..lanes[2] });
+    refused(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, "lane 2 left is -2");
+    let bad = with(0, citra_lane { width: f64::NAN, ..lanes[0] });
+    malformed(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, "lane 0 ('right_a') has width NaN");
+    let bad = with(0, citra_lane { speed_limit: -3.0, ..lanes[0] });
+    refused(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, "lane 0 speed_limit is -3");
+    let bad = with(3, citra_lane { len: 1, ..lanes[3] });
+    malformed(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, "fewer than 2 distinct points");
+    let bad = with(3, citra_lane { id: ids[0].as_ptr(), ..lanes[3] });
+    malformed(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, "lane id 'right_a' appears twice");
+    let bad = with(1, citra_lane { points: null(), ..lanes[1] });
+    let mut m = null_mut();
+    assert_eq!(unsafe { citra_map_from_geometry(&citra_map_geometry { lanes: bad.as_ptr(), ..g }, null(), &mut m) }, citra_status::NullPointer);
+    let share = [citra_yield_line { share: 1.5, ..yields[0] }];
+    refused(&citra_map_geometry { yield_lines: share.as_ptr(), ..g }, "yield line 0 share is 1.5");
+    let still = [citra_yield_line { direction: p(0.0, 0.0), ..yields[0] }];
+    refused(&citra_map_geometry { yield_lines: still.as_ptr(), ..g }, "yield line 0 direction");
+    // A lane without an id is named by its index.
+    let unnamed = with(1, citra_lane { id: null(), ..lanes[1] });
+    let mut m = null_mut();
+    assert_eq!(unsafe { citra_map_from_geometry(&citra_map_geometry { lanes: unnamed.as_ptr(), ..g }, null(), &mut m) }, citra_status::Ok);
+    let mut buf = [0 as std::ffi::c_char; 16];
+    assert_eq!(unsafe { citra_map_lane_id(m, 1, buf.as_mut_ptr(), buf.len(), &mut n) }, citra_status::Ok);
+    assert_eq!(unsafe { CStr::from_ptr(buf.as_ptr()) }.to_str().unwrap(), "1");
+    unsafe { citra_map_free(m) };
 }
 
 /// citra_map_box_on_road gives what a step reports: host agents placed

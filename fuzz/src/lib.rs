@@ -174,7 +174,7 @@ fn handles() -> &'static Handles {
         let polys = [citra_polygon { points: pts.as_ptr(), len: 4 }];
         let id = CString::new("L1").unwrap();
         let stops = [citra_stop_line { a: citra_point { x: 0.0, y: -10.0 }, b: citra_point { x: 0.0, y: 0.0 }, direction: citra_point { x: 1.0, y: 0.0 }, light_id: id.as_ptr() }];
-        let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1 };
+        let g = citra_map_geometry { size: std::mem::size_of::<citra_map_geometry>(), polygons: polys.as_ptr(), polygon_count: 1, triangles: null(), triangle_count: 0, boundaries: null(), boundary_count: 0, stop_lines: stops.as_ptr(), stop_line_count: 1, ..Default::default() };
         let mut geo = null_mut();
         assert_eq!(unsafe { citra_map_from_geometry(&g, null(), &mut geo) }, citra_status::Ok, "{}", last_error());
         Handles {

@@ -29,7 +29,7 @@ from .model import Model
 from .scene import Scene, step_scenes
 from .types import (REPORT_DTYPE, AgentBody, AgentReport, AgentState, BoundaryKind, Bounds, ControlMode, Event,
                     EventKind, Lane, LanePosition, LightState, ModelInfo, ModelOptions, OptimizationLevel, Raster, StepProfile, StepRules,
-                    StepTimings, StopLine)
+                    StepTimings, StopLine, LaneGeometry, YieldLine)
 
 __version__ = "0.1.0"
 
@@ -37,6 +37,6 @@ __all__ = [
     "AgentBody", "AgentReport", "AgentState", "BoundaryKind", "Bounds", "CitraError", "ControlMode", "Event",
     "EventKind", "HEADER_VERSION",
     "Lane", "LanePosition", "LightState", "Map", "Model", "ModelInfo", "ModelOptions", "OptimizationLevel", "REPORT_DTYPE", "Raster", "Scene",
-    "Status", "StepProfile", "StepRules", "StepTimings", "StopLine", "contract", "find_library", "init_runtime", "library_path",
+    "Status", "StepProfile", "StepRules", "StepTimings", "StopLine", "LaneGeometry", "YieldLine", "contract", "find_library", "init_runtime", "library_path",
     "runtime_path", "step_scenes", "version",
 ]

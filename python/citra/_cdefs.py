@@ -45,11 +45,23 @@ class citra_stop_line(C.Structure):
     _fields_ = [("a", citra_point), ("b", citra_point), ("direction", citra_point), ("light_id", C.c_char_p)]
 
 
+class citra_lane(C.Structure):
+    _fields_ = [("id", C.c_char_p), ("points", C.POINTER(citra_point)), ("len", C.c_size_t), ("width", C.c_double),
+                ("speed_limit", C.c_double), ("successors", C.POINTER(C.c_size_t)), ("successor_count", C.c_size_t),
+                ("left", C.c_int64), ("right", C.c_int64)]
+
+
+class citra_yield_line(C.Structure):
+    _fields_ = [("a", citra_point), ("b", citra_point), ("direction", citra_point), ("share", C.c_double)]
+
+
 class citra_map_geometry(C.Structure):
     _fields_ = [("size", C.c_size_t), ("polygons", C.POINTER(citra_polygon)), ("polygon_count", C.c_size_t),
                 ("triangles", C.POINTER(citra_point)), ("triangle_count", C.c_size_t),
                 ("boundaries", C.POINTER(citra_polyline)), ("boundary_count", C.c_size_t),
-                ("stop_lines", C.POINTER(citra_stop_line)), ("stop_line_count", C.c_size_t)]
+                ("stop_lines", C.POINTER(citra_stop_line)), ("stop_line_count", C.c_size_t),
+                ("lanes", C.POINTER(citra_lane)), ("lane_count", C.c_size_t),
+                ("yield_lines", C.POINTER(citra_yield_line)), ("yield_line_count", C.c_size_t)]
 
 
 class citra_bounds(C.Structure):
@@ -168,7 +180,7 @@ class citra_light_program_options(C.Structure):
 
 
 STRUCTS = {cls.__name__: cls for cls in (
-    citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_map_geometry,
+    citra_map_options, citra_point, citra_polygon, citra_polyline, citra_stop_line, citra_lane, citra_yield_line, citra_map_geometry,
     citra_bounds, citra_model_info, citra_view, citra_scene_config, citra_agent_config, citra_raster_spec,
     citra_agent_state, citra_agent_action, citra_step_timings, citra_agent_report, citra_lane_info, citra_pose, citra_lane_position,
     citra_box, citra_light_stop_line, citra_spawn_options, citra_model_options, citra_step_rules,

@@ -12,7 +12,7 @@ import numpy as np
 from . import _cdefs, _library
 from ._handle import Handle
 from .errors import CitraError, Status
-from .types import BoundaryKind, Bounds, Lane, LanePosition, StopLine
+from .types import BoundaryKind, Bounds, Lane, LaneGeometry, LanePosition, StopLine, YieldLine
 
 # File name endings and their loaders.
 _FORMATS = {"sumo": ".net.xml", "lanelet2": ".osm", "json": ".json"}
@@ -100,13 +100,18 @@ class Map(Handle):
     @classmethod
     def from_geometry(cls, polygons: Iterable[Sequence] = (), *, triangles=None,
                       boundaries: Iterable[tuple[Sequence, BoundaryKind]] = (),
-                      stop_lines: Iterable[StopLine] = (), left_handed: bool = False) -> "Map":
+                      stop_lines: Iterable[StopLine] = (), lanes: Iterable[LaneGeometry] = (),
+                      yield_lines: Iterable[YieldLine] = (), left_handed: bool = False) -> "Map":
         """Builds a map from host geometry (a game engine's, say).
 
         polygons: drivable polygons, each [n >= 3, 2] points.
         triangles: drivable triangles, [3 t, 2] or [t, 3, 2] points (a render mesh).
         boundaries: (points [n >= 2, 2], BoundaryKind) lane boundaries.
         stop_lines: StopLine(a, b, direction, light_id); lines may share a light.
+        lanes: LaneGeometry(points, width, successors, left, right, speed_limit, id): routes and lane
+            queries use them, and so do the birdview planes that read lanes (the default model's
+            oncoming_lanes plane is empty on a map without lanes).
+        yield_lines: YieldLine(a, b, direction, share): give-way lines (the yield_lines plane).
         """
         polys = [_points(p, "polygon") for p in polygons]
         lines = [(_points(p, "boundary"), BoundaryKind(k)) for p, k in boundaries]
@@ -120,10 +125,32 @@ class Map(Handle):
         c_stops = (_cdefs.citra_stop_line * len(stops))(
             *[_cdefs.citra_stop_line(_cdefs.citra_point(*s.a), _cdefs.citra_point(*s.b),
                                      _cdefs.citra_point(*s.direction), s.light_id.encode()) for s in stops])
+        lane_list = [LaneGeometry(*ln) if not isinstance(ln, LaneGeometry) else ln for ln in lanes]
+        centres = [_points(ln.points, f"lane {k} points") for k, ln in enumerate(lane_list)]
+        succs = [np.ascontiguousarray(ln.successors, dtype=np.uintp) for ln in lane_list]
+
+        def side(v, k, name):
+            if v is None:
+                return -1
+            if int(v) < 0:
+                raise CitraError(Status.INVALID_ARGUMENT, f"lane {k} {name} is {v}: an index into lanes, or None",
+                                 "map from geometry")
+            return int(v)
+        c_lanes = (_cdefs.citra_lane * len(lane_list))(*[
+            _cdefs.citra_lane(None if ln.id is None else str(ln.id).encode(), _point_ptr(c), len(c), float(ln.width),
+                              0.0 if ln.speed_limit is None else float(ln.speed_limit),
+                              s.ctypes.data_as(C.POINTER(C.c_size_t)) if len(s) else None, len(s),
+                              side(ln.left, k, "left"), side(ln.right, k, "right"))
+            for k, (ln, c, s) in enumerate(zip(lane_list, centres, succs))])
+        ylist = [YieldLine(*y) for y in yield_lines]
+        c_yields = (_cdefs.citra_yield_line * len(ylist))(
+            *[_cdefs.citra_yield_line(_cdefs.citra_point(*y.a), _cdefs.citra_point(*y.b),
+                                      _cdefs.citra_point(*y.direction), float(y.share)) for y in ylist])
         geometry = _cdefs.sized(_cdefs.citra_map_geometry, polygons=c_polys, polygon_count=len(polys),
                                 triangles=_point_ptr(tri) if len(tri) else None, triangle_count=len(tri) // 3,
                                 boundaries=c_lines, boundary_count=len(lines), stop_lines=c_stops,
-                                stop_line_count=len(stops))
+                                stop_line_count=len(stops), lanes=c_lanes, lane_count=len(lane_list),
+                                yield_lines=c_yields, yield_line_count=len(ylist))
         opts = _map_options(left_handed, 0.0, 0.0)
         out = C.c_void_p()
         _library.check(_library.library().citra_map_from_geometry(C.byref(geometry), C.byref(opts), C.byref(out)),
@@ -223,7 +250,7 @@ class Map(Handle):
         pos = {str(k): j for j, k in enumerate(other_ids)}
         return np.array([pos.get(k, -1) for k in self.light_ids], dtype=np.int64)
 
-    # -- lanes (maps from SUMO, Lanelet2 and JSON have them; host geometry has none) --
+    # -- lanes (maps from SUMO, Lanelet2 and JSON have them; host geometry has those it was given) --
 
     @property
     def lane_count(self) -> int:

@@ -162,6 +162,31 @@ class StopLine(NamedTuple):
     light_id: str
 
 
+class YieldLine(NamedTuple):
+    """A give-way line from `a` to `b`, crossed along `direction`, where a lane enters a junction without
+    the right of way and no light governs it; `share`: the share of the lane's links that yield, in (0, 1]."""
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    direction: tuple[float, float]
+    share: float = 1.0
+
+
+class LaneGeometry(NamedTuple):
+    """A lane handed over with host geometry (Map.from_geometry): its centre line `points` [n >= 2, 2] in
+    the travel direction, `width` in metres, the lanes one may drive into from its end (`successors`,
+    indices into the same list), its same-direction neighbours left and right of travel (indices or
+    None), a speed limit in m/s (None: none) and an id (None: its index)."""
+
+    points: "object"
+    width: float
+    successors: tuple = ()
+    left: int | None = None
+    right: int | None = None
+    speed_limit: float | None = None
+    id: str | None = None
+
+
 @dataclasses.dataclass(frozen=True)
 class Lane:
     """One lane of a map (citra_map_lane_info and friends): its centre line

@@ -87,6 +87,49 @@ def test_geometry_maps_and_the_json_round_trip(lib_available, tmp_path):
     assert again.light_ids == m.light_ids and tuple(again.bounds) == pytest.approx(tuple(m.bounds))
 
 
+def two_way_road(lanes=True):
+    """A 100 m road, 7 m wide: an eastbound lane in two parts (y = 1.75) and a
+    westbound one (y = 5.25), with a give-way line across the eastbound lane at x = 60."""
+    east_a = citra.LaneGeometry([(0, 1.75), (50, 1.75)], 3.5, successors=(1,), speed_limit=13.9, id="east_a")
+    east_b = citra.LaneGeometry([(50, 1.75), (100, 1.75)], 3.5, id="east_b")
+    west = citra.LaneGeometry([(100, 5.25), (0, 5.25)], 3.5)
+    return citra.Map.from_geometry(
+        polygons=[[(0, 0), (100, 0), (100, 7), (0, 7)]],
+        boundaries=[([(0, 3.5), (100, 3.5)], citra.BoundaryKind.SOLID)],
+        lanes=[east_a, east_b, west] if lanes else (),
+        yield_lines=[citra.YieldLine((60, 0), (60, 3.5), (1, 0), 0.5)])
+
+
+def test_geometry_lanes_reach_routes_and_the_default_models_lane_planes(lib_available):
+    m = two_way_road()
+    assert m.lane_count == 3
+    assert [m.lane(i).id for i in range(3)] == ["east_a", "east_b", "2"]
+    assert m.lane(0).successors == (1,) and m.lane(1).predecessors == (0,) and m.lane(0).speed_limit == 13.9
+    assert np.isnan(m.lane(2).speed_limit)
+    model = citra.Model.default()
+    against = model.info.raster.channels.index("oncoming_lanes")
+
+    def planes(road):
+        with citra.Scene(road, model) as sc:
+            car = sc.add_agent((20.0, 1.75, 0.0, 8.0))
+            return sc.render_birdview(car)
+    with_lanes, without = planes(m), planes(two_way_road(lanes=False))
+    # The westbound lane runs against an eastbound car: the default model sees it only when the host gives lanes.
+    assert with_lanes[against].max() > 0.9 and without[against].max() == 0.0
+    assert np.array_equal(np.delete(with_lanes, against, 0), np.delete(without, against, 0))
+    with pytest.raises(CitraError) as e:
+        citra.Map.from_geometry(polygons=[[(0, 0), (100, 0), (100, 7)]],
+                                lanes=[citra.LaneGeometry([(0, 1), (50, 1)], 3.5, successors=(4,))])
+    assert e.value.status == Status.MAP_FORMAT and "lane 0 ('0') refers to lane 4 of 1" in e.value.message
+    with pytest.raises(CitraError) as e:
+        citra.Map.from_geometry(polygons=[[(0, 0), (100, 0), (100, 7)]],
+                                lanes=[citra.LaneGeometry([(0, 1), (50, 1)], 3.5, left=-1)])
+    assert e.value.status == Status.INVALID_ARGUMENT and "lane 0 left is -1" in e.value.message
+    with pytest.raises(CitraError) as e:
+        citra.Map.from_geometry(polygons=[[(0, 0), (100, 0), (100, 7)]], yield_lines=[((0, 0), (0, 1), (1, 0), 0.0)])
+    assert "yield line 0 share is 0" in e.value.message
+
+
 def test_triangles_make_drivable_area(lib_available):
     tri = citra.Map.from_geometry(triangles=[[(0, 0), (50, 0), (50, 50)], [(0, 0), (50, 50), (0, 50)]])
     with citra.Scene(tri) as sc:

@@ -8,7 +8,7 @@ use super::ffi::{boundary, copy_string, finite, free_handle, handle, into_handle
 use super::sized::{read_sized, read_sized_or, sized_prefix, write_sized};
 use super::status::{citra_status, CError};
 use crate::geometry::Vec2;
-use crate::map::{BoundaryKind, LaneBoundary, LoadOptions, Map, MapParts, StopLine};
+use crate::map::{BoundaryKind, Lane, LaneBoundary, LoadOptions, Map, MapParts, StopLine, YieldLine};
 
 /// A loaded map. Immutable and thread-safe: any number of scenes on any
 /// threads may share it. Scenes keep it alive, so it may be freed while
@@ -101,9 +101,55 @@ pub struct citra_stop_line {
     pub light_id: *const c_char,
 }
 
+/// A lane to drive along: routes (citra_map_route_poses), lane queries and
+/// the birdview planes that read lanes (lane_centres, oncoming_lanes: the
+/// default model reads lane directions, and sees none on a map without lanes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_lane {
+    /// Unique id (NUL-terminated, borrowed for the call), or NULL for the
+    /// lane's index as a string ("0", "1", ...).
+    pub id: *const c_char,
+    /// The centre line in the travel direction, `len` points (2 or more
+    /// distinct), borrowed for the call.
+    pub points: *const citra_point,
+    /// Number of points.
+    pub len: usize,
+    /// Width, metres (finite, > 0).
+    pub width: f64,
+    /// Speed limit, m/s (finite, > 0), or 0 for none.
+    pub speed_limit: f64,
+    /// Lanes one may drive into from this lane's end: indices into
+    /// citra_map_geometry's `lanes`, `successor_count` of them, borrowed.
+    pub successors: *const usize,
+    /// Number of successors.
+    pub successor_count: usize,
+    /// The neighbour with the same direction on the left of travel: an
+    /// index into `lanes`, or -1 for none.
+    pub left: i64,
+    /// The same on the right, or -1.
+    pub right: i64,
+}
+
+/// A give-way line: where a lane enters a junction without the right of way
+/// and no light governs it (the yield_lines birdview plane).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct citra_yield_line {
+    /// One end.
+    pub a: citra_point,
+    /// The other end.
+    pub b: citra_point,
+    /// Travel direction through the line (any length but zero).
+    pub direction: citra_point,
+    /// Share of the lane's links that yield, in (0, 1]: 1 for a minor road,
+    /// 0.5 for a lane whose straight link has priority and whose turn does not.
+    pub share: f64,
+}
+
 /// Map geometry handed over by a host (a game engine, say). Arrays are
 /// borrowed for the call only; NULL is fine where the count is 0. This
-/// struct may grow in later versions (lanes, say): set
+/// struct may grow in later versions: set
 /// `size = sizeof(citra_map_geometry)` and zero what you do not use
 /// (`citra_map_geometry g = {sizeof g}`); parts past an older host's
 /// `size` are empty.
@@ -128,6 +174,40 @@ pub struct citra_map_geometry {
     pub stop_lines: *const citra_stop_line,
     /// Number of stop lines.
     pub stop_line_count: usize,
+    /// Lanes (added after the first layout: a host compiled before them
+    /// declares a smaller `size` and gives none).
+    pub lanes: *const citra_lane,
+    /// Number of lanes.
+    pub lane_count: usize,
+    /// Give-way lines.
+    pub yield_lines: *const citra_yield_line,
+    /// Number of give-way lines.
+    pub yield_line_count: usize,
+}
+
+/// The geometry struct as hosts compiled before lanes knew it.
+const GEOMETRY_MIN_SIZE: usize = sized_prefix!(citra_map_geometry, lanes);
+
+/// Rust hosts and tests: an empty geometry with `size` set, so a literal
+/// names only what it gives (`citra_map_geometry { polygons, polygon_count, ..Default::default() }`).
+impl Default for citra_map_geometry {
+    fn default() -> Self {
+        citra_map_geometry {
+            size: std::mem::size_of::<citra_map_geometry>(),
+            polygons: std::ptr::null(),
+            polygon_count: 0,
+            triangles: std::ptr::null(),
+            triangle_count: 0,
+            boundaries: std::ptr::null(),
+            boundary_count: 0,
+            stop_lines: std::ptr::null(),
+            stop_line_count: 0,
+            lanes: std::ptr::null(),
+            lane_count: 0,
+            yield_lines: std::ptr::null(),
+            yield_line_count: 0,
+        }
+    }
 }
 
 /// A map's bounding box.
@@ -279,6 +359,42 @@ fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
         }
         parts.stop_lines.push(StopLine { a: Vec2::new(s.a.x, s.a.y), b: Vec2::new(s.b.x, s.b.y), direction: dir.normalized(), light });
     }
+    for (k, y) in slice(g.yield_lines, g.yield_line_count, "yield_lines")?.iter().enumerate() {
+        let dir = Vec2::new(y.direction.x, y.direction.y);
+        if !(dir.is_finite() && dir.norm() > 0.0) {
+            return Err(CError::new(citra_status::InvalidArgument, format!("yield line {k} direction must be finite and non-zero")));
+        }
+        // Map::new checks the ends and the share (in (0, 1]); an f64 share
+        // outside f32's range would not survive the cast, so check it here.
+        if !(y.share > 0.0 && y.share <= 1.0) {
+            return Err(CError::new(citra_status::InvalidArgument, format!("yield line {k} share is {}, not in (0, 1]", y.share)));
+        }
+        parts.yield_lines.push(YieldLine { a: Vec2::new(y.a.x, y.a.y), b: Vec2::new(y.b.x, y.b.y), direction: dir.normalized(), share: y.share as f32 });
+    }
+    let lanes = slice(g.lanes, g.lane_count, "lanes")?;
+    // Indices are checked against the count by the lane graph (Map::new), whose errors name the lane.
+    let index = |v: i64, k: usize, side: &str| -> CResult<Option<usize>> {
+        match v {
+            -1 => Ok(None),
+            v if v >= 0 => Ok(Some(usize::try_from(v).unwrap_or(usize::MAX))),
+            v => Err(CError::new(citra_status::InvalidArgument, format!("lane {k} {side} is {v}: an index into lanes, or -1 for none"))),
+        }
+    };
+    for (k, l) in lanes.iter().enumerate() {
+        let id = if l.id.is_null() { k.to_string() } else { string(l.id, &format!("lane {k} id"))?.to_string() };
+        if !(l.speed_limit == 0.0 || (l.speed_limit.is_finite() && l.speed_limit > 0.0)) {
+            return Err(CError::new(citra_status::InvalidArgument, format!("lane {k} speed_limit is {}: finite and > 0, or 0 for none", l.speed_limit)));
+        }
+        parts.lanes.push(Lane {
+            id,
+            centre: points(l.points, l.len, &format!("lane {k} points"))?,
+            width: l.width,
+            speed_limit: (l.speed_limit > 0.0).then_some(l.speed_limit),
+            successors: slice(l.successors, l.successor_count, &format!("lane {k} successors"))?.to_vec(),
+            left: index(l.left, k, "left")?,
+            right: index(l.right, k, "right")?,
+        });
+    }
     Ok(parts)
 }
 
@@ -293,18 +409,7 @@ fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
 #[no_mangle]
 pub unsafe extern "C" fn citra_map_from_geometry(geometry: *const citra_map_geometry, opts: *const citra_map_options, out: *mut *mut citra_map) -> citra_status {
     boundary(|| {
-        let empty = citra_map_geometry {
-            size: 0,
-            polygons: std::ptr::null(),
-            polygon_count: 0,
-            triangles: std::ptr::null(),
-            triangle_count: 0,
-            boundaries: std::ptr::null(),
-            boundary_count: 0,
-            stop_lines: std::ptr::null(),
-            stop_line_count: 0,
-        };
-        let g = read_sized(geometry, empty, std::mem::size_of::<citra_map_geometry>(), "geometry")?;
+        let g = read_sized(geometry, citra_map_geometry::default(), GEOMETRY_MIN_SIZE, "geometry")?;
         super::ffi::non_null(out, "out")?;
         let o = options(opts)?;
         let parts = parts_from_geometry(&g)?;

@@ -42,6 +42,43 @@ static citra_map *road(void) {
   return map;
 }
 
+/* Lanes handed over with host geometry: road() with an eastbound lane in
+ * two parts (the first one's successor is the second) and a westbound one;
+ * a route crosses from the first part into the second, and a lane index
+ * out of range is refused naming the lane. */
+static void geometry_lanes(void) {
+  citra_point pts[4] = {{-200, -8}, {200, -8}, {200, 8}, {-200, 8}};
+  citra_polygon poly = {pts, 4};
+  citra_point east_a[2] = {{-200, -4}, {0, -4}}, east_b[2] = {{0, -4}, {200, -4}}, west[2] = {{200, 4}, {-200, 4}};
+  size_t to_b = 1;
+  citra_lane ls[3] = {
+      {.id = "east_a", .points = east_a, .len = 2, .width = 8, .speed_limit = 13.9, .successors = &to_b,
+       .successor_count = 1, .left = -1, .right = -1},
+      {.id = "east_b", .points = east_b, .len = 2, .width = 8, .left = -1, .right = -1},
+      {.id = NULL, .points = west, .len = 2, .width = 8, .left = -1, .right = -1},
+  };
+  citra_yield_line give_way = {{100, -8}, {100, 0}, {1, 0}, 1.0};
+  citra_map_geometry g = {.size = sizeof g, .polygons = &poly, .polygon_count = 1, .lanes = ls, .lane_count = 3,
+                          .yield_lines = &give_way, .yield_line_count = 1};
+  citra_map *map = NULL;
+  EXPECT_STATUS(citra_map_from_geometry(&g, NULL, &map), CITRA_STATUS_OK);
+  size_t n = 0, west_index = 9;
+  EXPECT_STATUS(citra_map_lane_count(map, &n), CITRA_STATUS_OK);
+  EXPECT(n == 3);
+  EXPECT_STATUS(citra_map_lane_find(map, "2", &west_index), CITRA_STATUS_OK);  /* NULL id: its index */
+  EXPECT(west_index == 2);
+  citra_pose from = {-150, -4, 0}, to = {150, -4, 0};
+  citra_point wps[64];
+  size_t len = 0;
+  EXPECT_STATUS(citra_map_route_poses(map, &from, &to, 10.0, wps, 64, &len), CITRA_STATUS_OK);
+  EXPECT(len >= 29 && len <= 31 && fabs(wps[len - 1].x - 150) < 1e-9 && fabs(wps[len - 1].y + 4) < 1e-9);
+  citra_map_free(map);
+  ls[0].successors = &(size_t){5};
+  map = NULL;
+  EXPECT_STATUS(citra_map_from_geometry(&g, NULL, &map), CITRA_STATUS_MAP_FORMAT);
+  EXPECT(map == NULL && strstr(citra_last_error_message(), "lane 0 ('east_a') refers to lane 5 of 3") != NULL);
+}
+
 /* Lanes and location queries on the JSON fixture with lanes
  * (tests/fixtures/maps/lanes.json: two eastbound lanes, each in two parts). */
 static void lanes(const char *root, citra_map *no_lanes) {
@@ -417,6 +454,7 @@ int main(int argc, char **argv) {
   EXPECT(strcmp(id_buf, "L") == 0);
   EXPECT_STATUS(citra_map_light_id(map, 1, id_buf, sizeof id_buf, NULL), CITRA_STATUS_INVALID_ARGUMENT);
   lanes(argv[1], map);
+  geometry_lanes();
   gzipped(argv[1]);
   light_programs(argv[1]);
   host_actions(model, map, &info);
