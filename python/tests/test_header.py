@@ -15,7 +15,7 @@ import citra
 from citra import _cdefs
 
 SCALARS = {"bool": C.c_bool, "double": C.c_double, "float": C.c_float, "char": C.c_char, "uint8_t": C.c_uint8,
-           "uint32_t": C.c_uint32, "uint64_t": C.c_uint64, "size_t": C.c_size_t}
+           "uint32_t": C.c_uint32, "uint64_t": C.c_uint64, "int64_t": C.c_int64, "size_t": C.c_size_t}
 
 
 def _strip_comments(text: str) -> str:
@@ -160,7 +160,8 @@ def test_every_growable_struct_leads_with_its_size(header):
     # The structs that may grow (options, configs, reports, infos, timings,
     # events) start with size_t size; the fixed ones (geometry) do not.
     fixed = {"citra_agent_state", "citra_agent_action", "citra_point", "citra_pose", "citra_lane_position", "citra_box",
-             "citra_light_stop_line", "citra_polygon", "citra_polyline", "citra_stop_line", "citra_bounds", "citra_view"}
+             "citra_light_stop_line", "citra_polygon", "citra_polyline", "citra_stop_line", "citra_lane",
+             "citra_yield_line", "citra_bounds", "citra_view"}
     for name, fields in header.structs.items():
         leads = fields[0][3] == "size" and fields[0][0] == "size_t"
         assert leads != (name in fixed), f"{name}: {'has' if leads else 'lacks'} a leading size"
@@ -202,7 +203,7 @@ def test_the_old_abi_header_is_the_previous_layout(header):
         assert now[:len(fields)] == fields, f"{name}: the old layout is not a prefix of today's"
         assert fields[0][3] == "size" or len(fields) == len(now), f"{name}: a struct without a size cannot grow"
     grown = {n for n, f in old.structs.items() if len(f) < len(header.structs[n])}
-    assert grown == {"citra_agent_report", "citra_scene_config", "citra_map_options"}, grown
+    assert grown == {"citra_agent_report", "citra_scene_config", "citra_map_options", "citra_map_geometry"}, grown
     for name, sig in old.functions.items():
         assert header.functions[name] == sig, name
     for name, values in old.enums.items():
