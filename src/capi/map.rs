@@ -327,6 +327,15 @@ fn points(p: *const citra_point, len: usize, what: &str) -> CResult<Vec<Vec2>> {
     Ok(slice(p, len, what)?.iter().map(|q| Vec2::new(q.x, q.y)).collect())
 }
 
+/// A line's travel direction, normalised; a zero one would never flag a crossing.
+fn unit_direction(d: citra_point, what: &str) -> CResult<Vec2> {
+    let dir = Vec2::new(d.x, d.y);
+    if !(dir.is_finite() && dir.norm() > 0.0) {
+        return Err(CError::new(citra_status::InvalidArgument, format!("{what} direction must be finite and non-zero")));
+    }
+    Ok(dir.normalized())
+}
+
 fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
     let mut parts = MapParts::default();
     for (k, poly) in slice(g.polygons, g.polygon_count, "polygons")?.iter().enumerate() {
@@ -353,23 +362,17 @@ fn parts_from_geometry(g: &citra_map_geometry) -> CResult<MapParts> {
                 parts.light_ids.len() - 1
             }
         };
-        let dir = Vec2::new(s.direction.x, s.direction.y);
-        if !(dir.is_finite() && dir.norm() > 0.0) {
-            return Err(CError::new(citra_status::InvalidArgument, format!("stop line {k} direction must be finite and non-zero")));
-        }
-        parts.stop_lines.push(StopLine { a: Vec2::new(s.a.x, s.a.y), b: Vec2::new(s.b.x, s.b.y), direction: dir.normalized(), light });
+        let direction = unit_direction(s.direction, &format!("stop line {k}"))?;
+        parts.stop_lines.push(StopLine { a: Vec2::new(s.a.x, s.a.y), b: Vec2::new(s.b.x, s.b.y), direction, light });
     }
     for (k, y) in slice(g.yield_lines, g.yield_line_count, "yield_lines")?.iter().enumerate() {
-        let dir = Vec2::new(y.direction.x, y.direction.y);
-        if !(dir.is_finite() && dir.norm() > 0.0) {
-            return Err(CError::new(citra_status::InvalidArgument, format!("yield line {k} direction must be finite and non-zero")));
-        }
+        let direction = unit_direction(y.direction, &format!("yield line {k}"))?;
         // Map::new checks the ends and the share (in (0, 1]); an f64 share
         // outside f32's range would not survive the cast, so check it here.
         if !(y.share > 0.0 && y.share <= 1.0) {
             return Err(CError::new(citra_status::InvalidArgument, format!("yield line {k} share is {}, not in (0, 1]", y.share)));
         }
-        parts.yield_lines.push(YieldLine { a: Vec2::new(y.a.x, y.a.y), b: Vec2::new(y.b.x, y.b.y), direction: dir.normalized(), share: y.share as f32 });
+        parts.yield_lines.push(YieldLine { a: Vec2::new(y.a.x, y.a.y), b: Vec2::new(y.b.x, y.b.y), direction, share: y.share as f32 });
     }
     let lanes = slice(g.lanes, g.lane_count, "lanes")?;
     // Indices are checked against the count by the lane graph (Map::new), whose errors name the lane.
