@@ -47,7 +47,7 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
                "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max", "rest_weight",
-               "unexplained_stop_weight", "yield_lines", "yield_lines_init")
+               "unexplained_stop_weight", "yield_lines", "yield_lines_init", "aux_warmup")
 
 
 def parse(argv=None):
@@ -74,6 +74,9 @@ def parse(argv=None):
     p.add_argument("--val-every", type=int, default=500, help="validate every N steps")
     p.add_argument("--val-segments", type=int, default=48)
     p.add_argument("--kl-warmup", type=float, default=None, help="fraction of the step budget over which beta goes 0 -> 1")
+    p.add_argument("--aux-warmup", type=float, default=None,
+                   help="fraction of the step budget over which the off-road, collision and oncoming weights rise "
+                        "geometrically from 1/1000 of their value to all of it (0: full weight from step 0)")
     p.add_argument("--export", default=None, help="ONNX path written when the step budget is reached")
     p.add_argument("--no-export", action="store_true")
     p.add_argument("--detach-every", type=int, default=None, help="truncated BPTT window through the kinematics (steps; 0 = full)")
@@ -158,6 +161,20 @@ def lr_at(frac, base, floor=0.1):
     return base * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, (frac - warm) / (1 - warm)))))
 
 
+AUX_WARMUP_START = 1e-3  # share of the auxiliary weights at step 0 under --aux-warmup
+
+
+def aux_scale_at(frac, warmup):
+    """Share of the off-road, collision and oncoming weights at `frac` of the budget.
+    The shipped line raised those weights by hand, x10 at a time over ~16000 steps, after
+    learning to imitate first (off-road 10 at step 8000 ... 10000 at 28700); a run from
+    scratch gets the same shape from one schedule: 1/1000 of each weight at step 0,
+    rising geometrically to all of it at `warmup` of the budget."""
+    if not warmup or frac >= warmup:
+        return 1.0
+    return AUX_WARMUP_START ** (1.0 - max(frac, 0.0) / warmup)
+
+
 def manifest_hash(data_root=None) -> str:
     from citra_data.loader import manifest_content_hash
     return manifest_content_hash(data_root)
@@ -197,7 +214,7 @@ class Trainer:
             return contextlib.nullcontext()
         return torch.autocast(self.device.type, dtype=torch.bfloat16)
 
-    def step(self, rng, lr, beta) -> dict:
+    def step(self, rng, lr, beta, aux_scale=1.0) -> dict:
         for gp in self.opt.param_groups:
             gp["lr"] = lr
         segs = self.pool.sample(rng, self.batch)
@@ -209,9 +226,10 @@ class Trainer:
             r = rollout(self.core, batch, conds, "posterior", start=start, loss_cfg=self.lcfg, prior_mask=prior_rows,
                         device=self.device)
         nll = r["nll_pos"] + r["nll_heading"] + r["nll_speed"]
-        loss = (nll + beta * r["kl_fb"] + self.lcfg.offroad_weight * r["offroad"]
-                + self.lcfg.collision_weight * r["collision"] + self.lcfg.redlight_weight * r["redlight"]
-                + self.lcfg.oncoming_weight * r["oncoming"] + self.lcfg.rest_weight * r["overshoot"])
+        aux = (self.lcfg.offroad_weight * r["offroad"] + self.lcfg.collision_weight * r["collision"]
+               + self.lcfg.oncoming_weight * r["oncoming"])
+        loss = (nll + beta * r["kl_fb"] + aux_scale * aux + self.lcfg.redlight_weight * r["redlight"]
+                + self.lcfg.rest_weight * r["overshoot"])
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(self.core.parameters(), 5.0)
@@ -488,7 +506,8 @@ def main(argv=None):
     while state["step"] < stop_at and time.time() - t_inv < limit:
         frac = state["step"] / steps
         beta = min(1.0, frac / recipe["kl_warmup"]) if recipe["kl_warmup"] > 0 else 1.0
-        rec = trainer.step(rng, lr_at(frac, recipe["lr"], recipe.get("lr_floor") or DEFAULTS["lr_floor"]), beta)
+        aux_scale = aux_scale_at(frac, recipe.get("aux_warmup"))
+        rec = trainer.step(rng, lr_at(frac, recipe["lr"], recipe.get("lr_floor") or DEFAULTS["lr_floor"]), beta, aux_scale)
         state["step"] += 1
         state["segments"] += rec.pop("segments")
         segs_log += recipe["batch"]
@@ -499,7 +518,7 @@ def main(argv=None):
             dt, dcpu = time.time() - t_log, time.process_time() - cpu_log
             h = {k: round(float(np.mean(v)), 4) for k, v in agg.items()}
             h.update({"step": state["step"], "segments": state["segments"], "elapsed": round(state["elapsed"], 1),
-                      "beta": round(beta, 3), "lr": opt.param_groups[0]["lr"], "seg_per_s": round(segs_log / dt, 2),
+                      "beta": round(beta, 3), "aux_scale": round(aux_scale, 5), "lr": opt.param_groups[0]["lr"], "seg_per_s": round(segs_log / dt, 2),
                       "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
             state["history"].append(h)
             log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "

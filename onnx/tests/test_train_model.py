@@ -72,3 +72,13 @@ def test_learning_rate_schedule_warms_up_then_ends_at_its_floor():
         assert all(a >= b for a, b in zip(rates, rates[1:])), "the cosine only goes down"
     # a lower floor, given late in a budget, drops the rate at once (what a resumed cool-down phase does)
     assert lr_at(0.97, base, 0.01) < 0.2 * lr_at(0.97, base, 0.1)
+
+
+def test_auxiliary_weights_rise_geometrically_over_their_warm_up_then_stay_whole():
+    from citra_train.train import aux_scale_at
+    assert aux_scale_at(0.0, None) == 1.0 and aux_scale_at(0.3, 0.0) == 1.0   # no warm-up: full weight at once
+    assert aux_scale_at(0.0, 0.5) == pytest.approx(1e-3)
+    assert aux_scale_at(0.25, 0.5) == pytest.approx(10 ** -1.5)              # halfway in log space
+    assert aux_scale_at(0.5, 0.5) == 1.0 and aux_scale_at(0.9, 0.5) == 1.0
+    shares = [aux_scale_at(f / 100, 0.5) for f in range(0, 60)]
+    assert all(a < b for a, b in zip(shares[:50], shares[1:51])), "it only rises during the warm-up"
