@@ -17,6 +17,7 @@ import json
 import math
 import os
 import platform
+import signal
 import sys
 import time
 from dataclasses import asdict
@@ -503,34 +504,35 @@ def main(argv=None):
     limit = args.minutes * 60.0 if args.minutes else float("inf")
     steps = recipe["steps"]
     stop_at = min(steps, args.pause_at) if args.pause_at else steps
-    while state["step"] < stop_at and time.time() - t_inv < limit:
-        frac = state["step"] / steps
-        beta = min(1.0, frac / recipe["kl_warmup"]) if recipe["kl_warmup"] > 0 else 1.0
-        aux_scale = aux_scale_at(frac, recipe.get("aux_warmup"))
-        rec = trainer.step(rng, lr_at(frac, recipe["lr"], recipe.get("lr_floor") or DEFAULTS["lr_floor"]), beta, aux_scale)
-        state["step"] += 1
-        state["segments"] += rec.pop("segments")
-        segs_log += recipe["batch"]
-        state["elapsed"] = elapsed0 + time.time() - t_inv
-        for k, v in rec.items():
-            agg.setdefault(k, []).append(v)
-        if state["step"] % args.log_every == 0:
-            dt, dcpu = time.time() - t_log, time.process_time() - cpu_log
-            h = {k: round(float(np.mean(v)), 4) for k, v in agg.items()}
-            h.update({"step": state["step"], "segments": state["segments"], "elapsed": round(state["elapsed"], 1),
-                      "beta": round(beta, 3), "aux_scale": round(aux_scale, 5), "lr": opt.param_groups[0]["lr"], "seg_per_s": round(segs_log / dt, 2),
-                      "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
-            state["history"].append(h)
-            log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
-                f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} onc {h.get('oncoming', 0.0):.4f} over {h.get('overshoot', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
-                f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
-            agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
-        if state["step"] % args.val_every == 0:
-            validate()
-        if time.time() - last_ckpt > args.ckpt_minutes * 60:
-            phase.update(end_step=state["step"], seconds=round(time.time() - t_inv, 1))
-            save()
-            last_ckpt = time.time()
+    with stop_on_signals(log) as stop:
+        while state["step"] < stop_at and time.time() - t_inv < limit and not stop["requested"]:
+            frac = state["step"] / steps
+            beta = min(1.0, frac / recipe["kl_warmup"]) if recipe["kl_warmup"] > 0 else 1.0
+            aux_scale = aux_scale_at(frac, recipe.get("aux_warmup"))
+            rec = trainer.step(rng, lr_at(frac, recipe["lr"], recipe.get("lr_floor") or DEFAULTS["lr_floor"]), beta, aux_scale)
+            state["step"] += 1
+            state["segments"] += rec.pop("segments")
+            segs_log += recipe["batch"]
+            state["elapsed"] = elapsed0 + time.time() - t_inv
+            for k, v in rec.items():
+                agg.setdefault(k, []).append(v)
+            if state["step"] % args.log_every == 0:
+                dt, dcpu = time.time() - t_log, time.process_time() - cpu_log
+                h = {k: round(float(np.mean(v)), 4) for k, v in agg.items()}
+                h.update({"step": state["step"], "segments": state["segments"], "elapsed": round(state["elapsed"], 1),
+                          "beta": round(beta, 3), "aux_scale": round(aux_scale, 5), "lr": opt.param_groups[0]["lr"], "seg_per_s": round(segs_log / dt, 2),
+                          "seg_per_cpu_s": round(segs_log / max(dcpu, 1e-9), 2)})
+                state["history"].append(h)
+                log(f"step {h['step']:6d}/{steps} | loss {h['loss']:8.3f} pos {h['nll_pos']:7.3f} head {h['nll_heading']:6.3f} "
+                    f"speed {h['nll_speed']:6.3f} kl {h['kl']:6.3f} off {h['offroad']:.4f} coll {h.get('collision', 0.0):.4f} red {h.get('redlight', 0.0):.4f} onc {h.get('oncoming', 0.0):.4f} over {h.get('overshoot', 0.0):.4f} beta {beta:.2f} | ADE(q) {h['ade_post']:.2f} m | "
+                    f"gn {h['gnorm']:.1f} lr {h['lr']:.1e} | {h['seg_per_s']:.1f} seg/s ({h['seg_per_cpu_s']:.1f} per CPU-s)")
+                agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
+            if state["step"] % args.val_every == 0:
+                validate()
+            if time.time() - last_ckpt > args.ckpt_minutes * 60:
+                phase.update(end_step=state["step"], seconds=round(time.time() - t_inv, 1))
+                save()
+                last_ckpt = time.time()
     done = state["step"] >= steps
     if done and (not state["val"] or state["val"][-1]["step"] != state["step"]):
         validate()
@@ -559,6 +561,35 @@ def main(argv=None):
             summary["eval"] = evaluate(core_cpu, val, maps, args.eval_segments, log=log)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary
+
+
+@contextlib.contextmanager
+def stop_on_signals(log):
+    """While the training loop runs, SIGTERM or SIGINT ends it after the step
+    under way: the loop sees the flag, and the checkpoint, history and log
+    are written as at a pause, so `kill PID` loses nothing (the work since
+    the last 5-minute checkpoint was lost before). A second signal stops at
+    once. The earlier handlers come back afterwards. Off the main thread
+    (where Python takes no handlers) the flag simply stays down."""
+    flag = {"requested": False}
+
+    def handler(signum, frame):
+        if flag["requested"]:
+            raise KeyboardInterrupt
+        flag["requested"] = True
+        log(f"[signal] {signal.Signals(signum).name}: stopping after this step")
+
+    previous = {}
+    try:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            previous[sig] = signal.signal(sig, handler)
+    except ValueError:
+        pass
+    try:
+        yield flag
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
 
 
 def training_record(state, recipe, data_hash) -> dict:

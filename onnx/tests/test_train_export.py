@@ -258,3 +258,33 @@ def test_a_run_on_the_oncoming_lanes_plane_resumed_on_the_net_one_swaps_it_in_pl
     assert spec["raster"]["channels"] == CONTRACT["standard_raster"]["channels"] + ["oncoming_lanes_net"]
     with pytest.raises(SystemExit, match="add planes, not drop them"):
         main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--oncoming-lanes", "1"])
+
+
+def test_sigterm_stops_training_after_the_step_under_way_and_keeps_it(tmp_path):
+    """`kill PID` on a training run: it stops after the step under way and
+    writes its checkpoint, history and log as at a pause, so a later run
+    resumes from there (nothing since the last periodic checkpoint is lost)."""
+    pytest.importorskip("torch")
+    import signal
+    import subprocess
+    import time
+    run = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "onnx" / "scripts" / "train.py"), "--quick", "--run-dir", str(run), "--steps",
+           "100000", "--no-export", "--eval-segments", "0", "--log-every", "1", "--ckpt-minutes", "1000"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 240 and not ((run / "train.log").exists() and "step      2/" in (run / "train.log").read_text()):
+            assert p.poll() is None, p.stdout.read()
+            time.sleep(0.2)
+        p.send_signal(signal.SIGTERM)
+        out, _ = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 0, out
+    log = (run / "train.log").read_text()
+    assert "[signal] SIGTERM" in log and "[paused]" in log
+    hist = json.loads((run / "history.json").read_text())
+    assert 2 <= hist["step"] < 100000 and hist["phases"][-1]["end_step"] == hist["step"]
+    import torch
+    assert torch.load(run / "ckpt.pt", weights_only=False)["state"]["step"] == hist["step"]
