@@ -741,6 +741,46 @@ fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &Pixel
     }
 }
 
+/// Asks for every cache line of texels under a tile-local grid's bounding
+/// box, row of texels by row (into L2, `_MM_HINT_T1`), before the kernel
+/// reads them. A view reads ~32 KiB of one tile, along rotated rows that
+/// cross a texel row every pixel or two; with 100 views spread over a
+/// town's tiles those reads come from memory, and the kernel's gathers wait
+/// on them one block at a time. Asked for up front, in address order, the
+/// lines stream in together: 100 spread views of the shipped model on
+/// Town03 cost ~1.5x less CPU time (README, Speed), the same view rendered
+/// again (texels in cache) costs the same, for ~6 k instructions a pass.
+/// The bounding box is up to twice the footprint (at 45 degrees); bounding
+/// each row by the grid's parallelogram cost more in arithmetic than it
+/// saved.
+///
+/// # Safety
+/// AVX2 is there (the caller's); the grid's footprint lies in the tile.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn prefetch_footprint(t: &[u16], stride: usize, g: &PixelGrid) {
+    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
+    /// Texels of one 64-byte cache line.
+    const LINE: usize = 32;
+    let ext = g.extent();
+    // The last texel a pixel reads is its first one + 1 along each axis.
+    let last = stride - 1;
+    let (u_lo, u_hi) = ((ext.u_lo >> 16) as usize & !(LINE - 1), ((ext.u_hi >> 16) as usize + 1).min(last));
+    let (v_lo, v_hi) = ((ext.v_lo >> 16) as usize, ((ext.v_hi >> 16) as usize + 1).min(last));
+    let base = t.as_ptr() as *const i8;
+    // A hint: every address lies in the tile (the grid does), and a
+    // prefetch never faults anyway.
+    let (first, width) = (base.wrapping_add(2 * (v_lo * stride + u_lo)), 2 * (u_hi - u_lo));
+    for v in 0..=(v_hi - v_lo) {
+        let row = first.wrapping_add(2 * v * stride);
+        let mut at = 0;
+        while at <= width {
+            _mm_prefetch::<_MM_HINT_T1>(row.wrapping_add(at));
+            at += 2 * LINE;
+        }
+    }
+}
+
 /// Every row of a tile-local grid through the AVX2 kernel, eight pixels at
 /// a time, the coordinates advancing as vectors; a row's last block ends at
 /// the row's end (moved back over pixels done already: they get the same
@@ -791,6 +831,8 @@ unsafe fn sample_tile_avx2<const LO: bool, const HI: bool, const AGAINST: bool>(
             }
         }
     };
+    // SAFETY: as this function's (the grid lies in the tile).
+    unsafe { prefetch_footprint(t, stride, g) };
     let tail = (len - 8) as i64; // where a row's last block starts
     for r in 0..g.rows {
         let (u_r, v_r) = (g.u0 + r as i64 * g.du_row, g.v0 + r as i64 * g.dv_row);
