@@ -9,7 +9,10 @@ For each model and group: waypoint and target-speed reach, and the mean of
 because it drives slower shows it. Each target-speed miss is split by its
 side: still above a lower target at every step ("too fast": it slowed, not
 enough) or below a higher one ("too slow"), with how far from the target it
-ended (the median over misses).
+ended (the median over misses). Each group is split again by whether the
+waypoint lay inside the ego's birdview at the start ("in view") or beyond
+it (the model cannot see it until it comes into view): the gate's waypoint is
+the recorded position 4 s on, often farther than the raster shows ahead.
 
     build/pyenv/bin/python onnx/scripts/reach_diagnosis.py --models A.onnx B.onnx --segments 300 --out FILE.json
 """
@@ -25,6 +28,16 @@ from citra_eval import capi, indist  # noqa: E402
 from citra_eval.metrics import WAYPOINT_RADIUS, speed_reached  # noqa: E402
 
 T = 40
+
+
+def in_view_at_start(gt, raster) -> bool:
+    """Whether the 4 s waypoint lies inside the birdview of the ego's first pose."""
+    d = gt[-1, :2] - gt[0, :2]
+    c, s = np.cos(gt[0, 2]), np.sin(gt[0, 2])
+    ahead, left = c * d[0] + s * d[1], -s * d[0] + c * d[1]
+    mpp = raster.meters_per_pixel
+    return (-(raster.height - raster.ego_row) * mpp <= ahead <= raster.ego_row * mpp
+            and -(raster.width - raster.ego_col) * mpp <= -left <= raster.ego_col * mpp)
 
 
 def group_of(gt) -> str:
@@ -46,6 +59,7 @@ def main():
     segs = indist.SegmentCache(root)
     out = {"segments": 0, "models": {}}
     models = {p: lib.load_model(p) for p in args.models}
+    raster = models[args.models[0]].info.raster
     rows = {p: [] for p in args.models}
     maps = indist.MapCache(lib, root, **indist.trained_map_options(args.models[0]))
     used = 0
@@ -66,6 +80,8 @@ def main():
                 d = np.linalg.norm(tr[1:, :2] - gt[-1, :2], axis=1)
                 v = tr[1:, 3]
                 rows[p].append({"group": group_of(gt), "w": bool((d <= WAYPOINT_RADIUS).any()),
+                                "view": "in view" if in_view_at_start(gt, raster) else "out of view",
+                                "closest": float(d.min()),
                                 "ts": bool(speed_reached(v, target)),
                                 "ts_side": "too fast" if v.min() > target else "too slow",
                                 "ts_end_gap": float(abs(v[-1] - target)),
@@ -73,20 +89,25 @@ def main():
     out["segments"] = used
     for p, rs in rows.items():
         res = {}
-        for g in ["accelerated", "held", "slowed", "all"]:
-            sel = [r for r in rs if g == "all" or r["group"] == g]
+        groups = [(g, None) for g in ["accelerated", "held", "slowed", "all"]]
+        groups += [(g, v) for g in ["accelerated", "held", "slowed", "all"] for v in ["in view", "out of view"]]
+        for g, view in groups:
+            sel = [r for r in rs if (g == "all" or r["group"] == g) and (view is None or r["view"] == view)]
+            g = g if view is None else f"{g}, {view}"
             if sel:
                 miss = [r for r in sel if not r["ts"]]
                 res[g] = {"n": len(sel), "waypoint_reach": float(np.mean([r["w"] for r in sel])),
                           "target_speed_reach": float(np.mean([r["ts"] for r in sel])),
                           "mean_speed_minus_recorded": float(np.mean([r["dv"] for r in sel])),
+                          "waypoint_closest_median_when_missed": float(np.median([r["closest"] for r in sel if not r["w"]]))
+                          if any(not r["w"] for r in sel) else None,
                           "ts_misses_too_fast": sum(r["ts_side"] == "too fast" for r in miss),
                           "ts_misses_too_slow": sum(r["ts_side"] == "too slow" for r in miss),
                           "ts_miss_end_gap_median": float(np.median([r["ts_end_gap"] for r in miss])) if miss else None}
         out["models"][p] = res
         print(p)
         for g, v in res.items():
-            print(f"  {g:12s} n {v['n']:4d}  W {v['waypoint_reach']:.3f}  TS {v['target_speed_reach']:.3f}  "
+            print(f"  {g:26s} n {v['n']:4d}  W {v['waypoint_reach']:.3f}  TS {v['target_speed_reach']:.3f}  "
                   f"mean speed - recorded {v['mean_speed_minus_recorded']:+.2f} m/s  TS misses: "
                   f"{v['ts_misses_too_fast']} too fast, {v['ts_misses_too_slow']} too slow, ended "
                   f"{v['ts_miss_end_gap_median'] or 0:.2f} m/s from the target (median)")
