@@ -12,7 +12,8 @@ enough) or below a higher one ("too slow"), with how far from the target it
 ended (the median over misses). Each group is split again by whether the
 waypoint lay inside the ego's birdview at the start ("in view") or beyond
 it (the model cannot see it until it comes into view): the gate's waypoint is
-the recorded position 4 s on, often farther than the raster shows ahead.
+the recorded position 4 s on, often farther than the raster shows ahead; and
+each of those by whether the recording turns (heading change over 0.5 rad).
 
     build/pyenv/bin/python onnx/scripts/reach_diagnosis.py --models A.onnx B.onnx --segments 300 --out FILE.json
 """
@@ -28,6 +29,11 @@ from citra_eval import capi, indist  # noqa: E402
 from citra_eval.metrics import WAYPOINT_RADIUS, speed_reached  # noqa: E402
 
 T = 40
+
+
+def turns(gt) -> bool:
+    """Whether the recording's heading changes by more than 0.5 rad over the 4 s."""
+    return abs((gt[-1, 2] - gt[0, 2] + np.pi) % (2 * np.pi) - np.pi) > 0.5
 
 
 def in_view_at_start(gt, raster) -> bool:
@@ -81,6 +87,7 @@ def main():
                 v = tr[1:, 3]
                 rows[p].append({"group": group_of(gt), "w": bool((d <= WAYPOINT_RADIUS).any()),
                                 "view": "in view" if in_view_at_start(gt, raster) else "out of view",
+                                "turn": "turn" if turns(gt) else "straight",
                                 "closest": float(d.min()),
                                 "ts": bool(speed_reached(v, target)),
                                 "ts_side": "too fast" if v.min() > target else "too slow",
@@ -90,10 +97,12 @@ def main():
     for p, rs in rows.items():
         res = {}
         groups = [(g, None) for g in ["accelerated", "held", "slowed", "all"]]
-        groups += [(g, v) for g in ["accelerated", "held", "slowed", "all"] for v in ["in view", "out of view"]]
-        for g, view in groups:
-            sel = [r for r in rs if (g == "all" or r["group"] == g) and (view is None or r["view"] == view)]
-            g = g if view is None else f"{g}, {view}"
+        groups += [(g, (v,)) for g in ["accelerated", "held", "slowed", "all"] for v in ["in view", "out of view"]]
+        groups += [("all", (v, t)) for v in ["in view", "out of view"] for t in ["turn", "straight"]]
+        for g, split in groups:
+            sel = [r for r in rs if (g == "all" or r["group"] == g)
+                   and (split is None or (r["view"], r["turn"])[:len(split)] == split)]
+            g = g if split is None else ", ".join((g,) + split)
             if sel:
                 miss = [r for r in sel if not r["ts"]]
                 res[g] = {"n": len(sel), "waypoint_reach": float(np.mean([r["w"] for r in sel])),
