@@ -31,9 +31,14 @@ from citra_eval.metrics import WAYPOINT_RADIUS, speed_reached  # noqa: E402
 T = 40
 
 
+def heading_change(states) -> float:
+    """Heading at the end minus at the start, wrapped into [-pi, pi)."""
+    return (states[-1, 2] - states[0, 2] + np.pi) % (2 * np.pi) - np.pi
+
+
 def turns(gt) -> bool:
     """Whether the recording's heading changes by more than 0.5 rad over the 4 s."""
-    return abs((gt[-1, 2] - gt[0, 2] + np.pi) % (2 * np.pi) - np.pi) > 0.5
+    return abs(heading_change(gt)) > 0.5
 
 
 def in_view_at_start(gt, raster) -> bool:
@@ -88,6 +93,7 @@ def main():
                 rows[p].append({"group": group_of(gt), "w": bool((d <= WAYPOINT_RADIUS).any()),
                                 "view": "in view" if in_view_at_start(gt, raster) else "out of view",
                                 "turn": "turn" if turns(gt) else "straight",
+                                "heading_ratio": float(heading_change(tr) / heading_change(gt)) if turns(gt) else None,
                                 "closest": float(d.min()),
                                 "ts": bool(speed_reached(v, target)),
                                 "ts_side": "too fast" if v.min() > target else "too slow",
@@ -110,6 +116,10 @@ def main():
                           "mean_speed_minus_recorded": float(np.mean([r["dv"] for r in sel])),
                           "waypoint_closest_median_when_missed": float(np.median([r["closest"] for r in sel if not r["w"]]))
                           if any(not r["w"] for r in sel) else None,
+                          # turning rollouts whose waypoint was missed: how much of the recorded turn the model made
+                          "turn_made_median_when_missed": float(np.median(
+                              [r["heading_ratio"] for r in sel if not r["w"] and r["heading_ratio"] is not None]))
+                          if any(not r["w"] and r["heading_ratio"] is not None for r in sel) else None,
                           "ts_misses_too_fast": sum(r["ts_side"] == "too fast" for r in miss),
                           "ts_misses_too_slow": sum(r["ts_side"] == "too slow" for r in miss),
                           "ts_miss_end_gap_median": float(np.median([r["ts_end_gap"] for r in miss])) if miss else None}

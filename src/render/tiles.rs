@@ -748,8 +748,9 @@ fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &Pixel
 /// town's tiles those reads come from memory, and the kernel's gathers wait
 /// on them one block at a time. Asked for up front, in address order, the
 /// lines stream in together: 100 spread views of the shipped model on
-/// Town03 cost ~1.5x less CPU time (README, Speed), the same view rendered
-/// again (texels in cache) costs the same, for ~6 k instructions a pass.
+/// Town03 cost 1.2-1.9x (median 1.6x) less CPU time (README, Speed), the
+/// same view rendered again (texels in cache) costs the same, for ~5 k
+/// instructions a pass.
 /// The bounding box is up to twice the footprint (at 45 degrees); bounding
 /// each row by the grid's parallelogram cost more in arithmetic than it
 /// saved.
