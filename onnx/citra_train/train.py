@@ -48,7 +48,7 @@ RECIPE_ARGS = ("batch", "lr", "steps", "kl_warmup", "detach_every", "p_perturb",
                "collision_weight", "redlight_weight", "oncoming_weight", "standing_weight", "red_approach_weight", "queue_approach_weight",
                "junctions_from_lanes", "ema_decay", "lane_centres", "oncoming_lanes", "lr_floor", "ts_cruise", "ts_cruise_over",
                "turn_weight", "sigma_heading", "supplement_share", "ts_dt_max", "rest_weight",
-               "unexplained_stop_weight", "yield_lines", "yield_lines_init", "aux_warmup")
+               "unexplained_stop_weight", "yield_lines", "yield_lines_init", "aux_warmup", "snapshot_every")
 
 
 def parse(argv=None):
@@ -78,6 +78,10 @@ def parse(argv=None):
     p.add_argument("--aux-warmup", type=float, default=None,
                    help="fraction of the step budget over which the off-road, collision and oncoming weights rise "
                         "geometrically from 1/1000 of their value to all of it (0: full weight from step 0)")
+    p.add_argument("--snapshot-every", type=int, default=None,
+                   help="every N steps also keep the weights (the average when there is one) in "
+                        "RUN/snapshots/step_N.pt, exportable like ckpt.pt: later arms are gated against the run at "
+                        "equal steps, and the gate's learning curve is read from them")
     p.add_argument("--export", default=None, help="ONNX path written when the step budget is reached")
     p.add_argument("--no-export", action="store_true")
     p.add_argument("--detach-every", type=int, default=None, help="truncated BPTT window through the kinematics (steps; 0 = full)")
@@ -468,6 +472,16 @@ def main(argv=None):
         os.replace(tmp, ckpt)
         write_history(run_dir, args.variant, state, recipe)
 
+    def save_snapshot():
+        """The weights alone (~1.4 MB; no optimiser state, no history), exportable
+        with export.py like a checkpoint; the average when the run keeps one."""
+        weights = {"ema": ema.state_dict()} if ema else {"model": core.state_dict()}
+        snap = run_dir / "snapshots" / f"step_{state['step']}.pt"
+        snap.parent.mkdir(exist_ok=True)
+        torch.save({"model_cfg": mcfg.to_dict(), "variant": args.variant, "recipe": recipe, "data_hash": data_hash,
+                    "data_version": data_version, "state": {k: v for k, v in state.items() if k not in ("history", "val")},
+                    **weights}, snap)
+
     def validate():
         core.eval()
         t0 = time.time()
@@ -529,6 +543,8 @@ def main(argv=None):
                 agg, t_log, segs_log, cpu_log = {}, time.time(), 0, time.process_time()
             if state["step"] % args.val_every == 0:
                 validate()
+            if recipe.get("snapshot_every") and state["step"] % recipe["snapshot_every"] == 0:
+                save_snapshot()
             if time.time() - last_ckpt > args.ckpt_minutes * 60:
                 phase.update(end_step=state["step"], seconds=round(time.time() - t_inv, 1))
                 save()

@@ -3,9 +3,11 @@
 #
 #   onnx/scripts/gate_arms.sh STEP OUT_DIR RUN [RUN ...]
 #
-# For each run (a folder under onnx/runs): wait until its training has stopped (it was
-# started with --pause-at STEP), check that the checkpoint is at STEP, export its weight
-# average (EMA) to /tmp/RUN_STEP.onnx and write the gate report to OUT_DIR/RUN_STEP.
+# For each run (a folder under onnx/runs): take its snapshot at STEP when it has one
+# (trained with --snapshot-every: the run may go on training), else wait until its
+# training has stopped (it was started with --pause-at STEP) and check that the
+# checkpoint is at STEP; export the weight average (EMA) to /tmp/RUN_STEP.onnx and
+# write the gate report to OUT_DIR/RUN_STEP.
 # Progress goes to /work/logs/gate_arms.done, a line per finished arm.
 set -euo pipefail
 step=$1; out=$2; shift 2
@@ -13,11 +15,15 @@ cd "$(dirname "$0")/../.."
 log=/work/logs/gate_arms.done
 mkdir -p /work/logs
 for run in "$@"; do
-  while pgrep -f "train.py.*--run-dir onnx/runs/$run( |$)" >/dev/null; do sleep 30; done
-  at=$(python3 -c "import json; print(json.load(open('onnx/runs/$run/history.json'))['step'])")
-  if [ "$at" -lt "$step" ]; then echo "$run: checkpoint at $at, not $step" | tee -a "$log"; exit 1; fi
+  ck="onnx/runs/$run/snapshots/step_$step.pt"   # a run trained with --snapshot-every: no need to stop it
+  if [ ! -f "$ck" ]; then
+    ck="onnx/runs/$run/ckpt.pt"
+    while pgrep -f "train.py.*--run-dir onnx/runs/$run( |$)" >/dev/null; do sleep 30; done
+    at=$(python3 -c "import json; print(json.load(open('onnx/runs/$run/history.json'))['step'])")
+    if [ "$at" -lt "$step" ]; then echo "$run: checkpoint at $at, not $step" | tee -a "$log"; exit 1; fi
+  fi
   onnx/.venv-train/bin/python onnx/scripts/export.py --variant control-itra \
-    --checkpoint "onnx/runs/$run/ckpt.pt" --out "/tmp/${run}_$step.onnx" \
+    --checkpoint "$ck" --out "/tmp/${run}_$step.onnx" \
     --data onnx/datasets/v1-8s --weights ema
   build/pyenv/bin/python onnx/scripts/evaluate.py gate --model "/tmp/${run}_$step.onnx" \
     --out "$out/${run}_$step" --parts indist,towns,tde,sumo --jobs 2 --data onnx/datasets/v1-8s \

@@ -288,3 +288,25 @@ def test_sigterm_stops_training_after_the_step_under_way_and_keeps_it(tmp_path):
     assert 2 <= hist["step"] < 100000 and hist["phases"][-1]["end_step"] == hist["step"]
     import torch
     assert torch.load(run / "ckpt.pt", weights_only=False)["state"]["step"] == hist["step"]
+
+
+def test_snapshots_keep_the_weights_every_n_steps_and_export_like_a_checkpoint(tmp_path):
+    """--snapshot-every N: RUN/snapshots/step_K.pt at every multiple K of N,
+    the weight average alone (no optimiser state), which export.py takes as
+    it takes ckpt.pt: a later arm is gated against the run at its step."""
+    torch = pytest.importorskip("torch")
+    from citra_train.train import main
+    run = tmp_path / "run"
+    main(["--quick", "--run-dir", str(run), "--steps", "4", "--eval-segments", "0", "--no-export",
+          "--ema-decay", "0.5", "--snapshot-every", "2"])
+    snaps = sorted(p.name for p in (run / "snapshots").iterdir())
+    assert snaps == ["step_2.pt", "step_4.pt"]
+    snap = torch.load(run / "snapshots" / "step_4.pt", weights_only=False)
+    assert "opt" not in snap and snap["state"]["step"] == 4
+    ck = torch.load(run / "ckpt.pt", weights_only=False)
+    assert all(torch.equal(snap["ema"][k], ck["ema"][k]) for k in ck["ema"])   # the run ended at step 4
+    assert (run / "snapshots" / "step_4.pt").stat().st_size < 0.6 * (run / "ckpt.pt").stat().st_size
+    sys.path.insert(0, str(ROOT / "onnx" / "scripts"))
+    from export import export_variant
+    info = export_variant("control-itra", run / "snapshots" / "step_2.pt", tmp_path / "s2.onnx", weights="ema")
+    assert info["max_abs_err_torch_vs_ort"] < 1e-4
