@@ -616,6 +616,9 @@ def training_record(state, recipe, data_hash) -> dict:
 
 
 def write_history(run_dir, variant, state, recipe):
-    (run_dir / "history.json").write_text(json.dumps(
+    # Written beside and renamed, as the checkpoint is: a commit taken while the run trains never holds half a file.
+    tmp = run_dir / "history.json.tmp"
+    tmp.write_text(json.dumps(
         {"variant": variant, "recipe": recipe, "step": state["step"], "segments": state["segments"],
          "phases": state["phases"], "val": state["val"], "history": state["history"]}, indent=0, default=str))
+    os.replace(tmp, run_dir / "history.json")

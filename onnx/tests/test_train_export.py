@@ -145,6 +145,7 @@ def test_quick_training_run_exports_a_model_the_library_runs(tmp_path):
     assert s2["steps"] == 10 and s2["segments"] == 10 * 8
     hist = json.loads((run / "history.json").read_text())
     assert [(p["start_step"], p["end_step"]) for p in hist["phases"]] == [(0, 6), (6, 10)]
+    assert not list(run.glob("*.tmp")), "history and checkpoint are written beside and renamed"
     ck = torch.load(run / "ckpt.pt", weights_only=False)
     assert ck["state"]["ema_since"] == 6 and ck["recipe"]["ema_decay"] == 0.5
     assert any(not torch.equal(ck["ema"][k], ck["model"][k]) for k in ck["model"])
