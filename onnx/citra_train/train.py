@@ -480,7 +480,8 @@ def main(argv=None):
         snap.parent.mkdir(exist_ok=True)
         torch.save({"model_cfg": mcfg.to_dict(), "variant": args.variant, "recipe": recipe, "data_hash": data_hash,
                     "data_version": data_version, "state": {k: v for k, v in state.items() if k not in ("history", "val")},
-                    **weights}, snap)
+                    **weights}, snap.with_suffix(".pt.tmp"))
+        os.replace(snap.with_suffix(".pt.tmp"), snap)   # a gate waiting for the file never reads half of it
 
     def validate():
         core.eval()
