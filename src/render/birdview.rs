@@ -180,17 +180,23 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         }
     }
     let style = TileStyle::for_birdview(spec);
+    let mut oncoming: Vec<(bool, usize)> = [false, true].into_iter().zip(oncoming_planes).filter_map(|(net, at)| Some((net, at?))).collect();
     if static_planes.iter().any(|p| p.is_some()) {
-        sample_static(spec, &frame, input.map, input.tiles, style, out, static_planes);
+        match oncoming.first().copied() {
+            // The map's layers and an oncoming plane in one pass over both tiles.
+            Some((net, at)) => {
+                oncoming.remove(0);
+                static_and_oncoming(spec, &frame, input, style, out, static_planes, (net, at));
+            }
+            None => sample_static(spec, &frame, input.map, input.tiles, style, out, static_planes),
+        }
     }
     if let Some(c) = centres_plane {
         // The centre lines live in tiles of their own (low byte), resampled the same way.
         sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), out, [Some(c), None]);
     }
-    for (net, at) in [false, true].into_iter().zip(oncoming_planes) {
-        if let Some(at) = at {
-            oncoming_lanes(spec, &frame, input, style, net, &mut out[at..at + plane_len]);
-        }
+    for (net, at) in oncoming {
+        oncoming_lanes(spec, &frame, input, style, net, &mut out[at..at + plane_len]);
     }
 }
 
@@ -207,13 +213,7 @@ thread_local! {
 /// clamped to 1; on AVX2 in one pass ([`crate::render::tiles::sample_view_against`]).
 /// `net`: of the net direction (Channel::OncomingLanesNet).
 fn oncoming_lanes(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, style: TileStyle, net: bool, plane: &mut [f32]) {
-    // A sample s in [0, 1] is (DIRECTION_ZERO + 127 c) / 255 for the component c.
-    let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
-    let against = Against {
-        fx: frame.forward.x as f32 * scale,
-        fy: frame.forward.y as f32 * scale,
-        offset: zero * (frame.forward.x + frame.forward.y) as f32,
-    };
+    let against = against_heading(frame);
     let style = style.lane_direction(net);
     let Some(grid) = view_grid(spec, frame, style) else {
         // An ego no map reaches: the direction is 0 everywhere.
@@ -221,6 +221,32 @@ fn oncoming_lanes(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, st
         return;
     };
     DIRECTION.with(|xy| crate::render::tiles::sample_view_against(input.map, input.tiles, style, &grid, plane, &mut xy.borrow_mut(), against));
+}
+
+/// How a direction sample turns into the oncoming_lanes value against the
+/// ego's heading: a sample s in [0, 1] is (DIRECTION_ZERO + 127 c) / 255
+/// for the component c.
+fn against_heading(frame: &EgoFrame) -> Against {
+    let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
+    Against {
+        fx: frame.forward.x as f32 * scale,
+        fy: frame.forward.y as f32 * scale,
+        offset: zero * (frame.forward.x + frame.forward.y) as f32,
+    }
+}
+
+/// [`sample_static`] of the map's layers and [`oncoming_lanes`] into the
+/// plane at `at`, in one pass ([`crate::render::tiles::sample_view_and_against`]):
+/// the same values as the two, for less work.
+fn static_and_oncoming(spec: &RasterSpec, frame: &EgoFrame, input: &BirdviewInput, style: TileStyle, out: &mut [f32], planes: [Option<usize>; 2], (net, at): (bool, usize)) {
+    let Some(grid) = view_grid(spec, frame, style) else {
+        sample_static(spec, frame, input.map, input.tiles, style, out, planes);
+        let n = spec.plane_len();
+        return oncoming_lanes(spec, frame, input, style, net, &mut out[at..at + n]);
+    };
+    let against = against_heading(frame);
+    let styles = (style, style.lane_direction(net));
+    DIRECTION.with(|xy| crate::render::tiles::sample_view_and_against(input.map, input.tiles, styles, &grid, out, (planes[0], planes[1]), at, &mut xy.borrow_mut(), against));
 }
 
 /// The grid of pixel centres of a view in `style`'s texels (None for an ego

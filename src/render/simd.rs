@@ -68,12 +68,12 @@ unsafe fn clear_avx2(data: &mut [f32]) {
     chunks.into_remainder().fill(0.0);
 }
 
-/// Eight pixels of both static layers from one tile of `stride` x `stride`
-/// texels: pixel j's texel coordinates within the tile are lane j of `lu`,
-/// `lv` in 16.16 fixed point, each in [0, stride - 1) (the caller checks the
-/// view's corners, so all pixels between are too). Returns the low layer
-/// (drivable area) and the high layer (boundaries), exactly as
-/// `tiles::texel_pair`'s scalar code computes them.
+/// Eight pixels' footprints in one tile of `stride` x `stride` texels:
+/// pixel j's texel coordinates within the tile are lane j of `lu`, `lv` in
+/// 16.16 fixed point, each in [0, stride - 1) (the caller checks the view's
+/// corners, so all pixels between are too). One 32-bit load per texel row
+/// holds texel i (low half) and i + 1 (high half): `g0` the first row, `g1`
+/// the second. `idx` is [`texel_index8`] of the coordinates.
 ///
 /// # Safety
 /// The CPU must have AVX2; `texels` must hold stride x stride texels; the
@@ -81,54 +81,104 @@ unsafe fn clear_avx2(data: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, lu: __m256i, lv: __m256i) -> (__m256, __m256) {
-    let iu = _mm256_srli_epi32::<16>(lu);
-    let iv = _mm256_srli_epi32::<16>(lv);
-    let idx = _mm256_add_epi32(_mm256_mullo_epi32(iv, stride), iu);
+unsafe fn footprint8(texels: &[u16], stride: __m256i, idx: __m256i) -> Footprint8 {
     let base = texels.as_ptr() as *const i32;
-    // One 32-bit load per texel row holds texel i (low half) and i + 1 (high
-    // half); the last one read, i + stride + 1, is within the tile.
+    // The last texel read, i + stride + 1, is within the tile.
     // SAFETY: every index is within the tile (the caller's promise).
-    let g0 = unsafe { _mm256_i32gather_epi32::<2>(base, idx) };
-    let g1 = unsafe { _mm256_i32gather_epi32::<2>(base, _mm256_add_epi32(idx, stride)) };
-    let ff = _mm256_set1_epi32(0xFF);
-    let to_unit = _mm256_set1_ps(1.0 / 255.0);
+    let (g0, g1) = unsafe { (_mm256_i32gather_epi32::<2>(base, idx), _mm256_i32gather_epi32::<2>(base, _mm256_add_epi32(idx, stride))) };
+    // Uniform footprint: the four texels are equal (both rows, both halves).
+    let uniform = _mm256_and_si256(_mm256_cmpeq_epi32(g0, g1), _mm256_cmpeq_epi32(_mm256_and_si256(g0, _mm256_set1_epi32(0xFFFF)), _mm256_srli_epi32::<16>(g0)));
+    Footprint8 { g0, g1, uniform }
+}
+
+/// The four texels under each of eight pixels (see [`footprint8`]) and which
+/// pixels' four are all equal (all ones in that lane).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Footprint8 {
+    g0: __m256i,
+    g1: __m256i,
+    uniform: __m256i,
+}
+
+/// The texel index (row v, column u) of eight pixels' first texel.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) fn texel_index8(stride: __m256i, lu: __m256i, lv: __m256i) -> __m256i {
+    _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srli_epi32::<16>(lv), stride), _mm256_srli_epi32::<16>(lu))
+}
+
+/// Both layers of each pixel's first texel, in [0, 1]: the value of a
+/// uniform footprint.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn first_texel8(f: &Footprint8) -> (__m256, __m256) {
+    let (ff, to_unit) = (_mm256_set1_epi32(0xFF), _mm256_set1_ps(1.0 / 255.0));
+    let q0l = _mm256_and_si256(f.g0, ff);
+    let q0h = _mm256_and_si256(_mm256_srli_epi32::<8>(f.g0), ff);
+    (_mm256_mul_ps(_mm256_cvtepi32_ps(q0l), to_unit), _mm256_mul_ps(_mm256_cvtepi32_ps(q0h), to_unit))
+}
+
+/// Both layers of eight pixels blended bilinearly from their four texels,
+/// except where the footprint is uniform: there the first texel's.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn blend8(f: &Footprint8, lu: __m256i, lv: __m256i) -> (__m256, __m256) {
+    let (ff, to_unit, one) = (_mm256_set1_epi32(0xFF), _mm256_set1_ps(1.0 / 255.0), _mm256_set1_ps(1.0));
+    let frac = _mm256_set1_epi32(0xFFFF);
+    let inv = _mm256_set1_ps(1.0 / 65536.0);
+    let ax = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_and_si256(lu, frac)), inv);
+    let ay = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_and_si256(lv, frac)), inv);
+    let (nx, ny) = (_mm256_sub_ps(one, ax), _mm256_sub_ps(one, ay));
+    let w = [_mm256_mul_ps(nx, ny), _mm256_mul_ps(ax, ny), _mm256_mul_ps(nx, ay), _mm256_mul_ps(ax, ay)];
+    let (g0, g1) = (f.g0, f.g1);
     let q0l = _mm256_and_si256(g0, ff);
     let q0h = _mm256_and_si256(_mm256_srli_epi32::<8>(g0), ff);
-    let uni_lo = _mm256_mul_ps(_mm256_cvtepi32_ps(q0l), to_unit);
-    let uni_hi = _mm256_mul_ps(_mm256_cvtepi32_ps(q0h), to_unit);
-    // Uniform footprint: the four texels are equal (both rows, both halves).
-    let hi16 = _mm256_srli_epi32::<16>(g0);
-    let uniform = _mm256_and_si256(_mm256_cmpeq_epi32(g0, g1), _mm256_cmpeq_epi32(_mm256_and_si256(g0, _mm256_set1_epi32(0xFFFF)), hi16));
-    if _mm256_movemask_epi8(uniform) == -1 {
+    let q1l = _mm256_and_si256(_mm256_srli_epi32::<16>(g0), ff);
+    let q1h = _mm256_srli_epi32::<24>(g0);
+    let q2l = _mm256_and_si256(g1, ff);
+    let q2h = _mm256_and_si256(_mm256_srli_epi32::<8>(g1), ff);
+    let q3l = _mm256_and_si256(_mm256_srli_epi32::<16>(g1), ff);
+    let q3h = _mm256_srli_epi32::<24>(g1);
+    // ((q0 w0 + q1 w1) + q2 w2) + q3 w3, as the scalar loop adds them.
+    macro_rules! blend {
+        ($a:expr, $b:expr, $c:expr, $d:expr) => {{
+            let s = _mm256_mul_ps(_mm256_cvtepi32_ps($a), w[0]);
+            let s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_cvtepi32_ps($b), w[1]));
+            let s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_cvtepi32_ps($c), w[2]));
+            let s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_cvtepi32_ps($d), w[3]));
+            _mm256_min_ps(_mm256_mul_ps(s, to_unit), one)
+        }};
+    }
+    let (lo, hi) = (blend!(q0l, q1l, q2l, q3l), blend!(q0h, q1h, q2h, q3h));
+    let first = first_texel8(f);
+    let mask = _mm256_castsi256_ps(f.uniform);
+    (_mm256_blendv_ps(lo, first.0, mask), _mm256_blendv_ps(hi, first.1, mask))
+}
+
+/// Eight pixels of both layers of one tile (coordinates as in
+/// [`footprint8`], `idx` their [`texel_index8`]): the low layer (drivable
+/// area, say) and the high layer (boundaries), exactly as
+/// `tiles::texel_pair`'s scalar code computes them. Two tiles of one
+/// raster (the map's and the lane directions') are read at the same
+/// indices, worked out once.
+///
+/// # Safety
+/// As [`footprint8`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn bilinear8(texels: &[u16], stride: __m256i, idx: __m256i, lu: __m256i, lv: __m256i) -> (__m256, __m256) {
+    // SAFETY: the caller's.
+    let f = unsafe { footprint8(texels, stride, idx) };
+    if _mm256_movemask_epi8(f.uniform) == -1 {
         // Every pixel's footprint is uniform (most of a view): no blending.
-        (uni_lo, uni_hi)
+        first_texel8(&f)
     } else {
-        let frac = _mm256_set1_epi32(0xFFFF);
-        let inv = _mm256_set1_ps(1.0 / 65536.0);
-        let one = _mm256_set1_ps(1.0);
-        let ax = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_and_si256(lu, frac)), inv);
-        let ay = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_and_si256(lv, frac)), inv);
-        let (nx, ny) = (_mm256_sub_ps(one, ax), _mm256_sub_ps(one, ay));
-        let w = [_mm256_mul_ps(nx, ny), _mm256_mul_ps(ax, ny), _mm256_mul_ps(nx, ay), _mm256_mul_ps(ax, ay)];
-        let q1l = _mm256_and_si256(hi16, ff);
-        let q1h = _mm256_srli_epi32::<24>(g0);
-        let q2l = _mm256_and_si256(g1, ff);
-        let q2h = _mm256_and_si256(_mm256_srli_epi32::<8>(g1), ff);
-        let q3l = _mm256_and_si256(_mm256_srli_epi32::<16>(g1), ff);
-        let q3h = _mm256_srli_epi32::<24>(g1);
-        // ((q0 w0 + q1 w1) + q2 w2) + q3 w3, as the scalar loop adds them.
-        macro_rules! blend {
-            ($a:expr, $b:expr, $c:expr, $d:expr) => {{
-                let s = _mm256_mul_ps(_mm256_cvtepi32_ps($a), w[0]);
-                let s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_cvtepi32_ps($b), w[1]));
-                let s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_cvtepi32_ps($c), w[2]));
-                let s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_cvtepi32_ps($d), w[3]));
-                _mm256_min_ps(_mm256_mul_ps(s, to_unit), one)
-            }};
-        }
-        let mask = _mm256_castsi256_ps(uniform);
-        (_mm256_blendv_ps(blend!(q0l, q1l, q2l, q3l), uni_lo, mask), _mm256_blendv_ps(blend!(q0h, q1h, q2h, q3h), uni_hi, mask))
+        blend8(&f, lu, lv)
     }
 }
 

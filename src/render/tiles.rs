@@ -614,9 +614,9 @@ fn sample_view_with(map: &Map, cache: &TileCache, style: TileStyle, grid: &Pixel
         // (one_tile checked the grid's corners); the output ranges were checked.
         unsafe {
             match (lo_at, hi_at) {
-                (Some(lo), Some(hi)) => sample_tile_avx2::<true, true, false>(&tile.texels, stride, &local, out, lo, hi, None),
-                (Some(lo), None) => sample_tile_avx2::<true, false, false>(&tile.texels, stride, &local, out, lo, 0, None),
-                (None, Some(hi)) => sample_tile_avx2::<false, true, false>(&tile.texels, stride, &local, out, 0, hi, None),
+                (Some(lo), Some(hi)) => sample_tile_avx2::<true, true, false>(&tile.texels, &[], stride, &local, out, Planes { lo, hi, against: 0 }, None),
+                (Some(lo), None) => sample_tile_avx2::<true, false, false>(&tile.texels, &[], stride, &local, out, Planes { lo, ..Planes::default() }, None),
+                (None, Some(hi)) => sample_tile_avx2::<false, true, false>(&tile.texels, &[], stride, &local, out, Planes { hi, ..Planes::default() }, None),
                 (None, None) => {}
             }
         }
@@ -660,7 +660,7 @@ fn sample_view_against_with(map: &Map, cache: &TileCache, style: TileStyle, grid
     if allow_simd && crate::render::simd::avx2() && grid.len >= 8 {
         if let ViewTiles::One(tile, local) = view_tiles(map, cache, style, grid) {
             // SAFETY: as in sample_view_with; the plane holds the n pixels (asserted).
-            unsafe { sample_tile_avx2::<false, false, true>(&tile.texels, style.stored(), &local, plane, 0, 0, Some(against)) };
+            unsafe { sample_tile_avx2::<false, false, true>(&[], &tile.texels, style.stored(), &local, plane, Planes::default(), Some(against)) };
             return;
         }
     }
@@ -670,6 +670,44 @@ fn sample_view_against_with(map: &Map, cache: &TileCache, style: TileStyle, grid
     for k in 0..n {
         plane[k] = against.apply(lo[k], hi[k]);
     }
+}
+
+/// [`sample_view`] of `style` into the planes at `lo_at`, `hi_at` and
+/// [`sample_view_against`] of `direction` (the same raster's lane-direction
+/// style) into the plane at `against_at`, all planes in `out`: on AVX2, when
+/// both views lie in one tile each (every birdview over the map), in one
+/// pass that reads both tiles at the texels it works out once; otherwise
+/// one after the other. The values are the same either way, bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub fn sample_view_and_against(map: &Map, cache: &TileCache, (style, direction): (TileStyle, TileStyle), grid: &PixelGrid, out: &mut [f32], (lo_at, hi_at): (Option<usize>, Option<usize>), against_at: usize, scratch: &mut Vec<f32>, against: Against) {
+    sample_view_and_against_with(map, cache, (style, direction), grid, out, (lo_at, hi_at), against_at, scratch, against, true);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn sample_view_and_against_with(map: &Map, cache: &TileCache, (style, direction): (TileStyle, TileStyle), grid: &PixelGrid, out: &mut [f32], (lo_at, hi_at): (Option<usize>, Option<usize>), against_at: usize, scratch: &mut Vec<f32>, against: Against, allow_simd: bool) {
+    assert!(style.texel == direction.texel && style.apron == direction.apron, "one raster's styles");
+    let n = grid.len.checked_mul(grid.rows).expect("sample_view size");
+    for at in [lo_at, hi_at, Some(against_at)].into_iter().flatten() {
+        assert!(at.checked_add(n).is_some_and(|e| e <= out.len()), "sample_view output range");
+    }
+    #[cfg(target_arch = "x86_64")]
+    if allow_simd && crate::render::simd::avx2() && grid.len >= 8 && (lo_at.is_some() || hi_at.is_some()) {
+        if let (ViewTiles::One(t, local), ViewTiles::One(d, _)) = (view_tiles(map, cache, style, grid), view_tiles(map, cache, direction, grid)) {
+            // The styles' tiles lie on one grid, so both views are in tile (i, j) and `local` is both's.
+            let at = Planes { lo: lo_at.unwrap_or(0), hi: hi_at.unwrap_or(0), against: against_at };
+            // SAFETY: as in sample_view_with, for both tiles; the planes were checked above.
+            unsafe {
+                match (lo_at, hi_at) {
+                    (Some(_), Some(_)) => sample_tile_avx2::<true, true, true>(&t.texels, &d.texels, style.stored(), &local, out, at, Some(against)),
+                    (Some(_), None) => sample_tile_avx2::<true, false, true>(&t.texels, &d.texels, style.stored(), &local, out, at, Some(against)),
+                    _ => sample_tile_avx2::<false, true, true>(&t.texels, &d.texels, style.stored(), &local, out, at, Some(against)),
+                }
+            }
+            return;
+        }
+    }
+    sample_view_with(map, cache, style, grid, out, lo_at, hi_at, allow_simd);
+    sample_view_against_with(map, cache, direction, grid, &mut out[against_at..against_at + n], scratch, against, allow_simd);
 }
 
 /// The tile whose core holds the grid's first texel, and the grid in that
@@ -759,7 +797,7 @@ fn sample_across_tiles(map: &Map, cache: &TileCache, style: TileStyle, g: &Pixel
 /// AVX2 is there (the caller's); the grid's footprint lies in the tile.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn prefetch_footprint(t: &[u16], stride: usize, g: &PixelGrid) {
+unsafe fn prefetch_footprint<const N: usize>(tiles: [&[u16]; N], stride: usize, g: &PixelGrid) {
     use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
     /// Texels of one 64-byte cache line.
     const LINE: usize = 32;
@@ -768,47 +806,55 @@ unsafe fn prefetch_footprint(t: &[u16], stride: usize, g: &PixelGrid) {
     let last = stride - 1;
     let (u_lo, u_hi) = ((ext.u_lo >> 16) as usize & !(LINE - 1), ((ext.u_hi >> 16) as usize + 1).min(last));
     let (v_lo, v_hi) = ((ext.v_lo >> 16) as usize, ((ext.v_hi >> 16) as usize + 1).min(last));
-    let base = t.as_ptr() as *const i8;
     // A hint: every address lies in the tile (the grid does), and a
     // prefetch never faults anyway.
-    let (first, width) = (base.wrapping_add(2 * (v_lo * stride + u_lo)), 2 * (u_hi - u_lo));
+    let first = 2 * (v_lo * stride + u_lo);
+    let firsts = tiles.map(|t| (t.as_ptr() as *const i8).wrapping_add(first));
+    let width = 2 * (u_hi - u_lo);
     for v in 0..=(v_hi - v_lo) {
-        let row = first.wrapping_add(2 * v * stride);
+        let row = 2 * v * stride;
         let mut at = 0;
         while at <= width {
-            _mm_prefetch::<_MM_HINT_T1>(row.wrapping_add(at));
+            for f in firsts {
+                _mm_prefetch::<_MM_HINT_T1>(f.wrapping_add(row + at));
+            }
             at += 2 * LINE;
         }
     }
 }
 
+/// Where [`sample_tile_avx2`] writes, as offsets into its output: the
+/// map tile's low and high layers (when its `LO`, `HI`) and the direction
+/// tile's layers turned `against` a heading (when its `AGAINST`).
+#[derive(Clone, Copy, Default)]
+struct Planes {
+    lo: usize,
+    hi: usize,
+    against: usize,
+}
+
 /// Every row of a tile-local grid through the AVX2 kernel, eight pixels at
 /// a time, the coordinates advancing as vectors; a row's last block ends at
 /// the row's end (moved back over pixels done already: they get the same
-/// values again). `LO`/`HI`: whether the low / high plane is wanted;
-/// `AGAINST`: instead, `against` of the two layers into the plane at `lo`.
+/// values again). `LO`/`HI`: whether the low / high plane of tile `t` is
+/// wanted; `AGAINST`: whether the plane `against` makes of tile `d`'s two
+/// layers is. Both tiles are of one raster (the same size), read at the
+/// same texels, so with both the footprints' indices are worked out once
+/// and the loop runs once; a tile not wanted may be empty.
 ///
 /// # Safety
 /// AVX2 must be there; `g.len >= 8`; every pixel's footprint lies within
-/// the `stride` x `stride` texels; the planes at `lo`, `hi` (those wanted)
+/// the `stride` x `stride` texels of each tile wanted; the planes wanted
 /// hold `g.len * g.rows` floats within `out`; `against` is given when
 /// `AGAINST`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn sample_tile_avx2<const LO: bool, const HI: bool, const AGAINST: bool>(
-    t: &[u16],
-    stride: usize,
-    g: &PixelGrid,
-    out: &mut [f32],
-    lo: usize,
-    hi: usize,
-    against: Option<Against>,
-) {
+unsafe fn sample_tile_avx2<const LO: bool, const HI: bool, const AGAINST: bool>(t: &[u16], d: &[u16], stride: usize, g: &PixelGrid, out: &mut [f32], at: Planes, against: Option<Against>) {
     use crate::render::simd;
     use std::arch::x86_64::*;
     let len = g.len;
-    debug_assert!(len >= 8 && t.len() == stride * stride && AGAINST == against.is_some());
+    let map = LO || HI;
+    debug_assert!(len >= 8 && (!map || t.len() == stride * stride) && (!AGAINST || d.len() == stride * stride) && AGAINST == against.is_some());
     // Tile-local coordinates are below stride * 65536 < 2^31 (the apron of
     // a 1024-pixel raster is ~2,900 texels): 32-bit lanes hold them.
     // SAFETY (here and below): AVX2 is there (the caller's promise).
@@ -818,37 +864,47 @@ unsafe fn sample_tile_avx2<const LO: bool, const HI: bool, const AGAINST: bool>(
     let k = against.unwrap_or(Against { fx: 0.0, fy: 0.0, offset: 0.0 });
     let (fx, fy, offset) = (_mm256_set1_ps(k.fx), _mm256_set1_ps(k.fy), _mm256_set1_ps(k.offset));
     let base = out.as_mut_ptr();
-    // One block's values to its pixels (at pixel index `at` of each plane).
-    // SAFETY of every call: the block's pixels lie in the row, so in the planes.
-    let put = |at: usize, (l, h): (__m256, __m256)| unsafe {
-        if AGAINST {
-            _mm256_storeu_ps(base.wrapping_add(lo + at), simd::against8(l, h, fx, fy, offset));
-        } else {
+    // One block of eight pixels, at pixel index `i` of each plane.
+    // SAFETY of every call: the block's pixels lie in the row, so in the
+    // planes, and in the tiles.
+    let block = |i: usize, lu: __m256i, lv: __m256i| unsafe {
+        let idx = simd::texel_index8(stride_v, lu, lv);
+        if map {
+            let (l, h) = simd::bilinear8(t, stride_v, idx, lu, lv);
             if LO {
-                _mm256_storeu_ps(base.wrapping_add(lo + at), l);
+                _mm256_storeu_ps(base.wrapping_add(at.lo + i), l);
             }
             if HI {
-                _mm256_storeu_ps(base.wrapping_add(hi + at), h);
+                _mm256_storeu_ps(base.wrapping_add(at.hi + i), h);
             }
         }
+        if AGAINST {
+            let (x, y) = simd::bilinear8(d, stride_v, idx, lu, lv);
+            _mm256_storeu_ps(base.wrapping_add(at.against + i), simd::against8(x, y, fx, fy, offset));
+        }
     };
-    // SAFETY: as this function's (the grid lies in the tile).
-    unsafe { prefetch_footprint(t, stride, g) };
+    // SAFETY: as this function's (the grid lies in the tiles).
+    unsafe {
+        match (map, AGAINST) {
+            (true, true) => prefetch_footprint([t, d], stride, g),
+            (true, false) => prefetch_footprint([t], stride, g),
+            _ => prefetch_footprint([d], stride, g),
+        }
+    }
     let tail = (len - 8) as i64; // where a row's last block starts
     for r in 0..g.rows {
         let (u_r, v_r) = (g.u0 + r as i64 * g.du_row, g.v0 + r as i64 * g.dv_row);
         let mut lu = _mm256_add_epi32(_mm256_set1_epi32(u_r as i32), lane_du);
         let mut lv = _mm256_add_epi32(_mm256_set1_epi32(v_r as i32), lane_dv);
-        // SAFETY of every block: its pixels lie in the row and in the tile.
         for b in 0..len / 8 {
-            put(r * len + 8 * b, unsafe { simd::bilinear8(t, stride_v, lu, lv) });
+            block(r * len + 8 * b, lu, lv);
             lu = _mm256_add_epi32(lu, step_u8);
             lv = _mm256_add_epi32(lv, step_v8);
         }
         if !len.is_multiple_of(8) {
             let lu = _mm256_add_epi32(_mm256_set1_epi32((u_r + tail * g.du) as i32), lane_du);
             let lv = _mm256_add_epi32(_mm256_set1_epi32((v_r + tail * g.dv) as i32), lane_dv);
-            put(r * len + len - 8, unsafe { simd::bilinear8(t, stride_v, lu, lv) });
+            block(r * len + len - 8, lu, lv);
         }
     }
 }
@@ -907,6 +963,30 @@ mod tests {
         TileStyle { texel: 0.3, line_width: 0.6, layers: TileLayers::Map, apron: 600 }
     }
 
+    /// A lane of 12 points bending by up to 0.4 rad either way, centred
+    /// somewhere in 0..120 m.
+    fn bent_lane(rng: &mut Lcg, k: usize) -> crate::map::Lane {
+        let (c, a) = (Vec2::new(rng.next() * 120.0, rng.next() * 120.0), rng.next() * 6.3);
+        let bend = (rng.next() - 0.5) * 0.8;
+        let centre: Vec<Vec2> = (0..12).map(|s| c + Vec2::from_angle(a + bend * s as f64 / 11.0) * (s as f64 * 8.0 - 44.0)).collect();
+        crate::map::Lane { id: format!("l{k}"), centre, width: 3.0 + rng.next() * 2.0, speed_limit: None, successors: vec![], left: None, right: None }
+    }
+
+    /// A view around `centre` at a random heading: birdview steps (0.6 m)
+    /// and others, birdview size and others (`case` picks), and a random
+    /// heading's [`Against`].
+    fn random_view(rng: &mut Lcg, style: TileStyle, case: usize, centre: Vec2) -> (PixelGrid, Against) {
+        let a = rng.next() * std::f64::consts::TAU;
+        let mpp = if case % 3 == 0 { 0.6 } else { 0.05 + rng.next() * 1.2 };
+        let (len, rows) = [(64, 64), (13, 5), (8, 3), (100, 7)][case % 4];
+        let (step, step_row) = (Vec2::from_angle(a) * mpp, Vec2::from_angle(a).perp() * mpp);
+        let start = centre - step * (len as f64 / 2.0) - step_row * (rows as f64 / 2.0);
+        let grid = PixelGrid::new(style, start, step, step_row, len, rows).unwrap();
+        let h = rng.next() * std::f64::consts::TAU;
+        let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
+        (grid, Against { fx: h.cos() as f32 * scale, fy: h.sin() as f32 * scale, offset: zero * (h.cos() + h.sin()) as f32 })
+    }
+
     #[test]
     fn simd_and_scalar_resampling_agree_bit_for_bit() {
         let map = map();
@@ -952,15 +1032,12 @@ mod tests {
     /// direction styles, headings all round, birdview grids and others.
     #[test]
     fn against_in_one_pass_equals_the_layers_then_against() {
-        use crate::map::Lane;
         let mut parts = MapParts::default();
         let mut rng = Lcg(23);
         parts.drivable.push(vec![Vec2::new(-40.0, -40.0), Vec2::new(160.0, -40.0), Vec2::new(160.0, 160.0), Vec2::new(-40.0, 160.0)]);
         for k in 0..16 {
-            let (c, a) = (Vec2::new(rng.next() * 120.0, rng.next() * 120.0), rng.next() * 6.3);
-            let bend = (rng.next() - 0.5) * 0.8;
-            let centre: Vec<Vec2> = (0..12).map(|s| c + Vec2::from_angle(a + bend * s as f64 / 11.0) * (s as f64 * 8.0 - 44.0)).collect();
-            parts.lanes.push(Lane { id: format!("l{k}"), centre, width: 3.0 + rng.next() * 2.0, speed_limit: None, successors: vec![], left: None, right: None });
+            let lane = bent_lane(&mut rng, k);
+            parts.lanes.push(lane);
         }
         let map = Map::new(parts, "lanes", &LoadOptions::default()).unwrap();
         let cache = TileCache::default();
@@ -969,24 +1046,65 @@ mod tests {
         for case in 0..200 {
             let style = base.lane_direction(case % 2 == 1);
             let centre = Vec2::new(rng.next() * 140.0 - 10.0, rng.next() * 140.0 - 10.0);
-            let a = rng.next() * std::f64::consts::TAU;
-            let mpp = if case % 3 == 0 { 0.6 } else { 0.05 + rng.next() * 1.2 };
-            let (len, rows) = [(64, 64), (13, 5), (8, 3), (100, 7)][case % 4];
-            let (step, step_row) = (Vec2::from_angle(a) * mpp, Vec2::from_angle(a).perp() * mpp);
-            let start = centre - step * (len as f64 / 2.0) - step_row * (rows as f64 / 2.0);
-            let grid = PixelGrid::new(style, start, step, step_row, len, rows).unwrap();
-            let h = rng.next() * std::f64::consts::TAU;
-            let (scale, zero) = (255.0 / 127.0, DIRECTION_ZERO as f32 / 127.0);
-            let against = Against { fx: h.cos() as f32 * scale, fy: h.sin() as f32 * scale, offset: zero * (h.cos() + h.sin()) as f32 };
+            let (grid, against) = random_view(&mut rng, style, case, centre);
+            let (len, rows) = (grid.len, grid.rows);
             let n = len * rows;
             let (mut fast, mut slow, mut scratch) = (vec![-1.0f32; n], vec![-1.0f32; n], Vec::new());
             sample_view_against_with(&map, &cache, style, &grid, &mut fast, &mut scratch, against, true);
             sample_view_against_with(&map, &cache, style, &grid, &mut slow, &mut scratch, against, false);
-            assert!(fast.iter().zip(&slow).all(|(x, y)| x.to_bits() == y.to_bits()), "case {case} ({len}x{rows}, {mpp} m)");
+            assert!(fast.iter().zip(&slow).all(|(x, y)| x.to_bits() == y.to_bits()), "case {case} ({len}x{rows})");
             nonzero += fast.iter().filter(|v| **v > 0.0).count();
             checked += 1;
         }
         assert!(checked == 200 && nonzero > 20_000, "{nonzero} pixels against their heading");
+    }
+
+    /// The map's layers and an oncoming plane in one pass are what the
+    /// separate passes give (AVX2 each, and the scalar path), bit for bit:
+    /// both direction styles, each set of map planes, views over roads,
+    /// over lanes without road and off the map.
+    #[test]
+    fn map_and_against_in_one_pass_equal_the_passes_apart() {
+        let mut parts = MapParts::default();
+        let mut rng = Lcg(31);
+        for k in 0..14 {
+            let lane = bent_lane(&mut rng, k);
+            let (first, last) = (lane.centre[0], lane.centre[11]);
+            let n = (last - first).normalized().perp() * 3.0;
+            if k % 4 != 0 {
+                // Most lanes have road and a boundary; some lie on bare ground.
+                parts.drivable.push(vec![first - n, last - n, last + n, first + n]);
+                let kind = if k % 2 == 0 { BoundaryKind::Solid } else { BoundaryKind::Dashed };
+                parts.boundaries.push(LaneBoundary { points: lane.centre.iter().map(|p| *p + n).collect(), kind });
+            }
+            parts.lanes.push(lane);
+        }
+        let map = Map::new(parts, "roads and lanes", &LoadOptions::default()).unwrap();
+        let cache = TileCache::default();
+        let style = wide_style();
+        let (mut fused, mut mixed) = (0, 0);
+        for case in 0..240 {
+            let direction = style.lane_direction(case % 2 == 1);
+            let far = case % 17 == 0;
+            let centre = if far { Vec2::new(5e4, -3e4) } else { Vec2::new(rng.next() * 140.0 - 10.0, rng.next() * 140.0 - 10.0) };
+            let (grid, against) = random_view(&mut rng, style, case, centre);
+            let (len, rows) = (grid.len, grid.rows);
+            let n = len * rows;
+            let planes = [(Some(0), Some(n)), (Some(n), None), (None, Some(0))][(case / 4) % 3];
+            let mut scratch = Vec::new();
+            let mut one_pass = vec![-1.0f32; 3 * n];
+            sample_view_and_against_with(&map, &cache, (style, direction), &grid, &mut one_pass, planes, 2 * n, &mut scratch, against, true);
+            for simd in [true, false] {
+                let mut apart = vec![-1.0f32; 3 * n];
+                sample_view_with(&map, &cache, style, &grid, &mut apart, planes.0, planes.1, simd);
+                sample_view_against_with(&map, &cache, direction, &grid, &mut apart[2 * n..], &mut scratch, against, simd);
+                assert!(one_pass.iter().zip(&apart).all(|(x, y)| x.to_bits() == y.to_bits()), "case {case} ({len}x{rows}, planes {planes:?}, simd apart {simd})");
+            }
+            let both_drawn = matches!((view_tiles(&map, &cache, style, &grid), view_tiles(&map, &cache, direction, &grid)), (ViewTiles::One(..), ViewTiles::One(..)));
+            fused += both_drawn as usize;
+            mixed += one_pass[2 * n..].iter().filter(|v| **v > 0.0 && **v < 1.0).count();
+        }
+        assert!(fused > 150 && mixed > 2_000, "{fused} views in one pass, {mixed} oncoming pixels blended");
     }
 
     /// The apron `for_birdview` gives holds its raster's view at any
