@@ -462,14 +462,14 @@ def main(argv=None):
 
     val_segs = val.fixed(args.val_segments)
 
+    # What export.py needs of a checkpoint or a snapshot besides the weights.
+    header = {"model_cfg": mcfg.to_dict(), "variant": args.variant, "recipe": recipe, "data_hash": data_hash,
+              "data_version": data_version}
+
     def save():
-        tmp = run_dir / "ckpt.tmp"
-        torch.save({"model": core.state_dict(), "opt": opt.state_dict(), "state": state, "rng": rng.bit_generator.state,
-                    "torch_rng": torch.get_rng_state(), "model_cfg": mcfg.to_dict(), "variant": args.variant,
-                    "recipe": recipe, "data_hash": data_hash, "data_version": data_version,
-                    **({"ema": ema.state_dict()} if ema else {})},
-                   tmp)
-        os.replace(tmp, ckpt)
+        save_replacing(ckpt, lambda tmp: torch.save(
+            {"model": core.state_dict(), "opt": opt.state_dict(), "state": state, "rng": rng.bit_generator.state,
+             "torch_rng": torch.get_rng_state(), **header, **({"ema": ema.state_dict()} if ema else {})}, tmp))
         write_history(run_dir, args.variant, state, recipe)
 
     def save_snapshot():
@@ -478,10 +478,8 @@ def main(argv=None):
         weights = {"ema": ema.state_dict()} if ema else {"model": core.state_dict()}
         snap = run_dir / "snapshots" / f"step_{state['step']}.pt"
         snap.parent.mkdir(exist_ok=True)
-        torch.save({"model_cfg": mcfg.to_dict(), "variant": args.variant, "recipe": recipe, "data_hash": data_hash,
-                    "data_version": data_version, "state": {k: v for k, v in state.items() if k not in ("history", "val")},
-                    **weights}, snap.with_suffix(".pt.tmp"))
-        os.replace(snap.with_suffix(".pt.tmp"), snap)   # a gate waiting for the file never reads half of it
+        save_replacing(snap, lambda tmp: torch.save(
+            {**header, "state": {k: v for k, v in state.items() if k not in ("history", "val")}, **weights}, tmp))
 
     def validate():
         core.eval()
@@ -616,10 +614,16 @@ def training_record(state, recipe, data_hash) -> dict:
             "phases": [{k: p.get(k) for k in ("start_step", "end_step", "device", "commit", "seconds")} for p in state["phases"]]}
 
 
+def save_replacing(path, write):
+    """Writes `path` by calling `write` on a file beside it (its name + .tmp), then
+    renames that into place: a commit taken while the run trains, or a gate waiting
+    for a snapshot, never reads half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
 def write_history(run_dir, variant, state, recipe):
-    # Written beside and renamed, as the checkpoint is: a commit taken while the run trains never holds half a file.
-    tmp = run_dir / "history.json.tmp"
-    tmp.write_text(json.dumps(
+    save_replacing(run_dir / "history.json", lambda tmp: tmp.write_text(json.dumps(
         {"variant": variant, "recipe": recipe, "step": state["step"], "segments": state["segments"],
-         "phases": state["phases"], "val": state["val"], "history": state["history"]}, indent=0, default=str))
-    os.replace(tmp, run_dir / "history.json")
+         "phases": state["phases"], "val": state["val"], "history": state["history"]}, indent=0, default=str)))
