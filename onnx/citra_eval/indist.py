@@ -182,6 +182,25 @@ def sample_seed(ref, k):
 
 
 MOVING_PATH_M = 5.0     # a segment's ego "moves" when its recorded path over the horizon is longer than this
+
+
+def moving_egos(root, n, maps, T, seed=20240611):
+    """The diagnosis scripts' sample: among select_segments(root, 3 n, seed), in
+    that order, the first `n` whose ego moves (recorded path over T steps longer
+    than MOVING_PATH_M), each as (ref, map, prepared). The gate's own lists
+    are gate.indist_lists."""
+    segments = SegmentCache(root)
+    found = 0
+    for ref in select_segments(root, 3 * n, seed=seed):
+        if found >= n:
+            return
+        seg = segments.get(ref)
+        m = maps.get(seg.map_path)
+        prep = prepare(seg, m, T)
+        if np.linalg.norm(np.diff(prep.gt[:, :2], axis=0), axis=1).sum() <= MOVING_PATH_M:
+            continue
+        found += 1
+        yield ref, m, prep
 FLAG_NAMES = ["collision", "off_road", "red_light", "collision_sync"]
 
 

@@ -66,23 +66,14 @@ def main():
     args = ap.parse_args()
     lib = capi.Citra()
     root = Path(args.data)
-    refs = indist.select_segments(root, args.segments * 3, seed=20240611)
-    segs = indist.SegmentCache(root)
     out = {"segments": 0, "models": {}}
     models = {p: lib.load_model(p) for p in args.models}
     raster = models[args.models[0]].info.raster
     rows = {p: [] for p in args.models}
     maps = indist.MapCache(lib, root, **indist.trained_map_options(args.models[0]))
     used = 0
-    for ref in refs:
-        if used >= args.segments:
-            break
-        seg = segs.get(ref)
-        m = maps.get(seg.map_path)
-        prep = indist.prepare(seg, m, T)
+    for ref, m, prep in indist.moving_egos(root, args.segments, maps, T):
         gt = prep.gt
-        if np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum() <= indist.MOVING_PATH_M:
-            continue                      # the gate's moving egos only
         used += 1
         target = float(gt[-1, 3])
         for p, model in models.items():

@@ -31,17 +31,9 @@ GEOMETRIES = [(44, 0.6), (48, 0.6), (52, 0.6), (56, 0.6), (44, 0.75), (52, 0.75)
 
 def waypoint_offsets(root: Path, segments: int, lib) -> np.ndarray:
     """(ahead, left) of the 4 s waypoint in the first pose's frame, one row per moving ego."""
-    refs = indist.select_segments(root, segments * 3, seed=20240611)
-    cache = indist.SegmentCache(root)
-    maps = indist.MapCache(lib, root)
     rows = []
-    for ref in refs:
-        if len(rows) >= segments:
-            break
-        seg = cache.get(ref)
-        gt = indist.prepare(seg, maps.get(seg.map_path), T).gt
-        if np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum() <= indist.MOVING_PATH_M:
-            continue                      # the gate's moving egos only
+    for _, _, prep in indist.moving_egos(root, segments, indist.MapCache(lib, root), T):
+        gt = prep.gt
         d = gt[-1, :2] - gt[0, :2]
         c, s = np.cos(gt[0, 2]), np.sin(gt[0, 2])
         rows.append((c * d[0] + s * d[1], -s * d[0] + c * d[1]))

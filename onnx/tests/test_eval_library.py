@@ -76,6 +76,25 @@ def test_indist_job_on_two_segments():
     assert indist.aggregate(replay["per_seg"][40])["ADE"] == 0.0
 
 
+@pytest.mark.skipif(not (DATA / "manifest.json").exists(), reason="dataset not built")
+def test_moving_egos_are_the_first_movers_of_the_selection(lib):
+    """The diagnosis scripts' sample: in the selection's order, every ego that
+    moves is taken and every one passed over stands (nearly) still."""
+    from citra_eval import indist
+    maps = indist.MapCache(lib, DATA)
+    got = list(indist.moving_egos(DATA, 6, maps, 40))
+    order = indist.select_segments(DATA, 18, seed=20240611)
+    refs = [r for r, _, _ in got]
+    assert 0 < len(got) <= 6 and refs == [r for r in order if r in refs]
+    path = lambda gt: np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum()  # noqa: E731
+    assert all(path(prep.gt) > indist.MOVING_PATH_M for _, _, prep in got)
+    segments = indist.SegmentCache(DATA)
+    for ref in order[:order.index(refs[-1])]:
+        if ref not in refs:
+            seg = segments.get(ref)
+            assert path(indist.prepare(seg, maps.get(seg.map_path), 40).gt) <= indist.MOVING_PATH_M, ref
+
+
 @pytest.mark.skipif(not (DATA / "maps/carla_Town01.net.xml").exists(), reason="dataset maps not built")
 def test_ood_start_on_road_town01(lib):
     from citra_eval import ood
