@@ -366,7 +366,7 @@ def main(argv=None):
     else:
         recipe = {k: (v if v is not None else DEFAULTS.get(k)) for k, v in given.items()}
     recipe["bf16"] = int(recipe.get("bf16") or 0)
-    # the extra planes, in the order they were added to the line (a run adds planes, never drops them)
+    # the extra planes a run starts with, in this order (a run adds planes after them, never drops them)
     want_extra = tuple(name for name in ("lane_centres", "oncoming_lanes", "yield_lines") if recipe.get(name))
     want_extra = tuple(ONCOMING_PLANES[int(recipe["oncoming_lanes"])] if name == "oncoming_lanes" else name for name in want_extra)
     if resumed and "oncoming_lanes" in mcfg.extra_channels and "oncoming_lanes_net" in want_extra:
@@ -374,12 +374,14 @@ def main(argv=None):
         mcfg.extra_channels = tuple("oncoming_lanes_net" if c == "oncoming_lanes" else c for c in mcfg.extra_channels)
         log("[model] the oncoming_lanes plane is now oncoming_lanes_net (conv1's weights for it kept)")
     widen = ()
-    if resumed and want_extra != tuple(mcfg.extra_channels):
-        if tuple(mcfg.extra_channels) != want_extra[:len(mcfg.extra_channels)]:
-            raise SystemExit(f"{ckpt} sees planes {mcfg.extra_channels} beyond the standard ones; "
+    if resumed:
+        have = tuple(mcfg.extra_channels)
+        if any(c not in want_extra for c in have):
+            raise SystemExit(f"{ckpt} sees planes {have} beyond the standard ones, the run asks for {want_extra}; "
                              f"a run can add planes, not drop them")
-        widen = want_extra[len(mcfg.extra_channels):]
-    elif not resumed:
+        # a plane added to a run comes after those it has, whatever the order above: conv1's inputs keep their places
+        widen = tuple(c for c in want_extra if c not in have)
+    else:
         mcfg.extra_channels = want_extra
         mcfg.in_channels = len(CHANNELS) + len(want_extra)
     torch.manual_seed(args.seed)

@@ -209,11 +209,12 @@ def _the_export_lists_and_the_library_steps(onnx_path, extra_planes):
     assert np.isfinite(np.array([sc.report(aid).state.x, sc.report(aid).state.y])).all()
 
 
-def test_yield_lines_widen_a_run_after_its_planes_and_the_library_runs_the_export(tmp_path):
+def test_planes_widen_a_run_after_its_planes_and_the_library_runs_the_export(tmp_path):
     """--yield-lines 1 on a checkpoint that sees the oncoming_lanes plane:
     conv1 is widened by a zero-weight plane after it (the model computes what
     it did), the export lists yield_lines last, the library renders it and
-    steps a car with it; the plane cannot be dropped again."""
+    steps a car with it; the plane cannot be dropped again; --lane-centres 1
+    then adds its plane after both."""
     torch = pytest.importorskip("torch")
     from citra_train.train import main
     run = tmp_path / "run"
@@ -226,6 +227,12 @@ def test_yield_lines_widen_a_run_after_its_planes_and_the_library_runs_the_expor
     _the_export_lists_and_the_library_steps(run / "control_itra.onnx", ["oncoming_lanes", "yield_lines"])
     with pytest.raises(SystemExit, match="add planes, not drop them"):
         main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--yield-lines", "0"])
+    # a plane that comes first in a fresh run's order (lane_centres) is added after the planes the run has
+    main(["--quick", "--run-dir", str(run), "--steps", "8", "--eval-segments", "0", "--lane-centres", "1"])
+    ck = torch.load(run / "ckpt.pt", weights_only=False)
+    assert ck["model_cfg"]["extra_channels"] == ["oncoming_lanes", "yield_lines", "lane_centres"]
+    assert ck["model"]["conv1.weight"].shape[1] == 12
+    _the_export_lists_and_the_library_steps(run / "control_itra.onnx", ["oncoming_lanes", "yield_lines", "lane_centres"])
     # --yield-lines-init S starts the plane at light_red's weights times S (model and weight average alike)
     warm = tmp_path / "warm"
     main(["--quick", "--run-dir", str(warm), "--steps", "4", "--eval-segments", "0", "--no-export", "--ema-decay", "0.9"])
