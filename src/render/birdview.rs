@@ -180,13 +180,14 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         }
     }
     let style = TileStyle::for_birdview(spec);
-    let mut oncoming: Vec<(bool, usize)> = [false, true].into_iter().zip(oncoming_planes).filter_map(|(net, at)| Some((net, at?))).collect();
+    let oncoming = [false, true].into_iter().zip(oncoming_planes);
+    // The map's layers and the first oncoming plane in one pass over both tiles.
+    let mut done_with_map = None;
     if static_planes.iter().any(|p| p.is_some()) {
-        match oncoming.first().copied() {
-            // The map's layers and an oncoming plane in one pass over both tiles.
+        match oncoming.clone().find_map(|(net, at)| Some((net, at?))) {
             Some((net, at)) => {
-                oncoming.remove(0);
                 static_and_oncoming(spec, &frame, input, style, out, static_planes, (net, at));
+                done_with_map = Some(at);
             }
             None => sample_static(spec, &frame, input.map, input.tiles, style, out, static_planes),
         }
@@ -196,7 +197,9 @@ pub fn render_birdview(spec: &RasterSpec, input: &BirdviewInput, out: &mut [f32]
         sample_static(spec, &frame, input.map, input.tiles, style.lane_centres(), out, [Some(c), None]);
     }
     for (net, at) in oncoming {
-        oncoming_lanes(spec, &frame, input, style, net, &mut out[at..at + plane_len]);
+        if let Some(at) = at.filter(|at| Some(*at) != done_with_map) {
+            oncoming_lanes(spec, &frame, input, style, net, &mut out[at..at + plane_len]);
+        }
     }
 }
 
